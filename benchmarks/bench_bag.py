@@ -32,10 +32,10 @@ sys.path.insert(0, str(REPO / 'test'))
 
 from robodyn_ros.bag.compare import compare  # noqa: E402
 from robodyn_ros.bag.output import write_replay  # noqa: E402
-from robodyn_ros.bag.replay import load_recording, replay, ReplaySpec  # noqa: E402
+from robodyn_ros.bag.replay import load_recording, replay  # noqa: E402
 from robodyn_ros.bag.storage import BagReader, BagWriter, message_class, serialize  # noqa: E402
 from robodyn_ros.bag.synthetic import odometry_message, twist_message  # noqa: E402
-from robodyn_ros.core import body_velocity, Simulator, twist_to_input  # noqa: E402
+from robodyn_ros.core import body_velocity, RobotSpec, Simulator, twist_to_input  # noqa: E402
 
 RATE = 50.0  # [Hz]
 T0 = 1_700_000_000_000_000_000  # [ns]
@@ -104,9 +104,9 @@ def bench_replay(tmp: Path, minutes: float) -> list[str]:
     t = time.perf_counter()
     n = make_long_bag(bag, minutes)
     build = time.perf_counter() - t
-    spec = ReplaySpec(model='diff_drive', method='exact',
-                      params={'wheel_radius': 0.033, 'wheel_separation': 0.160},
-                      cmd_vel_timeout=0.5, publish_rate=RATE)
+    spec = RobotSpec(model='diff_drive', method='exact',
+                     params={'wheel_radius': 0.033, 'wheel_separation': 0.160},
+                     cmd_vel_timeout=0.5, publish_rate=RATE)
     rows = [f'bag: {minutes:g} min at {RATE:g} Hz = {n} ticks, {_dir_size(bag) / 1e6:.1f} MB '
             f'(built in {build:.1f} s)', '',
             '| command topic | output bag | wall [s] | simulated [s] | x real time | '

@@ -18,11 +18,10 @@ import numpy as np
 import pytest
 from robodyn_ros.bag import BagReader, TopicNotFoundError
 from robodyn_ros.bag.compare import compare, quantisation_tolerance
-from robodyn_ros.bag.replay import (
-    load_recording, Recording, replay, ReplayError, ReplaySpec)
+from robodyn_ros.bag.replay import load_recording, Recording, replay, ReplayError
 from robodyn_ros.bag.synthetic import write_bag
 from robodyn_ros.cli.common import CliError, EXIT_ERROR, load_spec
-from robodyn_ros.core import InputLimits, Simulator
+from robodyn_ros.core import InputLimits, RobotSpec, Simulator
 from robodyn_ros.node.params import ParamError
 import yaml
 
@@ -62,7 +61,7 @@ def test_applied_circle_is_exact(tmp_path, storage, start):
         odom.append((stamp, *arc(ORIGIN, v, w, k * DT), v, w))
         applied.append((stamp, v, w, v, w))  # unicycle input (v, omega) in angular.x / y
     write_bag(tmp_path / 'b', storage=storage, odom=odom, cmd_vel_applied=applied)
-    result = _replay(tmp_path / 'b', ReplaySpec(model='unicycle'), start=start)
+    result = _replay(tmp_path / 'b', RobotSpec(model='unicycle'), start=start)
     expected = np.array([row[1:4] for row in odom])[1 if start == 'bag' else 0:]
     assert np.max(np.abs(result.pose[:, :2] - expected[:, :2])) <= 1e-9
     comparison = compare(result)
@@ -85,7 +84,7 @@ def test_raw_command_takes_effect_at_next_tick_and_times_out(tmp_path):
     assert moving.index(True) == 3 and 0 < sum(moving) < n - 10
     write_bag(tmp_path / 'b', odom=odom_from_moving_ticks(moving, v, w),
               cmd_vel=[(t, v, w) for t in receive])
-    result = _replay(tmp_path / 'b', ReplaySpec(model='unicycle', cmd_vel_timeout=0.5),
+    result = _replay(tmp_path / 'b', RobotSpec(model='unicycle', cmd_vel_timeout=0.5),
                      command='cmd_vel')
     comparison = compare(result)
     assert comparison.max_position_error <= 1e-12, comparison.lines()
@@ -103,7 +102,7 @@ def test_stamped_commands_stale_dropped_and_timeout_from_stamp(tmp_path):
     write_bag(tmp_path / 'b', odom=odom_from_moving_ticks(moving, v, 0.0),
               cmd_vel_stamped=[(receive, stamp, v, 0.0),
                                (receive + 400_000_000, receive - 300_000_000, 1.0, 0.0)])
-    result = _replay(tmp_path / 'b', ReplaySpec(model='unicycle', cmd_vel_timeout=0.5))
+    result = _replay(tmp_path / 'b', RobotSpec(model='unicycle', cmd_vel_timeout=0.5))
     assert result.recording.rejected == 1
     assert compare(result).max_position_error <= 1e-12
     assert result.pose[-1, 0] == pytest.approx(v * DT * sum(moving), abs=1e-12)
@@ -115,13 +114,13 @@ def test_wheel_speeds_arc(tmp_path):
     moving = [k > 0 for k in range(n)]
     write_bag(tmp_path / 'b', odom=odom_from_moving_ticks(moving, v, w),
               wheel_speeds=[(T0 + DT_NS // 2, [left, right]), (T0 + DT_NS // 2 + 1, [1.0])])
-    spec = ReplaySpec(model='diff_drive', cmd_vel_timeout=0.0,
-                      params={'wheel_radius': r, 'wheel_separation': sep})
+    spec = RobotSpec(model='diff_drive', cmd_vel_timeout=0.0,
+                     params={'wheel_radius': r, 'wheel_separation': sep})
     result = _replay(tmp_path / 'b', spec)
     assert result.recording.rejected == 1  # the one-element array
     assert compare(result).max_position_error <= 1e-12
     with pytest.raises(ReplayError, match='diff_drive'):
-        _replay(tmp_path / 'b', ReplaySpec(model='unicycle'))
+        _replay(tmp_path / 'b', RobotSpec(model='unicycle'))
 
 
 def test_textbook_unicycle_limits_from_config(tmp_path):
@@ -152,15 +151,15 @@ def test_noisy_run_reproduces(tmp_path, skipped):
         applied.append((stamp, u[0], u[1], u[0], u[1]))
     # The recorder missed the node's first ``skipped`` ticks.
     write_bag(tmp_path / 'b', odom=odom[skipped:], cmd_vel_applied=applied[skipped:])
-    spec = ReplaySpec(model='unicycle', noise_std=std, noise_seed=seed, x0=(1.0, -1.0, 0.5))
+    spec = RobotSpec(model='unicycle', noise_std=std, noise_seed=seed, x0=(1.0, -1.0, 0.5))
     result = _replay(tmp_path / 'b', spec)
     assert result.start == 'bag' and result.noise_skip == skipped + 1
     assert compare(result).max_position_error <= 1e-9
     from_config = _replay(tmp_path / 'b', spec, start='config')
     assert compare(from_config).passed is (skipped == 0)
     with pytest.raises(ReplayError, match='matches none'):
-        _replay(tmp_path / 'b', ReplaySpec(model='unicycle', noise_std=std, noise_seed=7,
-                                           x0=(1.0, -1.0, 0.5)), max_skip=500)
+        _replay(tmp_path / 'b', RobotSpec(model='unicycle', noise_std=std, noise_seed=7,
+                                          x0=(1.0, -1.0, 0.5)), max_skip=500)
 
 
 def test_quantisation_bound_covers_one_tick_not_ten(tmp_path):
@@ -179,7 +178,7 @@ def test_quantisation_bound_covers_one_tick_not_ten(tmp_path):
             rows.append((T0 + k * DT_NS, *pose, *cmd))
         return rows
 
-    spec = ReplaySpec(model='unicycle', cmd_vel_timeout=0.0)
+    spec = RobotSpec(model='unicycle', cmd_vel_timeout=0.0)
     for shift, passes in ((1, True), (10, False)):
         bag = tmp_path / f'shift{shift}'
         write_bag(bag, odom=recorded(shift), cmd_vel=changes)
@@ -201,7 +200,7 @@ def test_reset_epoch_reanchors(tmp_path):
         applied.append((stamp, v, w, v, w, 0.0 if k < m else 1.0))
     bag = tmp_path / 'b'
     write_bag(bag, odom=odom, cmd_vel_applied=applied)
-    result = _replay(bag, ReplaySpec(model='unicycle', x0=(0.0, 0.0, 0.0)))
+    result = _replay(bag, RobotSpec(model='unicycle', x0=(0.0, 0.0, 0.0)))
     assert result.resets == 1
     assert compare(result).max_position_error <= 1e-9
 
@@ -218,7 +217,7 @@ def test_initialpose_teleport_reanchors(tmp_path):
         applied.append((stamp, v, w, v, w, 0.0 if k < m else 1.0))
     write_bag(tmp_path / 'b', odom=odom, cmd_vel_applied=applied,
               initialpose=[(T0 + (m - 1) * DT_NS + DT_NS // 2, *target)])
-    result = _replay(tmp_path / 'b', ReplaySpec(model='unicycle', x0=(0.0, 0.0, 0.0)))
+    result = _replay(tmp_path / 'b', RobotSpec(model='unicycle', x0=(0.0, 0.0, 0.0)))
     assert result.resets == 1
     assert compare(result).max_position_error <= 1e-9
 
@@ -233,7 +232,7 @@ def test_progress_every_step_and_the_end_once(n_ticks):
         odom_topic='/odom', odom_ns=odom_ns, odom_pose=np.zeros((n_ticks + 1, 3)),
         odom_twist=np.zeros((n_ticks + 1, 2)))
     calls = []
-    result = replay(rec, ReplaySpec(model='unicycle', cmd_vel_timeout=0.0), start='bag',
+    result = replay(rec, RobotSpec(model='unicycle', cmd_vel_timeout=0.0), start='bag',
                     progress=lambda done, total: calls.append((done, total)))
     assert len(result.t_ns) == n_ticks
     assert calls == [(done, n_ticks) for done in range(5000, n_ticks, 5000)] \
@@ -392,7 +391,7 @@ def test_commands_only_bag_ticks_at_the_node_rate(tmp_path):
     v, w = 0.3, 0.6
     receive = [T0 + i * 100_000_000 for i in range(11)]  # 1 s of commands at 10 Hz
     write_bag(tmp_path / 'cmds', cmd_vel=[(t, v, w) for t in receive])
-    spec = ReplaySpec(model='unicycle', cmd_vel_timeout=0.5)
+    spec = RobotSpec(model='unicycle', cmd_vel_timeout=0.5)
     with BagReader(tmp_path / 'cmds') as reader:
         rec = load_recording(reader, timeout=0.5, require_odom=False)
         with pytest.raises(TopicNotFoundError):

@@ -87,9 +87,9 @@ def config(**overrides):
 
 def test_only_diff_drive_gets_the_twist_acceleration_bounds():
     accel = {'linear__x__max_acceleration': 0.5, 'angular__z__max_acceleration': 2.0}
-    clip = config(model='diff_drive', **accel).twist_limits
+    clip = config(model='diff_drive', **accel).robot.twist_limits
     assert (clip.linear_rate, clip.angular_rate) == (0.5, 2.0)
     for model in ('unicycle', 'bicycle', 'unicycle_dynamic'):
-        clip = config(model=model, **accel).twist_limits
+        clip = config(model=model, **accel).robot.twist_limits
         assert math.isnan(clip.linear_rate) and math.isnan(clip.angular_rate), model
-    assert not config(model='diff_drive').twist_limits.has_rate
+    assert not config(model='diff_drive').robot.twist_limits.has_rate

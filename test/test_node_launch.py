@@ -48,12 +48,12 @@ def test_config_is_a_valid_parameter_set(name):
     values = defaults()
     values.update(params)
     cfg = build_config(values)
-    assert cfg.model == name
+    assert cfg.robot.model == name
 
 
 def test_unicycle_config_is_the_textbook_robot():
     cfg = build_config({**defaults(), **load_config('unicycle')})
-    assert cfg.limits.upper == (0.75, 1.0) and cfg.limits.lower == (-0.75, -1.0)
+    assert cfg.robot.limits.upper == (0.75, 1.0) and cfg.robot.limits.lower == (-0.75, -1.0)
 
 
 def test_launch_file_declares_its_arguments():

@@ -48,12 +48,12 @@ def test_table_has_each_name_once_with_descriptors():
 
 def test_defaults_build():
     cfg = config()
-    assert (cfg.model, cfg.method, cfg.dt) == ('diff_drive', 'exact', 1.0 / 50.0)
-    assert cfg.model_params == {'wheel_radius': 0.033, 'wheel_separation': 0.160}
-    assert cfg.timeout == 0.5
-    assert (cfg.odom_frame, cfg.base_frame) == ('odom', 'base_link')
-    assert not cfg.limits.active
-    assert config(model='unicycle_dynamic').method == 'rk4'
+    assert (cfg.robot.model, cfg.robot.method, cfg.robot.dt) == ('diff_drive', 'exact', 1.0 / 50.0)
+    assert cfg.robot.params == {'wheel_radius': 0.033, 'wheel_separation': 0.160}
+    assert cfg.robot.cmd_vel_timeout == 0.5
+    assert (cfg.robot.odom_frame_id, cfg.robot.base_frame_id) == ('odom', 'base_link')
+    assert not cfg.robot.limits.active
+    assert config(model='unicycle_dynamic').robot.method == 'rk4'
 
 
 @pytest.mark.parametrize('changes, name', [
@@ -84,21 +84,21 @@ def test_invalid_values_name_the_parameter(changes, name):
 def test_limits_map_onto_each_model():
     cfg = config(model='unicycle', linear__x__max_velocity=0.75, angular__z__max_velocity=1.0,
                  linear__x__max_acceleration=2.0)
-    assert cfg.limits.lower == (-0.75, -1.0) and cfg.limits.upper == (0.75, 1.0)
-    assert cfg.limits.rate[0] == 2.0 and math.isnan(cfg.limits.rate[1])
+    assert cfg.robot.limits.lower == (-0.75, -1.0) and cfg.robot.limits.upper == (0.75, 1.0)
+    assert cfg.robot.limits.rate[0] == 2.0 and math.isnan(cfg.robot.limits.rate[1])
     cfg = config(model='diff_drive', wheel__max_velocity=10.0, linear__x__max_velocity=0.2)
-    assert cfg.limits.upper == (10.0, 10.0) and cfg.limits.lower == (-10.0, -10.0)
-    assert cfg.twist_limits.apply(0.5, 0.0) == (0.2, 0.0, True)
-    assert cfg.twist_limits.apply(-0.5, 3.0) == (-0.2, 3.0, True)
+    assert cfg.robot.limits.upper == (10.0, 10.0) and cfg.robot.limits.lower == (-10.0, -10.0)
+    assert cfg.robot.twist_limits.apply(0.5, 0.0) == (0.2, 0.0, True)
+    assert cfg.robot.twist_limits.apply(-0.5, 3.0) == (-0.2, 3.0, True)
     cfg = config(model='bicycle', max_steering_angle=0.4, max_steering_rate=1.0,
                  linear__x__max_velocity=3.0, linear__x__min_velocity=-1.0)
-    assert cfg.limits.lower == (-1.0, -0.4) and cfg.limits.upper == (3.0, 0.4)
-    assert math.isnan(cfg.limits.rate[0]) and cfg.limits.rate[1] == 1.0
+    assert cfg.robot.limits.lower == (-1.0, -0.4) and cfg.robot.limits.upper == (3.0, 0.4)
+    assert math.isnan(cfg.robot.limits.rate[0]) and cfg.robot.limits.rate[1] == 1.0
     cfg = config(model='unicycle_dynamic', linear__x__max_acceleration=1.5,
                  linear__x__max_velocity=0.5, angular__z__max_velocity=2.0)
-    assert cfg.limits.lower == (-2.0, -1.5) and cfg.limits.upper == (2.0, 1.5)
-    assert cfg.twist_limits.apply(0.8, 0.0) == (0.5, 0.0, True)
-    assert cfg.twist_limits.apply(0.3, 0.1) == (0.3, 0.1, False)
+    assert cfg.robot.limits.lower == (-2.0, -1.5) and cfg.robot.limits.upper == (2.0, 1.5)
+    assert cfg.robot.twist_limits.apply(0.8, 0.0) == (0.5, 0.0, True)
+    assert cfg.robot.twist_limits.apply(0.3, 0.1) == (0.3, 0.1, False)
 
 
 def test_frames_compose_without_double_slashes():
@@ -108,9 +108,9 @@ def test_frames_compose_without_double_slashes():
     assert compose_frame('a//b', 'base_link/') == 'a/b/base_link'
     values = defaults()
     values['odom_frame_id'] = 'odom'
-    assert build_config(values, namespace='/ns/r1').odom_frame == 'ns/r1/odom'
+    assert build_config(values, namespace='/ns/r1').robot.odom_frame_id == 'ns/r1/odom'
     values['tf_frame_prefix_enable'] = False
-    assert build_config(values, namespace='/ns/r1').odom_frame == 'odom'
+    assert build_config(values, namespace='/ns/r1').robot.odom_frame_id == 'odom'
 
 
 def test_covariance_diagonals_fill_6x6():

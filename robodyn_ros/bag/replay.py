@@ -3,9 +3,9 @@ Offline replay of a bag's command topic through the core, tick for tick as sim_n
 
 No DDS and no wall clock: the tick times are the stamps of the recorded ``odom`` (the node's
 tick times), so a replay differs from the node only where a command's arrival falls on the
-other side of a tick. Each tick runs exactly what the node's timer runs (doc/NOTES-bags.md):
-``CommandHold.current(t_k)`` -> ``limited_twist_to_input`` / ``wheel_speeds_to_input`` ->
-``Simulator.step(u, 1 / publish_rate)``. No equation lives here.
+other side of a tick. The loop only feeds the recorded commands, in receive order, to the
+node's own per-robot engine (``core.engine.TickEngine``: hold, timeout, stale stamps, limits,
+mapping, step) and ticks it on the recorded tick times. No rule or equation lives here.
 
 Command topics:
 
@@ -13,8 +13,7 @@ Command topics:
   its receive timestamp, and is judged at that tick's stamp t_k as the node does: a stamped
   command older than the timeout at t_k is dropped, else accepted at min(stamp, t_k); an
   unstamped one is accepted at t_k (its timeout runs from there); non-finite ones are
-  rejected; the twist is limited (``ReplaySpec.twist_limits``) and mapped at every tick by
-  ``limited_twist_to_input``, the node's own call.
+  rejected; the engine limits (``RobotSpec.twist_limits``) and maps the twist at every tick.
 - ``cmd_vel_applied`` (TwistStamped stamped with the tick time): ``angular.x, angular.y``
   carry the model input the node applied at that tick (doc/NOTES-node.md); replaying it
   reproduces the recorded odometry to rounding.
@@ -24,8 +23,8 @@ Command topics:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 import math
 from typing import Any
 
@@ -35,8 +34,8 @@ from robodyn_ros.bag.cdr import odometry_fields, twist_fields, twist_stamped_fie
 from robodyn_ros.bag.errors import BagError, BagFormatError, TopicNotFoundError, TopicTypeError
 from robodyn_ros.bag.storage import BagReader
 from robodyn_ros.core import (
-    body_velocity, CommandHold, CoreError, get_model, limited_twist_to_input, Simulator,
-    tick_period_ns, TwistLimits, wheel_speeds_to_input)
+    CoreError, get_model, RobotSpec, stamp_is_stale, tick_period_ns, TickEngine,
+    wheel_speeds_to_input)
 from robodyn_ros.core.frames import quaternion_to_yaw
 
 TWIST = 'geometry_msgs/msg/Twist'
@@ -47,9 +46,10 @@ POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 POSE_COV_STAMPED = 'geometry_msgs/msg/PoseWithCovarianceStamped'
 
 COMMAND_TOPICS = ('cmd_vel_applied', 'cmd_vel', 'wheel_speeds')
-# accept_ns of an unstamped command: accepted at the stamp of the tick that takes it.
-AT_TICK = np.iinfo(np.int64).max
 """Command topics in the order ``regress`` picks the first one present."""
+
+AT_TICK = np.iinfo(np.int64).max
+"""``Recording.accept_ns`` of an unstamped command: accepted at the tick that takes it."""
 
 APPLIED_TOLERANCE = 1e-9
 """Position [m] and heading [rad] tolerance of a ``cmd_vel_applied`` replay."""
@@ -57,35 +57,6 @@ APPLIED_TOLERANCE = 1e-9
 
 class ReplayError(BagError):
     """The replay cannot run (bad parameters for the core, no ticks, wrong model)."""
-
-
-@dataclass(frozen=True)
-class ReplaySpec:
-    """
-    What the replay needs from the node's parameters (see ``node`` for the mapping).
-
-    ``model`` .. ``x0`` are the ``core.simulator.Simulator`` arguments.
-    """
-
-    model: str
-    method: str | None = None
-    params: Mapping[str, float] = field(default_factory=dict)
-    limits: Any = None
-    noise_std: Sequence[float] | None = None
-    noise_seed: int | None = None
-    x0: Sequence[float] | None = None
-    cmd_vel_timeout: float = 0.5  # [s], 0 disables
-    steering_input: str = 'yaw_rate'
-    publish_rate: float = 50.0  # [Hz]
-    odom_frame_id: str = 'odom'
-    base_frame_id: str = 'base_link'
-    twist_limits: TwistLimits | None = None
-    """The node's twist limits before the mapping (``SimConfig.twist_limits``; None: none)."""
-
-    @property
-    def noisy(self) -> bool:
-        """Whether process noise is on."""
-        return self.noise_std is not None and any(float(s) > 0.0 for s in self.noise_std)
 
 
 @dataclass
@@ -118,7 +89,7 @@ class Recording:
 class ReplayResult:
     """Replayed trajectory on the recorded tick times, beside what was recorded."""
 
-    spec: ReplaySpec
+    spec: RobotSpec
     recording: Recording
     start: str  # 'bag' or 'config'
     dt: float  # [s]
@@ -280,7 +251,7 @@ def load_recording(reader: BagReader, *, command_topic: str | None = None,
         if not all(math.isfinite(v) for v in fields):
             rejected += 1
             continue
-        if stamp != 0 and timeout > 0.0 and (t_receive - stamp) * 1e-9 > timeout:
+        if stamp_is_stale(stamp, t_receive, timeout):
             rejected += 1  # stale on arrival, so stale at the tick too: the node drops it
             continue
         cmd_ns.append(t_receive)
@@ -351,7 +322,7 @@ PROGRESS_STEP = 5000
 """Ticks between two calls of replay's progress callback."""
 
 
-def replay(rec: Recording, spec: ReplaySpec, *, start: str = 'auto',
+def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
            progress: Callable[[int, int], None] | None = None,
            max_skip: int = 200_000) -> ReplayResult:
     """
@@ -401,9 +372,7 @@ def replay(rec: Recording, spec: ReplaySpec, *, start: str = 'auto',
         x0 = list(spec.x0) if spec.x0 is not None else None
         first = 0
     try:
-        sim = Simulator(spec.model, spec.method, dict(spec.params), spec.limits,
-                        spec.noise_std, spec.noise_seed, x0)
-        hold = CommandHold(spec.cmd_vel_timeout, m=2)
+        engine = TickEngine(spec, x0=x0)
     except (CoreError, ValueError, TypeError) as err:
         raise ReplayError(f'parameters do not build the simulator: {err}') from None
     noise_skip = 0
@@ -411,14 +380,9 @@ def replay(rec: Recording, spec: ReplaySpec, *, start: str = 'auto',
         u0 = _applied_before(rec)
         if spec.noisy:
             noise_skip = _align_noise(rec, spec, x0, u0, dt, max_skip)
-            sim = Simulator(spec.model, spec.method, dict(spec.params), spec.limits,
-                            spec.noise_std, spec.noise_seed, x0)
-            zero = np.zeros(model.n_inputs)
-            for _ in range(noise_skip):  # one draw per step, as many as the node made before
-                sim.step(zero, dt)
-            sim.reset(x0)
+            engine.skip_noise_draws(noise_skip)  # one draw per step the node made before
         if u0 is not None:
-            sim.set_u_applied(u0)
+            engine.set_u_applied(u0)
 
     if synthetic:
         dt_ns = tick_period_ns(spec.publish_rate)
@@ -431,59 +395,46 @@ def replay(rec: Recording, spec: ReplaySpec, *, start: str = 'auto',
     n_ticks = len(ticks)
     states = np.empty((n_ticks, model.n_states))
     inputs = np.empty((n_ticks, model.n_inputs))
-    p = sim.params
-    mapped = rec.command_kind == 'twist'  # applied inputs and wheel speeds are model inputs
-    twist_limits = spec.twist_limits
-    steering = spec.steering_input
+    twist = np.empty((n_ticks, 2))
+    # Raw twists are limited and mapped by the engine at each tick; applied inputs and wheel
+    # speeds (mapped on arrival by load_recording) are model inputs, held as they are.
+    offer = engine.offer_twist if rec.command_kind == 'twist' else _input_offer(engine)
     cmd_ns = rec.command_ns.tolist()
-    accept_ns = rec.accept_ns.tolist()
+    stamps = [0 if stamp == AT_TICK else stamp for stamp in rec.accept_ns.tolist()]
     cmd = rec.command.tolist()
     epochs = rec.epoch.tolist() if rec.epoch is not None else [0.0] * len(cmd_ns)
     epoch = epochs[0] if epochs else 0.0
     n_cmd = len(cmd_ns)
     j = 0
-    timeout_ns = spec.cmd_vel_timeout * 1e9
-
-    def take(index: int, t_ns: int) -> None:
-        """Hand command ``index`` to the hold as the node's tick at ``t_ns`` does."""
-        stamp = accept_ns[index]
-        if timeout_ns > 0.0 and stamp < t_ns and t_ns - stamp > timeout_ns:
-            return  # stale at the tick that takes it: the node drops it
-        hold.accept(cmd[index], min(stamp, t_ns) * 1e-9)
-
     if start == 'bag':  # commands up to the first recorded tick are already in the hold
         t_first = int(rec.odom_ns[0])
         while j < n_cmd and cmd_ns[j] <= t_first:
-            take(j, t_first)
+            offer(*cmd[j], t_first, stamps[j])
             epoch = epochs[j]
             j += 1
     resets = 0
     timeouts = 0
-    step = sim.step_or_hold
-    name = model.name
+    tick = engine.tick
     k = 0
     try:
         for k, t_ns in enumerate(ticks.tolist()):
             while j < n_cmd and cmd_ns[j] <= t_ns:
-                take(j, t_ns)
                 if epochs[j] != epoch:  # the node was reset just before this tick's step
                     epoch = epochs[j]
-                    sim.reset(_reset_state(rec, spec, model, t_ns, dt))
+                    pose = _reset_pose(rec, t_ns, dt)
+                    if pose is None:
+                        engine.reset()
+                    else:
+                        engine.teleport(*pose)
                     resets += 1
+                offer(*cmd[j], t_ns, stamps[j])  # refused when stale at this tick, as the node
                 j += 1
-            held, timed_out = hold.current(t_ns * 1e-9)
-            if timed_out:
+            result = tick(t_ns)
+            if result.timed_out:
                 timeouts += 1
-            if mapped or timed_out:  # a timed-out hold is a zero twist, as in the node
-                u, _ = limited_twist_to_input(name, float(held[0]), float(held[1]), p,
-                                              sim.state, sim.u_applied,
-                                              twist_limits=twist_limits,
-                                              steering_input=steering, dt=dt)
-            else:
-                u = held
-            result, _ = step(u, dt)  # a refused command is handled as in the node
             states[k] = result.state
             inputs[k] = result.u_applied
+            twist[k] = result.twist[0], result.twist[2]
             if progress is not None and (k + 1) % PROGRESS_STEP == 0 and k + 1 < n_ticks:
                 progress(k + 1, n_ticks)  # the last tick's call follows the loop, once
     except CoreError as err:
@@ -491,12 +442,6 @@ def replay(rec: Recording, spec: ReplaySpec, *, start: str = 'auto',
     if progress is not None:
         progress(n_ticks, n_ticks)
 
-    if n_ticks:
-        v_x, _, omega = body_velocity(model, states, inputs, p)
-        twist = np.column_stack([np.broadcast_to(v_x, (n_ticks,)),
-                                 np.broadcast_to(omega, (n_ticks,))])
-    else:
-        twist = np.zeros((0, 2))
     return ReplayResult(
         spec=spec, recording=rec, start=start, dt=dt, t_ns=np.asarray(ticks),
         recorded_pose=rec.odom_pose[first:], recorded_twist=rec.odom_twist[first:],
@@ -529,7 +474,7 @@ def _applied_before(rec: Recording) -> np.ndarray | None:
     return np.array(values[index], dtype=float)
 
 
-def _align_noise(rec: Recording, spec: ReplaySpec, x0: list[float], u0: np.ndarray | None,
+def _align_noise(rec: Recording, spec: RobotSpec, x0: list[float], u0: np.ndarray | None,
                  dt: float, max_skip: int) -> int:
     """Return the number of noise draws the node made before the second recorded tick's."""
     if rec.command_kind == 'applied':
@@ -545,8 +490,7 @@ def _align_noise(rec: Recording, spec: ReplaySpec, x0: list[float], u0: np.ndarr
                           'stream; use --start config')
     u1 = np.array(values[index], dtype=float)
     target = rec.odom_pose[1]
-    sim = Simulator(spec.model, spec.method, dict(spec.params), spec.limits, spec.noise_std,
-                    spec.noise_seed, x0)
+    sim = spec.simulator(x0)
     hi = sim.model.heading_index
     for skip in range(max_skip + 1):
         sim.reset(x0)
@@ -562,18 +506,23 @@ def _align_noise(rec: Recording, spec: ReplaySpec, x0: list[float], u0: np.ndarr
                       f'noise_seed {spec.noise_seed}; wrong seed or noise std?')
 
 
-def _reset_state(rec: Recording, spec: ReplaySpec, model: Any, t_ns: int,
-                 dt: float) -> list[float] | None:
+def _reset_pose(rec: Recording, t_ns: int, dt: float) -> list[float] | None:
     """
-    Return the state the node was reset to just before the tick at ``t_ns``.
+    Return the pose (x, y, yaw) the node was teleported to just before the tick at ``t_ns``.
 
     An ``initialpose`` received within two ticks before it (receive times jitter against the
-    tick) is a teleport to that pose at rest; otherwise it was ``~/reset``: the initial pose.
+    tick) is a teleport to that pose at rest; None: it was ``~/reset`` (the initial pose).
     """
     if rec.initialpose_ns is not None and rec.initialpose is not None:
         window = int(2 * dt * 1e9)
         index = int(np.searchsorted(rec.initialpose_ns, t_ns + window // 4, side='right')) - 1
         if index >= 0 and rec.initialpose_ns[index] > t_ns - window:
-            pose = rec.initialpose[index].tolist()
-            return pose + [0.0] * (model.n_states - 3)
-    return list(spec.x0) if spec.x0 is not None else None
+            return rec.initialpose[index].tolist()
+    return None
+
+
+def _input_offer(engine: TickEngine) -> Callable[[float, float, int, int], Any]:
+    """Return ``offer(u0, u1, now_ns, stamp_ns)`` handing a recorded model input to the engine."""
+    def offer(u0: float, u1: float, now_ns: int, stamp_ns: int) -> Any:
+        return engine.offer_input((u0, u1), now_ns, stamp_ns)
+    return offer

@@ -18,9 +18,9 @@ import sys
 from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
-from robodyn_ros.bag.replay import load_recording, replay, ReplayResult, ReplaySpec
+from robodyn_ros.bag.replay import load_recording, replay, ReplayResult
 from robodyn_ros.bag.storage import BagReader
-from robodyn_ros.core import CoreError
+from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.node.params import build_config, check_type, defaults, ParamError, SPECS
 from robodyn_ros.node.sim_node import NODE_NAME
 import yaml
@@ -104,9 +104,9 @@ def _coerce(name: str, text: str) -> Any:
 
 
 def load_spec(params_file: str | None, overrides: Sequence[str] = (),
-              embedded: str | None = None) -> tuple[ReplaySpec, str]:
+              embedded: str | None = None) -> tuple[RobotSpec, str]:
     """
-    Build the replay spec the node would run with, and say where the parameters came from.
+    Build the robot spec the node would run with, and say where the parameters came from.
 
     :param params_file: A parameter YAML; None uses ``embedded`` or the table's defaults.
     :param overrides: ``NAME:=VALUE`` (or ``NAME=VALUE``) items applied last.
@@ -140,13 +140,7 @@ def load_spec(params_file: str | None, overrides: Sequence[str] = (),
             check_type(SPECS[name], value)
             if isinstance(SPECS[name].default, float) and isinstance(value, int):
                 values[name] = float(value)
-    cfg = build_config(values)
-    spec = ReplaySpec(
-        model=cfg.model, method=cfg.method, params=dict(cfg.model_params), limits=cfg.limits,
-        noise_std=cfg.noise_std, noise_seed=int(values['noise_seed']), x0=tuple(cfg.x0),
-        cmd_vel_timeout=cfg.timeout, steering_input=cfg.steering_input,
-        publish_rate=float(values['publish_rate']), odom_frame_id=cfg.odom_frame,
-        base_frame_id=cfg.base_frame, twist_limits=cfg.twist_limits)
+    spec = build_config(values).robot
     return spec, source
 
 

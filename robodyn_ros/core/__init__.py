@@ -2,7 +2,8 @@
 robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a notebook).
 
 Models ``x' = f(x, u, p)`` with the batch axis first, integrators, input limits, seeded
-process noise, rollouts, the command mapping and the per-tick Simulator. See
+process noise, rollouts, the command mapping, the per-tick Simulator and the per-robot tick
+engine the node and the offline replay share. See
 doc/ARCHITECTURE.md ("Core API").
 
 For example::
@@ -16,6 +17,7 @@ For example::
 
 from .commands import (
     limited_twist_to_input, STEERING_INPUTS, twist_to_input, wheel_rates, wheel_speeds_to_input)
+from .engine import EngineCounts, Refusal, RobotSpec, stamp_is_stale, TickEngine, TickResult
 from .errors import CoreError
 from .frames import quaternion_to_yaw, yaw_to_quaternion
 from .integrators import (
@@ -42,4 +44,5 @@ __all__ = [
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
+    'RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'stamp_is_stale',
 ]

@@ -15,7 +15,7 @@ map onto each model's inputs is in ``limits_for_model`` and in doc/node.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
 from typing import Any, Mapping
 
@@ -23,6 +23,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.parameter import Parameter
 
 from ..core.commands import STEERING_INPUTS
+from ..core.engine import RobotSpec
 from ..core.errors import CoreError
 from ..core.integrators import integrator_names
 from ..core.limits import InputLimits, TwistLimits, validate_limits
@@ -36,6 +37,8 @@ NODE_MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic')
 #: ``integrator`` value that picks the model's default (exact where it exists, else rk4).
 AUTO_INTEGRATOR = 'auto'
 MAX_PUBLISH_RATE = 1000.0  # [Hz]
+#: The core's defaults of what a robot's engine reads (rate, timeout, steering input, frames).
+_ROBOT = RobotSpec(model='diff_drive')
 
 _DOUBLE = ParameterType.PARAMETER_DOUBLE
 _INT = ParameterType.PARAMETER_INTEGER
@@ -102,12 +105,12 @@ def _limit(name: str, unit: str, what: str) -> ParamSpec:
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     # --- model and stepping ---
-    ParamSpec('model', _STR, 'diff_drive', 'Kinematic model to simulate.', read_only=True,
+    ParamSpec('model', _STR, _ROBOT.model, 'Kinematic model to simulate.', read_only=True,
               choices=NODE_MODELS),
     ParamSpec('integrator', _STR, AUTO_INTEGRATOR,
               "Integration method; 'auto' = exact where the model has a closed form, else rk4.",
               read_only=True, choices=(AUTO_INTEGRATOR, 'exact', 'rk4', 'midpoint', 'euler')),
-    ParamSpec('publish_rate', _DOUBLE, 50.0,
+    ParamSpec('publish_rate', _DOUBLE, _ROBOT.publish_rate,
               'Tick rate [Hz]: each tick steps the model by dt = 1/publish_rate and publishes.',
               read_only=True, low=1.0, high=MAX_PUBLISH_RATE),
     # --- geometry ---
@@ -133,13 +136,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _limit('max_steering_angle', 'rad', 'Bound on |phi| (bicycle), below pi/2'),
     _limit('max_steering_rate', 'rad/s', 'Bound on |d phi/dt| (bicycle)'),
     # --- commands ---
-    ParamSpec('cmd_vel_timeout', _DOUBLE, 0.5,
+    ParamSpec('cmd_vel_timeout', _DOUBLE, _ROBOT.cmd_vel_timeout,
               'Seconds without a command after which the robot stops [s]; 0 disables. '
               'Stamped commands older than this on arrival are dropped.', low=0.0, high=1e6),
     ParamSpec('cmd_vel_stamped', _BOOL, False,
               'Subscribe to cmd_vel as geometry_msgs/TwistStamped instead of Twist.',
               read_only=True),
-    ParamSpec('steering_input', _STR, 'yaw_rate',
+    ParamSpec('steering_input', _STR, _ROBOT.steering_input,
               'Bicycle: angular.z is a yaw rate (phi = atan(w L / v)) or the steering angle.',
               choices=STEERING_INPUTS),
     # --- initial pose (also the target of ~/reset) ---
@@ -158,8 +161,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('twist_covariance_diagonal', _DARRAY, [0.0] * 6,
               'Odometry twist covariance diagonal (vx, vy, vz, wx, wy, wz), 6 values >= 0.'),
     # --- frames and outputs ---
-    ParamSpec('odom_frame_id', _STR, 'odom', 'Odometry frame (header.frame_id of odom, pose).'),
-    ParamSpec('base_frame_id', _STR, 'base_link', 'Robot body frame (odom child_frame_id).'),
+    ParamSpec('odom_frame_id', _STR, _ROBOT.odom_frame_id,
+              'Odometry frame (header.frame_id of odom, pose).'),
+    ParamSpec('base_frame_id', _STR, _ROBOT.base_frame_id,
+              'Robot body frame (odom child_frame_id).'),
     ParamSpec('tf_frame_prefix_enable', _BOOL, True,
               'Prefix frame ids with tf_frame_prefix (or the node namespace if that is empty).'),
     ParamSpec('tf_frame_prefix', _STR, '',
@@ -202,25 +207,34 @@ SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETERS}
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Everything the node derives from its parameter values (immutable; swapped whole)."""
+    """
+    Everything the node derives from its parameter values, typed (immutable; swapped whole).
+
+    ``robot`` is what the tick engine reads (the offline replay builds the same one); the
+    other fields are the node's intake, outputs and drivers. ``values`` are the complete
+    parameter values it was built from, which a live change is merged into and validated
+    against as a whole; the code reads the typed fields, never ``values``.
+    """
 
     values: Mapping[str, Any]
-    model: str
-    method: str
-    dt: float  # [s]
-    model_params: Mapping[str, float]
-    limits: InputLimits
-    twist_limits: TwistLimits
-    timeout: float  # [s]
-    noise_std: tuple | None
-    x0: tuple
+    robot: RobotSpec
+    # --- intake ---
+    cmd_vel_stamped: bool
+    # --- outputs ---
     pose_covariance: tuple  # 36 row-major
     twist_covariance: tuple
-    odom_frame: str
-    base_frame: str
-    joint_names: tuple
-    steering_input: str
-    extra: Mapping[str, Any] = field(default_factory=dict)
+    joint_names: tuple  # (left, right)
+    joint_params: Mapping[str, float]  # model parameters plus the wheel geometry [m]
+    publish_pose: bool
+    publish_joint_states: bool
+    enable_odom_tf: bool
+    # --- drivers ---
+    tick_thread_priority: int
+    tick_spin: float  # [s]
+    publish_clock: bool
+    real_time_factor: float
+    step_mode: bool
+    step_count: int
 
 
 def compose_frame(prefix: str, frame: str) -> str:
@@ -411,16 +425,26 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
     if odom_frame == base_frame:
         raise ParamError(f"parameters 'odom_frame_id' and 'base_frame_id' are both "
                          f'{odom_frame!r}; allowed: two different frames')
+    robot = RobotSpec(
+        model=model_name, method=method, params=model_params, limits=limits,
+        noise_std=noise_std, noise_seed=int(values['noise_seed']), x0=tuple(x0),
+        cmd_vel_timeout=float(values['cmd_vel_timeout']),
+        steering_input=values['steering_input'], publish_rate=float(values['publish_rate']),
+        odom_frame_id=odom_frame, base_frame_id=base_frame, twist_limits=twist_limits)
     return SimConfig(
-        values=dict(values), model=model_name, method=method,
-        dt=1.0 / float(values['publish_rate']), model_params=model_params, limits=limits,
-        twist_limits=twist_limits, timeout=float(values['cmd_vel_timeout']),
-        noise_std=noise_std,
-        x0=tuple(x0), pose_covariance=_diag36(values['pose_covariance_diagonal']),
+        values=dict(values), robot=robot, cmd_vel_stamped=bool(values['cmd_vel_stamped']),
+        pose_covariance=_diag36(values['pose_covariance_diagonal']),
         twist_covariance=_diag36(values['twist_covariance_diagonal']),
-        odom_frame=odom_frame, base_frame=base_frame,
         joint_names=(values['left_wheel_joint_name'], values['right_wheel_joint_name']),
-        steering_input=values['steering_input'])
+        joint_params={'wheel_radius': float(values['wheel_radius']),
+                      'wheel_separation': float(values['wheel_separation']), **model_params},
+        publish_pose=bool(values['publish_pose']),
+        publish_joint_states=bool(values['publish_joint_states']),
+        enable_odom_tf=bool(values['enable_odom_tf']),
+        tick_thread_priority=int(values['tick_thread_priority']),
+        tick_spin=float(values['tick_spin']), publish_clock=bool(values['publish_clock']),
+        real_time_factor=float(values['real_time_factor']), step_mode=bool(values['step_mode']),
+        step_count=int(values['step_count']))
 
 
 def defaults() -> dict[str, Any]:

@@ -62,19 +62,15 @@ from .convert import all_finite, pose_fields, twist_fields
 from .params import build_config, check_value, ParamError, PARAMETERS, SimConfig, SPECS
 from .patched import PatchedMessage
 from .timing import make_sim_time_driver
-from ..core.commands import limited_twist_to_input, wheel_rates, wheel_speeds_to_input
+from ..core.commands import wheel_rates
+from ..core.engine import TickEngine
 from ..core.errors import CoreError
 from ..core.frames import quaternion_to_yaw, yaw_to_quaternion
-from ..core.models import body_velocity_scalar
-from ..core.simulator import CommandHold, Simulator, tick_period_ns
+from ..core.simulator import tick_period_ns
 
 NODE_NAME = 'robodyn_sim'
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
-# Held-command layout: [kind, c0, c1]; kind TWIST holds (linear.x, angular.z) and is mapped
-# every tick (the mapping may depend on the state), kind INPUT holds a model input as is.
-_TWIST = 0.0
-_INPUT = 1.0
 _WARN_PERIOD = 2.0  # [s] between repeated warnings of the same kind
 # Per-tick fields of the serialised messages (PatchedMessage): the header stamp, a pose.
 _STAMP_FIELDS = (('header.stamp.sec', 'i'), ('header.stamp.nanosec', 'I'))
@@ -95,21 +91,6 @@ class Driver(Protocol):
 
     def stop(self) -> None:
         """Stop ticking and release resources; idempotent."""
-
-
-class Counters:
-    """Counts reported on diagnostics."""
-
-    def __init__(self) -> None:
-        """Start at zero."""
-        self.accepted = 0
-        self.rejected = 0
-        self.stale = 0
-        self.clipped = 0
-        self.limited_ticks = 0
-        self.timeouts = 0
-        self.steps = 0
-        self.skipped_ticks = 0
 
 
 def _as_declared_type(spec: Any, param: Parameter) -> Parameter:
@@ -168,20 +149,14 @@ class SimNode(Node):
         """
         super().__init__(NODE_NAME, **kwargs)
         self._lock = threading.Lock()
-        self.counters = Counters()
-        values = _declare_all(self)
-        self.config: SimConfig = build_config(values, self.get_namespace())
+        self.skipped_ticks = 0  # ticks a driver skipped (diagnostics)
+        self.config: SimConfig = build_config(_declare_all(self), self.get_namespace())
         cfg = self.config
         try:
-            self.sim = Simulator(cfg.model, cfg.method, dict(cfg.model_params), cfg.limits,
-                                 cfg.noise_std, int(values['noise_seed']), cfg.x0)
-            self.hold = CommandHold(cfg.timeout, 3)
+            self.engine = TickEngine(cfg.robot)
         except CoreError as exc:
             raise ParamError(str(exc)) from None
-        self._timed_out = False
-        self._cmd_fresh = False  # the held command has not been used by a tick yet
         self._wheel_angle = [0.0, 0.0]  # [rad] left, right
-        self._epoch = 0  # resets and teleports so far (cmd_vel_applied twist.linear.z)
         self._reset_wall_ns = 0  # [ns, system clock] of the last ~/reset or initialpose
         self._last_warn: dict[str, float] = {}
         self._lateness: list[int] = []  # [ns] per tick since the last diagnostics
@@ -200,7 +175,7 @@ class SimNode(Node):
         self._tf = None
         self._tf_msg = None
         self._apply_output_config(cfg)
-        if values['enable_odom_tf']:
+        if cfg.enable_odom_tf:
             self._setup_tf()
 
         # Commands are taken by the tick itself (see _take_commands), from subscriptions on a
@@ -210,11 +185,11 @@ class SimNode(Node):
                               context=self.context, use_global_arguments=False,
                               enable_rosout=False, start_parameter_services=False)
         self._polled = []
-        if values['cmd_vel_stamped']:
+        if cfg.cmd_vel_stamped:
             self._poll(TwistStamped, 'cmd_vel', self._on_twist_stamped)
         else:
             self._poll(Twist, 'cmd_vel', self._on_twist)
-        if cfg.model == 'diff_drive':
+        if cfg.robot.model == 'diff_drive':
             self._poll(Float64MultiArray, 'wheel_speeds', self._on_wheels)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  QOS)
@@ -229,10 +204,11 @@ class SimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_last = (time.monotonic(), 0)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        robot = cfg.robot
         self.get_logger().info(
-            f'{cfg.model} ({cfg.method}) at {1.0 / cfg.dt:g} Hz, frames '
-            f'{cfg.odom_frame} -> {cfg.base_frame}, cmd_vel as '
-            f'{"TwistStamped" if values["cmd_vel_stamped"] else "Twist"}')
+            f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
+            f'{robot.odom_frame_id} -> {robot.base_frame_id}, cmd_vel as '
+            f'{"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}')
 
     # --- configuration ---------------------------------------------------------------------
 
@@ -260,14 +236,14 @@ class SimNode(Node):
         so a tick in progress publishes the old configuration or the new one, never a mix.
         """
         odom = Odometry()
-        odom.header.frame_id = cfg.odom_frame
-        odom.child_frame_id = cfg.base_frame
+        odom.header.frame_id = cfg.robot.odom_frame_id
+        odom.child_frame_id = cfg.robot.base_frame_id
         odom.pose.covariance = list(cfg.pose_covariance)
         odom.twist.covariance = list(cfg.twist_covariance)
         pose = PoseStamped()
-        pose.header.frame_id = cfg.odom_frame
+        pose.header.frame_id = cfg.robot.odom_frame_id
         applied = TwistStamped()
-        applied.header.frame_id = cfg.base_frame
+        applied.header.frame_id = cfg.robot.base_frame_id
         self._odom = PatchedMessage(odom, _STAMP_FIELDS + _pose_fields('pose.pose.') + (
             ('twist.twist.linear.x', 'd'), ('twist.twist.linear.y', 'd'),
             ('twist.twist.angular.z', 'd')))
@@ -277,15 +253,12 @@ class SimNode(Node):
                                                 'angular.y', 'angular.z')))
         self._joints.name = list(cfg.joint_names)
         self._set_tf_frames(cfg)
-        self._wheel_p = {'wheel_radius': float(cfg.values['wheel_radius']),
-                         'wheel_separation': float(cfg.values['wheel_separation']),
-                         **cfg.model_params}
 
     def _set_tf_frames(self, cfg: SimConfig) -> None:
         """Write the frame ids into the reused transform (once per configuration)."""
         if self._tf_msg is not None:
-            self._tf_msg.header.frame_id = cfg.odom_frame
-            self._tf_msg.child_frame_id = cfg.base_frame
+            self._tf_msg.header.frame_id = cfg.robot.odom_frame_id
+            self._tf_msg.child_frame_id = cfg.robot.base_frame_id
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a live change as a whole; apply it at the next tick or refuse it all."""
@@ -301,12 +274,9 @@ class SimNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         with self._lock:
             try:
-                self.sim.set_params(dict(cfg.model_params))
-                self.sim.set_limits(cfg.limits)
-                self.sim.set_noise_std(cfg.noise_std)
+                self.engine.reconfigure(cfg.robot)
             except CoreError as exc:  # build_config ran the same checks; defensive only
                 return SetParametersResult(successful=False, reason=str(exc))
-            self.hold.timeout = cfg.timeout
             self.config = cfg
             self._apply_output_config(cfg)
         return SetParametersResult(successful=True)
@@ -358,41 +328,38 @@ class SimNode(Node):
             self.get_logger().warning(text)
 
     def _reject(self, kind: str, text: str) -> None:
+        """Count a command this node refused itself (the engine counts its own) and warn."""
         with self._lock:
-            self.counters.rejected += 1
-        self._warn(kind, f'{text} (rejected; {self.counters.rejected} so far)')
+            self.engine.counts.rejected += 1
+        self._refused(kind, text)
 
-    def _accept(self, command: list[float], t_ns: int) -> None:
+    def _refused(self, kind: str, text: str) -> None:
+        self._warn(kind, f'{text} (rejected; {self.engine.counts.rejected} so far)')
+
+    def _offer(self, topic: str, offer: Any, *args: Any) -> None:
+        """Hand a command to the engine (``offer(*args)``); warn about a refusal."""
         with self._lock:
-            self.hold.accept(command, t_ns * 1e-9)
-            if not self._cmd_fresh:
+            fresh = self.engine.fresh
+            refusal = offer(*args)
+            if refusal is None and not fresh:
                 self._cmd_arrival = self._received_ns
-            self._cmd_fresh = True
-            self.counters.accepted += 1
+        if refusal is not None:
+            self._refused('nan' if refusal.kind == 'non_finite' else refusal.kind,
+                          f'{topic} {refusal.text}')
 
     def _on_twist(self, msg: Twist, now_ns: int) -> None:
         if not all_finite(twist_fields(msg)):
             self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_fields(msg)}')
             return
-        self._accept([_TWIST, msg.linear.x, msg.angular.z], now_ns)
+        self._offer('cmd_vel', self.engine.offer_twist, msg.linear.x, msg.angular.z, now_ns)
 
     def _on_twist_stamped(self, msg: TwistStamped, now_ns: int) -> None:
         if not all_finite(twist_fields(msg.twist)):
             self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_fields(msg.twist)}')
             return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        t_ns = now_ns
-        if stamp_ns != 0:
-            timeout = self.config.timeout
-            age = (now_ns - stamp_ns) * 1e-9
-            if timeout > 0.0 and age > timeout:
-                with self._lock:
-                    self.counters.stale += 1
-                self._reject('stale', f'cmd_vel stamped {age:.3f} s ago, older than '
-                             f'cmd_vel_timeout ({timeout:g} s)')
-                return
-            t_ns = min(stamp_ns, now_ns)
-        self._accept([_TWIST, msg.twist.linear.x, msg.twist.angular.z], t_ns)
+        self._offer('cmd_vel', self.engine.offer_twist, msg.twist.linear.x,
+                    msg.twist.angular.z, now_ns, stamp_ns)
 
     def _on_wheels(self, msg: Float64MultiArray, now_ns: int) -> None:
         data = list(msg.data)
@@ -403,8 +370,7 @@ class SimNode(Node):
         if not all_finite(data):
             self._reject('nan', f'wheel_speeds with a NaN or Inf value: {data}')
             return
-        u = wheel_speeds_to_input(self.config.model, data[0], data[1], self.config.model_params)
-        self._accept([_INPUT, float(u[0]), float(u[1])], now_ns)
+        self._offer('wheel_speeds', self.engine.offer_wheel_speeds, data[0], data[1], now_ns)
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
         fields = pose_fields(msg.pose.pose)
@@ -416,38 +382,26 @@ class SimNode(Node):
             self._reject('pose', f'initialpose with {exc}: {fields}')
             return
         frame = msg.header.frame_id.lstrip('/')
-        if frame and frame != self.config.odom_frame:
+        odom_frame = self.config.robot.odom_frame_id
+        if frame and frame != odom_frame:
             self._warn('pose_frame', f'initialpose in frame {frame!r} is applied as a pose in '
-                       f'{self.config.odom_frame!r} (no TF lookup)')
+                       f'{odom_frame!r} (no TF lookup)')
         with self._lock:
-            self._reset_to([fields[0], fields[1], yaw] + [0.0] * (self.sim.model.n_states - 3))
+            self.engine.teleport(fields[0], fields[1], yaw)
+            self._reset_wall_ns = time.time_ns()
         self.get_logger().info(f'teleported to x={fields[0]:.3f} y={fields[1]:.3f} '
                                f'yaw={yaw:.3f} at rest')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         with self._lock:
-            x0 = self.config.x0
-            self._reset_to(x0)
+            x0 = self.engine.reset()
+            self._reset_wall_ns = time.time_ns()
             self._wheel_angle = [0.0, 0.0]
         response.success = True
         response.message = f'reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
         self.get_logger().info(response.message)
         return response
-
-    def _reset_to(self, x: Any) -> None:
-        """
-        Put the robot at state ``x`` at rest (~/reset and initialpose); call with the lock held.
-
-        The held command is dropped and commands received before now are discarded (see
-        ``_take_commands``), so the robot stays at rest until a new command arrives.
-        """
-        self.sim.reset(x)
-        self.hold.clear()
-        self._cmd_fresh = False
-        self._timed_out = False
-        self._epoch += 1
-        self._reset_wall_ns = time.time_ns()
 
     # --- the tick ----------------------------------------------------------------------------
 
@@ -462,49 +416,26 @@ class SimNode(Node):
         stamp_ns = stamp.nanoseconds
         if not self._middleware_call(self._take_commands, stamp_ns):
             return
-        t = stamp_ns * 1e-9
         with self._lock:
             cfg = self.config
-            sim = self.sim
-            command, timed_out = self.hold.current(t)
-            if timed_out and not self._timed_out:
-                self.counters.timeouts += 1
-            self._timed_out = timed_out
-            twist_clipped = False
-            if command[0] == _INPUT:
-                u_cmd = command[1:]
-            else:
-                u_cmd, twist_clipped = limited_twist_to_input(
-                    cfg.model, float(command[1]), float(command[2]), cfg.model_params,
-                    sim.state, sim.u_applied, twist_limits=cfg.twist_limits,
-                    steering_input=cfg.steering_input, dt=cfg.dt)
-            result, refusal = sim.step_or_hold(u_cmd, cfg.dt)
-            if refusal is not None:  # the last input (or the state) was held instead
-                self._warn('step', f'command not applied: {refusal}')
-            clipped = result.clipped or twist_clipped
-            if clipped:
-                self.counters.limited_ticks += 1
-                if self._cmd_fresh:
-                    self.counters.clipped += 1
-            if self._cmd_fresh:
+            result = self.engine.tick(stamp_ns)
+            if result.fresh:
                 self._cmd_latency.append(time.time_ns() - self._cmd_arrival)
-            self._cmd_fresh = False
-            self.counters.steps += 1
-            x = result.state.tolist()
-            u = result.u_applied.tolist()
-            vx, vy, wz = body_velocity_scalar(cfg.model, x, u, cfg.model_params)
-            if cfg.values['publish_joint_states']:
-                rate_l, rate_r = wheel_rates(cfg.model, x, u, self._wheel_p)
-                self._wheel_angle[0] += rate_l * cfg.dt
-                self._wheel_angle[1] += rate_r * cfg.dt
+            x, u = result.state, result.u_applied
+            if cfg.publish_joint_states:
+                dt = self.engine.dt
+                rate_l, rate_r = wheel_rates(cfg.robot.model, x, u, cfg.joint_params)
+                self._wheel_angle[0] += rate_l * dt
+                self._wheel_angle[1] += rate_r * dt
                 wheel = (list(self._wheel_angle), [rate_l, rate_r])
             else:
                 wheel = None
-            publish_pose = cfg.values['publish_pose']
-            epoch = float(self._epoch)
+        if result.refusal is not None:  # the last input (or the state) was held instead
+            self._warn('step', f'command not applied: {result.refusal}')
+        vx, vy, wz = result.twist
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
         self._middleware_call(self._publish, sec, nanosec, x[0], x[1], x[2], vx, vy, wz,
-                              (u[0], u[1], epoch), wheel, publish_pose)
+                              (u[0], u[1], float(result.epoch)), wheel, cfg.publish_pose)
 
     def _middleware_call(self, func: Any, *args: Any) -> bool:
         """
@@ -552,15 +483,16 @@ class SimNode(Node):
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
         with self._lock:
-            c = self.counters
+            c = self.engine.counts
             steps = c.steps
             values = {
                 'commands accepted': c.accepted, 'commands rejected': c.rejected,
                 'stale stamped commands': c.stale, 'commands clipped': c.clipped,
                 'ticks limited': c.limited_ticks, 'timeouts': c.timeouts, 'steps': steps,
-                'skipped ticks': c.skipped_ticks,
+                'skipped ticks': self.skipped_ticks,
             }
             cfg = self.config
+            timed_out = self.engine.timed_out
         lateness, self._lateness = self._lateness, []
         latency, self._cmd_latency = self._cmd_latency, []
         series = []
@@ -576,17 +508,17 @@ class SimNode(Node):
         t_last, steps_last = self._diag_last
         self._diag_last = (now, steps)
         rate = (steps - steps_last) / (now - t_last) if now > t_last else 0.0
-        target = 1.0 / cfg.dt
+        target = cfg.robot.publish_rate
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: simulator'
-        status.hardware_id = f'{cfg.model} ({cfg.method})'
+        status.hardware_id = f'{cfg.robot.model} ({cfg.robot.method})'
         status.level = DiagnosticStatus.OK
         status.message = 'running'
-        if self._timed_out:
+        if timed_out:
             status.message = 'running; command timed out, robot stopped'
         values['achieved rate [Hz]'] = f'{rate:.2f}'
         values['target rate [Hz]'] = f'{target:g}'
-        values['real-time factor'] = f'{rate * cfg.dt:.3f}'
+        values['real-time factor'] = f'{rate * cfg.robot.dt:.3f}'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
@@ -601,7 +533,7 @@ class SimNode(Node):
         its age: a fresh one stays fresh, a timed-out one stays timed out.
         """
         with self._lock:
-            self.hold.shift(delta_ns * 1e-9)
+            self.engine.shift_clock(delta_ns)
 
     def record_lateness(self, late_ns: int) -> None:
         """Record how late [ns] a driver started a tick after its deadline (diagnostics)."""
@@ -610,7 +542,7 @@ class SimNode(Node):
     def count_skipped(self, ticks: int) -> None:
         """Record ticks a driver skipped (reported on diagnostics)."""
         with self._lock:
-            self.counters.skipped_ticks += ticks
+            self.skipped_ticks += ticks
 
 
 class WallRateDriver:
@@ -642,7 +574,7 @@ class WallRateDriver:
     def _set_priority(self) -> None:
         """Give this thread SCHED_FIFO priority ``tick_thread_priority`` if asked and allowed."""
         node = self.node
-        priority = int(node.config.values.get('tick_thread_priority', 0))
+        priority = node.config.tick_thread_priority
         if priority <= 0:
             return
         try:
@@ -659,8 +591,8 @@ class WallRateDriver:
         self._set_priority()
         context = node.context
         clock = node.get_clock()
-        dt_ns = tick_period_ns(node.config.values['publish_rate'])
-        spin_ns = min(int(node.config.values['tick_spin'] * 1e9), dt_ns // 10)
+        dt_ns = tick_period_ns(node.config.robot.publish_rate)
+        spin_ns = min(int(node.config.tick_spin * 1e9), dt_ns // 10)
         t0_ns = clock.now().nanoseconds
         m0_ns = time.monotonic_ns()
         k = 0
@@ -706,7 +638,7 @@ class TimerDriver:
         """Start ticking."""
         node = self.node
         self._clock = node.get_clock()
-        self._dt_ns = tick_period_ns(node.config.values['publish_rate'])
+        self._dt_ns = tick_period_ns(node.config.robot.publish_rate)
         self._t0_ns = self._clock.now().nanoseconds
         self._m0_ns = time.monotonic_ns()
         self._k = 0

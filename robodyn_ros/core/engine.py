@@ -1,0 +1,386 @@
+"""
+One robot's tick: the rules the node and the offline replay share, with no ROS in them.
+
+``RobotSpec`` is a robot's configuration (the node builds it from its parameter table, the
+replay from the same table through ``cli.common.load_spec``, a test or a notebook by hand).
+``TickEngine`` owns the robot's ``Simulator`` and ``CommandHold`` and applies, in one place:
+
+- Commands in: ``offer_twist`` (linear.x [m/s], angular.z [rad/s]), ``offer_input`` (a model
+  input, e.g. a recorded applied input) and ``offer_wheel_speeds`` ([left, right] rad/s,
+  mapped on arrival for diff_drive), each with ``now_ns``, the stamp of the tick that takes it,
+  and optionally the command's own stamp. A command with a non-finite value is refused.
+- The stale-stamp rule (``stamp_is_stale``): a stamped command older than
+  ``cmd_vel_timeout`` at ``now_ns`` is refused; otherwise it is accepted at ``min(stamp,
+  now)``. No stamp (or a zero stamp) means "now".
+- The hold and its timeout (``CommandHold``, seconds of the caller's clock): the latest accepted
+  command drives every tick until ``cmd_vel_timeout`` has passed since it was accepted (0
+  disables); a timed-out hold stays stopped until the next command.
+- Timed out, or no command yet, means a zero twist: limited and mapped like any twist (so a
+  rate limit brakes and a bicycle keeps its steering angle at v = 0).
+- A twist is limited (``twist_limits``) and mapped (``core.commands.limited_twist_to_input``)
+  at every tick, because the mapping may depend on the state; an input is held as it is.
+- The step: ``Simulator.step_or_hold`` by exactly dt = 1 / publish_rate (input limits, noise;
+  a refused command drives the last applied input, else the state is held).
+- ``reset`` / ``teleport``: the state set at rest, the hold cleared, the reset epoch counted.
+- Counts of what was decided (``EngineCounts``), for the node's diagnostics.
+
+``tick(t_ns)`` returns a ``TickResult``: the state at the END of the step that ``t_ns`` closes,
+the input applied over it, the body twist, whether limits clipped, whether the command timed
+out, the refusal (if any), whether this tick was the first to apply a new command, and the
+reset epoch. The engine is not thread-safe: the node calls it under its lock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+import math
+from typing import NamedTuple
+
+from .commands import limited_twist_to_input, wheel_speeds_to_input
+from .errors import CoreError
+from .limits import InputLimits, TwistLimits, validate_limits
+from .models import body_velocity_scalar, resolve_params
+from .noise import validate_noise_std
+from .simulator import CommandHold, Simulator, tick_period_ns
+
+__all__ = ['RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal',
+           'stamp_is_stale']
+
+_TWIST = 'twist'
+_INPUT = 'input'
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """
+    One robot's configuration: what the tick engine needs, plus its frame ids.
+
+    The defaults are the node's parameter defaults (``node.params`` takes them from here).
+    ``model`` .. ``x0`` are the ``Simulator`` arguments (``simulator()`` builds it).
+    """
+
+    model: str
+    method: str | None = None
+    """Integrator name; None: the model's default (exact where it exists, else rk4)."""
+    params: Mapping[str, float] = field(default_factory=dict)
+    """Model parameters (wheel_radius [m], ...); missing ones take the model's defaults."""
+    limits: InputLimits | None = None
+    noise_std: Sequence[float] | None = None
+    """Process-noise std per state [state unit / sqrt(s)]; None: no noise."""
+    noise_seed: int | None = None
+    x0: Sequence[float] | None = None
+    """Initial state, also the target of ``reset()``; None: zeros."""
+    cmd_vel_timeout: float = 0.5
+    """[s] without a command after which the robot stops; 0 disables."""
+    steering_input: str = 'yaw_rate'
+    """Bicycle: angular.z as a yaw rate or as the steering angle (``STEERING_INPUTS``)."""
+    publish_rate: float = 50.0
+    """Tick rate [Hz]: dt = 1 / publish_rate."""
+    odom_frame_id: str = 'odom'
+    """The odometry frame (prefix applied); for outputs, the engine does not read it."""
+    base_frame_id: str = 'base_link'
+    """The body frame (prefix applied); for outputs."""
+    twist_limits: TwistLimits | None = None
+    """Limits on a twist before the mapping (None: none)."""
+
+    @property
+    def dt(self) -> float:
+        """Return the step [s], 1 / publish_rate."""
+        return 1.0 / float(self.publish_rate)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether process noise is on."""
+        return self.noise_std is not None and any(float(s) > 0.0 for s in self.noise_std)
+
+    def simulator(self, x0: Sequence[float] | None = None) -> Simulator:
+        """
+        Return a fresh Simulator for this robot (at ``x0``, else ``self.x0``).
+
+        :raises CoreError: an invalid model, method, parameter, limit, noise or state.
+        """
+        return Simulator(self.model, self.method, dict(self.params), self.limits,
+                         self.noise_std, self.noise_seed, self.x0 if x0 is None else x0)
+
+
+@dataclass
+class EngineCounts:
+    """What the engine decided so far (the node's diagnostics report them)."""
+
+    accepted: int = 0
+    rejected: int = 0  # stale or non-finite commands (the node adds what it rejects itself)
+    stale: int = 0
+    clipped: int = 0  # commands the limits changed on the first tick applying them
+    limited_ticks: int = 0  # ticks whose command the limits changed
+    timeouts: int = 0  # times the hold timed out
+    steps: int = 0
+
+
+class Refusal(NamedTuple):
+    """Why a command was not accepted."""
+
+    kind: str
+    """'non_finite' or 'stale'."""
+    text: str
+    """One line for a log, without the topic name."""
+
+
+class TickResult(NamedTuple):
+    """What one tick produced."""
+
+    state: list[float]
+    """State at the end of the step, heading in (-pi, pi]."""
+    u_applied: list[float]
+    """Model input applied over the step (after limits and timeout)."""
+    twist: tuple[float, float, float]
+    """Body twist (v_x [m/s], v_y [m/s], omega_z [rad/s]) at the end of the step."""
+    clipped: bool
+    """Whether the twist limits or the input limits changed the command."""
+    timed_out: bool
+    """Whether the held command had timed out (a zero twist was applied)."""
+    refusal: CoreError | None
+    """Why the core refused the command (the last input, or the state, was held), or None."""
+    fresh: bool
+    """Whether this was the first tick to apply a newly accepted command."""
+    epoch: int
+    """Resets and teleports so far."""
+
+
+def stamp_is_stale(stamp_ns: int, now_ns: int, timeout: float) -> bool:
+    """
+    Whether a command stamped ``stamp_ns`` is too old to accept at ``now_ns`` (both [ns]).
+
+    Older than ``timeout`` [s] (> 0; 0 disables the rule); a zero stamp is never stale.
+    """
+    return stamp_ns != 0 and timeout > 0.0 and (now_ns - stamp_ns) * 1e-9 > timeout
+
+
+class TickEngine:
+    """
+    One simulated robot ticking under commands (see the module docstring for the rules).
+
+    :param spec: the robot's configuration.
+    :param x0: start state (default ``spec.x0``); ``reset()`` still returns to ``spec.x0``.
+    :raises CoreError: the spec does not build a Simulator, or the rate or timeout is invalid.
+    """
+
+    def __init__(self, spec: RobotSpec, *, x0: Sequence[float] | None = None) -> None:
+        try:
+            tick_period_ns(spec.publish_rate)
+        except ValueError as exc:
+            raise CoreError(str(exc)) from None
+        self._sim = spec.simulator(x0)
+        self._model = self._sim.model
+        self._hold = CommandHold(spec.cmd_vel_timeout, m=2)
+        self._dt = spec.dt
+        self._kind: str | None = None  # of the held command; None: nothing held
+        self._fresh = False
+        self._timed_out = False
+        self.epoch = 0
+        self.counts = EngineCounts()
+        self._use(spec)
+
+    def _use(self, spec: RobotSpec) -> None:
+        self.spec = spec
+        self._params = self._sim.params
+        self._twist_limits = spec.twist_limits
+        self._steering = spec.steering_input
+        self._hold.timeout = float(spec.cmd_vel_timeout)
+
+    # --- configuration ---------------------------------------------------------------------
+
+    def reconfigure(self, spec: RobotSpec) -> None:
+        """
+        Take a live change of parameters, limits, noise std, timeout, steering input or frames.
+
+        The model, method, rate and noise seed are fixed at construction. Everything is
+        checked before anything changes.
+
+        :raises CoreError: a fixed field changed or a value is invalid (nothing changed).
+        """
+        old = self.spec
+        for name in ('model', 'method', 'publish_rate', 'noise_seed'):
+            if getattr(spec, name) != getattr(old, name):
+                raise CoreError(f'{name} cannot change on a running robot '
+                                f'({getattr(old, name)!r} -> {getattr(spec, name)!r})')
+        timeout = float(spec.cmd_vel_timeout)
+        if not math.isfinite(timeout):
+            raise CoreError(f'command timeout must be finite [s], got {timeout}')
+        resolve_params(self._model, {**self._sim.params, **dict(spec.params)})
+        validate_limits(self._model, spec.limits)
+        validate_noise_std(self._model, spec.noise_std)
+        self._sim.set_params(dict(spec.params))
+        self._sim.set_limits(spec.limits)
+        self._sim.set_noise_std(spec.noise_std)
+        self._use(spec)
+
+    # --- commands ----------------------------------------------------------------------------
+
+    @property
+    def fresh(self) -> bool:
+        """Whether an accepted command waits for its first tick."""
+        return self._fresh
+
+    def offer_twist(self, linear_x: float, angular_z: float, now_ns: int,
+                    stamp_ns: int = 0) -> Refusal | None:
+        """
+        Offer a body-twist command (linear.x [m/s], angular.z [rad/s]) at the tick ``now_ns``.
+
+        :param stamp_ns: the command's own stamp [ns]; 0: unstamped, accepted at ``now_ns``.
+        :returns: None if accepted, else the Refusal.
+        """
+        return self._offer(_TWIST, (float(linear_x), float(angular_z)), now_ns, stamp_ns)
+
+    def offer_input(self, u: Sequence[float], now_ns: int, stamp_ns: int = 0) -> Refusal | None:
+        """Offer a model input (held as it is, limited by the input limits at each tick)."""
+        return self._offer(_INPUT, tuple(float(v) for v in u), now_ns, stamp_ns)
+
+    def offer_wheel_speeds(self, left: float, right: float, now_ns: int) -> Refusal | None:
+        """
+        Offer a diff_drive wheel-speed command [rad/s], mapped to the input on arrival.
+
+        :raises CoreError: the model is not diff_drive.
+        """
+        left, right = float(left), float(right)
+        if not (math.isfinite(left) and math.isfinite(right)):
+            return self._refuse('non_finite', f'a NaN or Inf value: {[left, right]}')
+        u = wheel_speeds_to_input(self._model, left, right, self._params)
+        return self._offer(_INPUT, (float(u[0]), float(u[1])), now_ns, 0)
+
+    def _refuse(self, kind: str, text: str) -> Refusal:
+        self.counts.rejected += 1
+        return Refusal(kind, text)
+
+    def _offer(self, kind: str, values: tuple[float, ...], now_ns: int,
+               stamp_ns: int) -> Refusal | None:
+        if not all(math.isfinite(v) for v in values):
+            return self._refuse('non_finite', f'a NaN or Inf value: {list(values)}')
+        t_ns = now_ns
+        if stamp_ns:
+            timeout = self._hold.timeout
+            if stamp_is_stale(stamp_ns, now_ns, timeout):
+                self.counts.stale += 1
+                return self._refuse('stale', f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago, '
+                                    f'older than cmd_vel_timeout ({timeout:g} s)')
+            t_ns = min(stamp_ns, now_ns)
+        self._hold.accept(values, t_ns * 1e-9)
+        self._kind = kind
+        self._fresh = True
+        self.counts.accepted += 1
+        return None
+
+    # --- the tick ----------------------------------------------------------------------------
+
+    def tick(self, t_ns: int) -> TickResult:
+        """
+        Step by exactly dt under the held command, its timeout evaluated at ``t_ns`` [ns].
+
+        :raises CoreError: never for a command (refusals are in the result); only for an
+            internal inconsistency.
+        """
+        values, timed_out = self._hold.current(t_ns * 1e-9)
+        counts = self.counts
+        if timed_out and not self._timed_out:
+            counts.timeouts += 1
+        self._timed_out = timed_out
+        sim = self._sim
+        if self._kind is _INPUT and not timed_out:
+            u_cmd = values
+            twist_clipped = False
+        else:  # a twist; or no command yet, or timed out: a zero twist
+            u_cmd, twist_clipped = limited_twist_to_input(
+                self._model, float(values[0]), float(values[1]), self._params, sim.state,
+                sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
+                dt=self._dt)
+        step, refusal = sim.step_or_hold(u_cmd, self._dt)
+        clipped = step.clipped or twist_clipped
+        fresh = self._fresh
+        if clipped:
+            counts.limited_ticks += 1
+            if fresh:
+                counts.clipped += 1
+        self._fresh = False
+        counts.steps += 1
+        x = step.state.tolist()
+        u = step.u_applied.tolist()
+        twist = body_velocity_scalar(self._model, x, u, self._params)
+        return TickResult(x, u, twist, clipped, timed_out, refusal, fresh, self.epoch)
+
+    # --- state -------------------------------------------------------------------------------
+
+    @property
+    def model(self):
+        """Return the ``core.models.Model`` simulated."""
+        return self._model
+
+    @property
+    def params(self) -> dict:
+        """Return the model parameters in use (a copy)."""
+        return dict(self._params)
+
+    @property
+    def dt(self) -> float:
+        """Return the step [s]."""
+        return self._dt
+
+    @property
+    def state(self) -> list[float]:
+        """Return the current state."""
+        return self._sim.state.tolist()
+
+    @property
+    def u_applied(self) -> list[float]:
+        """Return the input applied over the last step (zeros before the first)."""
+        return self._sim.u_applied.tolist()
+
+    @property
+    def timed_out(self) -> bool:
+        """Whether the last tick found the held command timed out."""
+        return self._timed_out
+
+    def reset(self, x: Sequence[float] | None = None) -> list[float]:
+        """
+        Put the robot at state ``x`` (default ``spec.x0``) at rest; count a reset epoch.
+
+        The held command is dropped (the robot stays at rest until a new command), the applied
+        input is zero (the next rate limit starts from rest); the noise stream goes on.
+
+        :returns: the state set.
+        :raises CoreError: an invalid state (nothing changed).
+        """
+        self._sim.reset(self.spec.x0 if x is None else x)
+        self._hold.clear()
+        self._kind = None
+        self._fresh = False
+        self._timed_out = False
+        self.epoch += 1
+        return self.state
+
+    def teleport(self, x: float, y: float, yaw: float) -> list[float]:
+        """Put the robot at pose (x [m], y [m], yaw [rad]) at rest, as ``reset`` does."""
+        return self.reset([x, y, yaw] + [0.0] * (self._model.n_states - 3))
+
+    def shift_clock(self, delta_ns: int) -> None:
+        """Move the held command's time by a clock jump of ``delta_ns``, keeping its age."""
+        self._hold.shift(delta_ns * 1e-9)
+
+    # --- a replay that starts mid-run ------------------------------------------------------
+
+    def set_u_applied(self, u: Sequence[float]) -> None:
+        """Set the input the next rate limits start from (the node's last applied input)."""
+        self._sim.set_u_applied(u)
+
+    def skip_noise_draws(self, count: int) -> None:
+        """
+        Advance the noise stream by ``count`` steps' draws, state and input kept.
+
+        For a recording that starts after the node had made ``count`` steps: one draw per
+        step, so the next tick draws what the node's did.
+        """
+        x, u = self._sim.state, self._sim.u_applied
+        zero = [0.0] * self._model.n_inputs
+        for _ in range(count):
+            self._sim.step(zero, self._dt)
+        self._sim.reset(x)
+        self._sim.set_u_applied(u)
