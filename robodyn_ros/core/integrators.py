@@ -2,8 +2,9 @@
 One-step integrators x_next = step(f, x, u, dt, p), the input held constant over the step.
 
 The integrators know nothing about any model: they call ``f(x, u, p)`` and pass ``p`` through
-untouched; ``f`` returns a new array (the integrators may accumulate into it). ``step`` is the
-checked public entry point; ``euler``, ``midpoint`` and ``rk4`` are the unchecked fast paths it
+untouched; ``f`` may return a new array, one of its arguments or a shared constant: the
+integrators never write into an array they did not allocate. ``step`` is the checked public
+entry point; ``euler``, ``midpoint`` and ``rk4`` are the unchecked fast paths it
 dispatches to.
 
 Vectorisation contract: for a batch ``x`` of shape (B, n), ``step(f, x, u, dt, p)[b] ==
@@ -35,26 +36,31 @@ def midpoint(f, x, u, dt, p):
 
 
 def rk4(f, x, u, dt, p):
-    """Classical fourth-order Runge-Kutta with u held constant over the step."""
+    """
+    Classical fourth-order Runge-Kutta with u held constant over the step.
+
+    Works in place only on arrays it allocates itself: whatever ``f`` returns (a new array,
+    its own argument, the caller's input or a shared constant) is read, never written.
+    """
     half = 0.5 * dt
     k1 = f(x, u, p)
     stage = k1 * half
     stage += x
     k2 = f(stage, u, p)
-    np.multiply(k2, half, out=stage)
+    stage = k2 * half  # a new array: k2 may be the previous stage itself
     stage += x
     k3 = f(stage, u, p)
-    np.multiply(k3, dt, out=stage)
+    stage = k3 * dt
     stage += x
     k4 = f(stage, u, p)
-    # x + dt/6 (k1 + 2 k2 + 2 k3 + k4), accumulated in place (no further temporaries).
-    k2 += k3
-    k2 *= 2.0
-    k2 += k1
-    k2 += k4
-    k2 *= dt / 6.0
-    k2 += x
-    return k2
+    # x + dt/6 (k1 + 2 k2 + 2 k3 + k4), accumulated in one array of our own.
+    acc = k2 + k3
+    acc *= 2.0
+    acc += k1
+    acc += k4
+    acc *= dt / 6.0
+    acc += x
+    return acc
 
 
 INTEGRATORS = {'euler': euler, 'midpoint': midpoint, 'rk4': rk4}
@@ -129,9 +135,24 @@ def wrap_heading(model, x):
     return x
 
 
+_NUMERIC_KINDS = frozenset('iuf')
+
+
 def _as_float_array(value, what):
+    """
+    Return value as a float64 array; strings, bytes, booleans and complex numbers are refused.
+
+    numpy would convert the string '1.5' (or True) to a float silently: a state or an input
+    given as text is a mistake to report, not a number to guess.
+    """
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = np.asarray(value)
+        if arr.dtype.kind not in _NUMERIC_KINDS:
+            if arr.dtype.kind != 'O' or any(
+                    isinstance(v, (str, bytes, bool, np.bool_, complex, np.complexfloating))
+                    for v in arr.flat):
+                raise TypeError
+        arr = np.asarray(arr, dtype=float)
     except (TypeError, ValueError):
         raise CoreError(f'{what} must be numeric, got {value!r}') from None
     return arr
@@ -172,7 +193,9 @@ def check_input(model, u, batch_shape=(), what='input') -> np.ndarray:
 
 
 def check_dt(dt) -> float:
-    """Return dt [s] as a float after checking that it is finite and positive."""
+    """Return dt [s] as a float after checking that it is a finite positive number."""
+    if isinstance(dt, (bool, np.bool_, str, bytes)):
+        raise CoreError(f'dt must be a number [s], got {dt!r}')
     try:
         dt = float(dt)
     except (TypeError, ValueError):
@@ -183,9 +206,17 @@ def check_dt(dt) -> float:
 
 
 def _advance(model, method, x, u, dt, p):
-    """Unchecked: one step with an already validated method name."""
+    """
+    Unchecked: one step with an already validated method name; always a new array.
+
+    A user model's ``exact`` may hand back its own argument (or a view of it); the result is
+    then copied, so the callers' in-place heading wrap and noise never write into x or u.
+    """
     if method == 'exact':
-        return model.exact(x, u, dt, p)
+        x_next = model.exact(x, u, dt, p)
+        if np.may_share_memory(x_next, x) or np.may_share_memory(x_next, u):
+            x_next = np.array(x_next)
+        return x_next
     return INTEGRATORS[method](model.f, x, u, dt, p)
 
 

@@ -365,6 +365,8 @@ def validate_params(model, params) -> None:
             raise CoreError(
                 f'unknown parameter {key!r} for model {model.name!r} (known: {known})')
         try:
+            if isinstance(value, (str, bytes, bool, np.bool_)):  # float('0.3'), float(True)
+                raise TypeError
             value = float(value)
         except (TypeError, ValueError):
             raise CoreError(f'parameter {key!r} must be a number, got {value!r}') from None

@@ -6,7 +6,7 @@ import numpy as np
 
 from .errors import CoreError
 from .integrators import (
-    _advance, check_dt, check_input, check_state, resolve_method, wrap_heading)
+    _advance, _as_float_array, check_dt, check_input, check_state, resolve_method, wrap_heading)
 from .limits import apply_limits, validate_limits
 from .models import get_model, resolve_params
 from .noise import ProcessNoise, validate_noise_std
@@ -46,7 +46,7 @@ def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=Non
     x = check_state(model, x0, 'x0').copy()
     dt = check_dt(dt)
     batch = x.shape[:-1]
-    controls = np.asarray(controls, dtype=float)
+    controls = _as_float_array(controls, 'controls')
     m = model.n_inputs
     if controls.ndim == 2 and controls.shape[1] == m:
         per_trajectory = False
@@ -57,7 +57,9 @@ def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=Non
         want = f'(T, {m})' + (f' or ({batch[0]}, T, {m})' if batch else '')
         raise CoreError(f'controls must have shape {want} for model {model.name!r}, '
                         f'got shape {controls.shape}')
-    check_input(model, controls.reshape(-1, m), controls.reshape(-1, m).shape[:-1], 'controls')
+    # Every (trajectory, step) row at once; the row count is explicit, which works for m = 0.
+    rows = controls.reshape(math.prod(controls.shape[:-1]), m)
+    check_input(model, rows, rows.shape[:-1], 'controls')
     limits = validate_limits(model, limits) if limits is not None else None
     if limits is not None and not limits.active:
         limits = None

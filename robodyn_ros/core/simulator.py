@@ -23,6 +23,30 @@ __all__ = ['Simulator', 'StepResult', 'CommandHold', 'NS_PER_S', 'tick_period_ns
 
 NS_PER_S = 1_000_000_000
 
+# Values float() would take but that are not numbers here (the string '0.5', True).
+_NOT_NUMBERS = (str, bytes, bool, np.bool_)
+
+
+def _float_list(values, n, what, model, names) -> list:
+    """
+    Return values as a list of n floats (``names`` label them in the message, for ``model``).
+
+    :raises CoreError: not a sequence of n numbers (a string, booleans, the wrong length).
+    """
+    try:
+        if isinstance(values, _NOT_NUMBERS):
+            raise TypeError
+        out = [float(v) for v in values]
+        for v in values:
+            if type(v) is not float and isinstance(v, _NOT_NUMBERS):
+                raise TypeError
+    except (TypeError, ValueError):
+        raise CoreError(f'{what} must be a sequence of {n} numbers, got {values!r}') from None
+    if len(out) != n:
+        raise CoreError(f'{what} must have {n} entries for model {model.name!r} '
+                        f'({", ".join(names)}), got {len(out)}')
+    return out
+
 
 def tick_period_ns(publish_rate: float) -> int:
     """
@@ -127,14 +151,7 @@ class Simulator:
         if x0 is None:
             x = [0.0] * self._n
         else:
-            try:
-                x = [float(v) for v in x0]
-            except (TypeError, ValueError):
-                raise CoreError(f'x0 must be a sequence of {self._n} numbers, got {x0!r}') \
-                    from None
-            if len(x) != self._n:
-                raise CoreError(f'x0 must have {self._n} entries for model {self.model.name!r} '
-                                f'({", ".join(self.model.state_names)}), got {len(x)}')
+            x = _float_list(x0, self._n, 'x0', self.model, self.model.state_names)
             if not all(math.isfinite(v) for v in x):
                 raise CoreError(f'x0 is not finite: {x}')
             hi = self.model.heading_index
@@ -153,13 +170,7 @@ class Simulator:
 
         :raises CoreError: u has the wrong length or is not finite (nothing changes).
         """
-        try:
-            values = [float(v) for v in u]
-        except (TypeError, ValueError):
-            raise CoreError(f'u must be a sequence of {self._m} numbers, got {u!r}') from None
-        if len(values) != self._m:
-            raise CoreError(f'u must have {self._m} entries for model {self.model.name!r} '
-                            f'({", ".join(self.model.input_names)}), got {len(values)}')
+        values = _float_list(u, self._m, 'u', self.model, self.model.input_names)
         if not all(math.isfinite(v) for v in values):
             raise CoreError(f'u is not finite: {values}')
         self._u = values
@@ -181,15 +192,8 @@ class Simulator:
         :raises CoreError: wrong length or non-finite command, dt <= 0, a command outside the
             model's domain, or a non-finite result; the state is then left unchanged.
         """
-        m = self._m
-        try:
-            u = [float(v) for v in u_cmd]
-        except (TypeError, ValueError):
-            raise CoreError(f'command must be a sequence of {m} numbers, got {u_cmd!r}') \
-                from None
-        if len(u) != m:
-            raise CoreError(f'command must have {m} entries for model {self.model.name!r} '
-                            f'({", ".join(self.model.input_names)}), got {len(u)}')
+        u = _float_list(u_cmd, self._m, 'command', self.model,
+                        self.model.input_names)
         for value in u:
             if not math.isfinite(value):
                 raise CoreError(f'command is not finite: {u}')
