@@ -2,10 +2,12 @@
 Import layering, read from the source with ast (see doc/ARCHITECTURE.md).
 
 - robodyn_ros/core imports only the standard library, numpy and itself: no rclpy, no ROS
-  message packages, no rosbags, nothing from the other layers.
+  message packages, no rosbags, nothing from the other layers. The one exception: scipy, an
+  optional dependency, imported inside a function of core/adaptive.py (on use, never at
+  import time).
 - bag imports core only (of this package); node imports core only; rosbags is imported only
   in bag (cli reaches it through bag).
-- Importing robodyn_ros.core in a fresh interpreter loads no ROS or bag module.
+- Importing robodyn_ros.core in a fresh interpreter loads no ROS or bag module, and no scipy.
 """
 
 import ast
@@ -47,6 +49,21 @@ def imports_of(path):
     return names
 
 
+def function_level_imports(path):
+    """Line numbers of the import statements inside a function body (imported on use)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    lines = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            lines |= {inner.lineno for inner in ast.walk(node)
+                      if isinstance(inner, (ast.Import, ast.ImportFrom))}
+    return lines
+
+
+# scipy may be imported by this core module only, and only inside a function.
+OPTIONAL_IN_CORE = {'scipy': 'adaptive.py'}
+
+
 def layer_files(layer):
     """Python files of one layer (sub-package)."""
     return sorted((PACKAGE / layer).rglob('*.py'))
@@ -55,21 +72,42 @@ def layer_files(layer):
 def test_core_exists_and_is_walked():
     files = layer_files('core')
     expected = {'__init__.py', 'models.py', 'integrators.py', 'limits.py', 'noise.py',
-                'rollout.py', 'commands.py', 'simulator.py', 'errors.py'}
+                'rollout.py', 'commands.py', 'simulator.py', 'errors.py', 'adaptive.py'}
     assert {f.name for f in files} >= expected
 
 
-def test_core_imports_only_stdlib_numpy_and_itself():
+def core_import_violations():
+    """Return the imports of core that are not stdlib, numpy, core or an allowed on-use one."""
     bad = []
     for path in layer_files('core'):
+        on_use = function_level_imports(path)
         for name, line in imports_of(path):
             top = name.split('.')[0]
             if name == 'robodyn_ros.core' or name.startswith('robodyn_ros.core.'):
                 continue
             if top in STDLIB or top == 'numpy':
                 continue
+            if OPTIONAL_IN_CORE.get(top) == path.name and line in on_use:
+                continue
             bad.append(f'{path.relative_to(PACKAGE.parent)}:{line}: {name}')
-    assert not bad, 'core must import only the standard library and numpy:\n' + '\n'.join(bad)
+    return bad
+
+
+def test_core_imports_only_stdlib_numpy_and_itself():
+    bad = core_import_violations()
+    assert not bad, ('core must import only the standard library and numpy (scipy only on use '
+                     'in adaptive.py):\n' + '\n'.join(bad))
+
+
+def test_scipy_allowed_only_on_use_in_adaptive(tmp_path, monkeypatch):
+    """A module-level scipy import, or one in another core module, is a violation."""
+    fake = tmp_path / 'robodyn_ros' / 'core'
+    fake.mkdir(parents=True)
+    (fake / 'adaptive.py').write_text('import scipy\ndef f():\n    import scipy.integrate\n')
+    (fake / 'models.py').write_text('def g():\n    from scipy import linalg\n')
+    monkeypatch.setattr(sys.modules[__name__], 'PACKAGE', tmp_path / 'robodyn_ros')
+    assert core_import_violations() == ['robodyn_ros/core/adaptive.py:1: scipy',
+                                        'robodyn_ros/core/models.py:2: scipy']
 
 
 @pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag'}),
@@ -117,5 +155,6 @@ def test_importing_core_loads_no_ros_module():
             'print("\\n".join(sorted(m for m in sys.modules)))\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True, cwd=str(PACKAGE.parent)).stdout.split()
-    loaded = sorted({m.split('.')[0] for m in out if is_ros_module(m.split('.')[0])})
+    loaded = sorted({m.split('.')[0] for m in out if is_ros_module(m.split('.')[0])
+                     or m.split('.')[0] == 'scipy'})
     assert not loaded, f'importing robodyn_ros.core loaded {loaded}'

@@ -1,7 +1,8 @@
 """
 robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a notebook).
 
-Models ``x' = f(x, u, p)`` with the batch axis first, integrators, input limits, seeded
+Models ``x' = f(x, u, p)`` (or time-varying ``f(t, x, u, p)``) with the batch axis first,
+integrators (fixed-step, exact, and scipy's adaptive solvers on demand), input limits, seeded
 process noise, rollouts, the command mapping and the per-tick Simulator. See
 doc/ARCHITECTURE.md ("Core API").
 
@@ -14,9 +15,10 @@ For example::
     (101, 3)
 """
 
+from .adaptive import ADAPTIVE_METHODS
 from .commands import (
     limited_twist_to_input, STEERING_INPUTS, twist_to_input, wheel_rates, wheel_speeds_to_input)
-from .errors import CoreError
+from .errors import CoreError, MissingDependency
 from .frames import quaternion_to_yaw, yaw_to_quaternion
 from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
@@ -30,7 +32,7 @@ from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
 
 __all__ = [
-    'CoreError',
+    'CoreError', 'MissingDependency', 'ADAPTIVE_METHODS',
     'quaternion_to_yaw', 'yaw_to_quaternion',
     'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
     'resolve_params', 'validate_params', 'arc_displacement',

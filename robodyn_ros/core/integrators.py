@@ -7,6 +7,14 @@ integrators never write into an array they did not allocate. ``step`` is the che
 entry point; ``euler``, ``midpoint`` and ``rk4`` are the unchecked fast paths it
 dispatches to.
 
+Time-varying systems: given a start time ``t`` [s], the integrators call ``f(t, x, u, p)``
+instead, each stage at its own time (the chapter's Algorithms 1.2 to 1.4: midpoint at
+t + dt/2, RK4 at t, t + dt/2, t + dt/2, t + dt). A model says which it is with
+``Model.time_varying``; ``step`` and ``rollout`` pass the time only to such models.
+
+Adaptive reference methods (``ADAPTIVE_METHODS``: rk45, dop853, lsoda) run
+scipy.integrate.solve_ivp over each step (core/adaptive.py; scipy imported on use).
+
 Vectorisation contract: for a batch ``x`` of shape (B, n), ``step(f, x, u, dt, p)[b] ==
 step(f, x[b], u[b], dt, p)`` (``u`` may also be one shared input of shape (m,)).
 """
@@ -15,44 +23,60 @@ import math
 
 import numpy as np
 
+from . import adaptive
+from .adaptive import ADAPTIVE_METHODS
 from .errors import CoreError
 from .models import get_model, resolve_params
 
 __all__ = [
-    'euler', 'midpoint', 'rk4', 'INTEGRATORS', 'integrator_names', 'default_integrator',
-    'resolve_method', 'step', 'wrap_angle', 'wrap_heading', 'check_state', 'check_input',
-    'check_dt',
+    'euler', 'midpoint', 'rk4', 'INTEGRATORS', 'ADAPTIVE_METHODS', 'integrator_names',
+    'default_integrator', 'resolve_method', 'step', 'wrap_angle', 'wrap_heading',
+    'check_state', 'check_input', 'check_dt', 'check_time',
 ]
 
 
-def euler(f, x, u, dt, p):
-    """Forward Euler: x + dt f(x, u). First order."""
-    return x + dt * f(x, u, p)
+def euler(f, x, u, dt, p, t=None):
+    """Forward Euler: x + dt f(x, u) (or f(t, x, u) given t). First order."""
+    if t is None:
+        return x + dt * f(x, u, p)
+    return x + dt * f(t, x, u, p)
 
 
-def midpoint(f, x, u, dt, p):
-    """Explicit midpoint rule: x + dt f(x + dt/2 f(x, u), u). Second order."""
-    return x + dt * f(x + (0.5 * dt) * f(x, u, p), u, p)
+def midpoint(f, x, u, dt, p, t=None):
+    """Explicit midpoint rule: x + dt f(x + dt/2 f(x, u), u), given t at t + dt/2. Order 2."""
+    half = 0.5 * dt
+    if t is None:
+        return x + dt * f(x + half * f(x, u, p), u, p)
+    return x + dt * f(t + half, x + half * f(t, x, u, p), u, p)
 
 
-def rk4(f, x, u, dt, p):
+def _stage(x, k, h):
+    """Return x + h k as a new array (never one of the arguments)."""
+    stage = k * h
+    stage += x
+    return stage
+
+
+def rk4(f, x, u, dt, p, t=None):
     """
     Classical fourth-order Runge-Kutta with u held constant over the step.
 
-    Works in place only on arrays it allocates itself: whatever ``f`` returns (a new array,
-    its own argument, the caller's input or a shared constant) is read, never written.
+    Given t, ``f(t, x, u, p)`` is evaluated at t, t + dt/2, t + dt/2 and t + dt. Works in
+    place only on arrays it allocates itself: whatever ``f`` returns (a new array, its own
+    argument, the caller's input or a shared constant) is read, never written.
     """
     half = 0.5 * dt
-    k1 = f(x, u, p)
-    stage = k1 * half
-    stage += x
-    k2 = f(stage, u, p)
-    stage = k2 * half  # a new array: k2 may be the previous stage itself
-    stage += x
-    k3 = f(stage, u, p)
-    stage = k3 * dt
-    stage += x
-    k4 = f(stage, u, p)
+    if t is None:
+        k1 = f(x, u, p)
+        k2 = f(_stage(x, k1, half), u, p)  # a new stage each time: k2 may be the stage itself
+        k3 = f(_stage(x, k2, half), u, p)
+        k4 = f(_stage(x, k3, dt), u, p)
+    else:
+        t_half = t + half
+        k1 = f(t, x, u, p)
+        k2 = f(t_half, _stage(x, k1, half), u, p)
+        k3 = f(t_half, _stage(x, k2, half), u, p)
+        k4 = f(t + dt, _stage(x, k3, dt), u, p)
     # x + dt/6 (k1 + 2 k2 + 2 k3 + k4), accumulated in one array of our own.
     acc = k2 + k3
     acc *= 2.0
@@ -82,19 +106,24 @@ def resolve_method(model, method=None) -> str:
     """
     Validate an integrator name for a model (None -> the default).
 
-    :raises CoreError: the name is unknown or not valid for this model.
+    The adaptive methods (rk45, dop853, lsoda) are valid for every model; choosing one imports
+    scipy, so a missing scipy is reported here, by name.
+
+    :raises CoreError: the name is unknown or not valid for this model; MissingDependency (a
+        CoreError and an ImportError) for an adaptive method without scipy.
     """
     model = get_model(model)
     if method is None:
         return default_integrator(model)
     if method in INTEGRATORS or (method == 'exact' and model.exact is not None):
         return method
-    names = integrator_names(model)
-    if method not in names:
-        why = (f'model {model.name!r} has no exact discretisation'
-               if method == 'exact' else f'unknown integrator {method!r}')
-        raise CoreError(f'{why}; expected one of {", ".join(names)}')
-    return method
+    if method in ADAPTIVE_METHODS:
+        adaptive.solve_ivp_function(method)
+        return method
+    names = integrator_names(model) + tuple(ADAPTIVE_METHODS)
+    why = (f'model {model.name!r} has no exact discretisation'
+           if method == 'exact' else f'unknown integrator {method!r}')
+    raise CoreError(f'{why}; expected one of {", ".join(names)}')
 
 
 _TWO_PI = 2.0 * math.pi
@@ -205,22 +234,39 @@ def check_dt(dt) -> float:
     return dt
 
 
-def _advance(model, method, x, u, dt, p):
+def check_time(t, what='t') -> float:
+    """Return a time [s] as a float after checking that it is a finite number."""
+    if isinstance(t, (bool, np.bool_, str, bytes)):
+        raise CoreError(f'{what} must be a number [s], got {t!r}')
+    try:
+        t = float(t)
+    except (TypeError, ValueError):
+        raise CoreError(f'{what} must be a number [s], got {t!r}') from None
+    if not math.isfinite(t):
+        raise CoreError(f'{what} must be finite [s], got {t}')
+    return t
+
+
+def _advance(model, method, x, u, dt, p, t=0.0, tolerances=None):
     """
     Unchecked: one step with an already validated method name; always a new array.
 
-    A user model's ``exact`` may hand back its own argument (or a view of it); the result is
-    then copied, so the callers' in-place heading wrap and noise never write into x or u.
+    ``t`` [s] is the step's start time, passed on to time-varying models only. A user model's
+    ``exact`` may hand back its own argument (or a view of it); the result is then copied, so
+    the callers' in-place heading wrap and noise never write into x or u.
     """
+    t = t if model.time_varying else None
     if method == 'exact':
-        x_next = model.exact(x, u, dt, p)
+        x_next = model.exact(x, u, dt, p) if t is None else model.exact(t, x, u, dt, p)
         if np.may_share_memory(x_next, x) or np.may_share_memory(x_next, u):
             x_next = np.array(x_next)
         return x_next
-    return INTEGRATORS[method](model.f, x, u, dt, p)
+    if method in ADAPTIVE_METHODS:
+        return adaptive.adaptive_step(model, method, x, u, dt, p, t, tolerances)
+    return INTEGRATORS[method](model.f, x, u, dt, p, t)
 
 
-def step(model, x, u, dt, p=None, method=None):
+def step(model, x, u, dt, p=None, method=None, *, t=0.0, rtol=None, atol=None):
     """
     Advance a state (n,) or batch (B, n) by one step of dt with u held constant.
 
@@ -229,7 +275,11 @@ def step(model, x, u, dt, p=None, method=None):
     :param u: input, shape (m,) (shared by a batch) or (B, m).
     :param dt: step size [s], > 0.
     :param p: model parameters (missing ones take the model's defaults).
-    :param method: 'exact', 'euler', 'midpoint' or 'rk4'; None -> default_integrator(model).
+    :param method: 'exact', 'euler', 'midpoint', 'rk4' or an adaptive method ('rk45',
+        'dop853', 'lsoda'); None -> default_integrator(model).
+    :param t: start time of the step [s] (only time-varying models see it).
+    :param rtol: relative tolerance of an adaptive method (default adaptive.DEFAULT_RTOL).
+    :param atol: absolute tolerance of an adaptive method (default adaptive.DEFAULT_ATOL).
 
     :returns: The next state (a new array), heading wrapped to (-pi, pi].
 
@@ -237,16 +287,21 @@ def step(model, x, u, dt, p=None, method=None):
     """
     model = get_model(model)
     method = resolve_method(model, method)
+    tolerances = adaptive.check_tolerances(method, rtol, atol)
     p = resolve_params(model, p)
     x = check_state(model, x)
     u = check_input(model, u, x.shape[:-1])
     dt = check_dt(dt)
+    t = check_time(t)
     try:
-        if method == 'exact' and x.ndim == 1 and model.exact_scalar is not None:
+        if method == 'exact' and x.ndim == 1 and model.exact_scalar is not None \
+                and not model.time_varying:
             x_next = np.array(model.exact_scalar(x.tolist(), u.tolist(), dt, p))
         else:
             with np.errstate(over='ignore', invalid='ignore'):
-                x_next = _advance(model, method, x, u, dt, p)
+                x_next = _advance(model, method, x, u, dt, p, t, tolerances)
+    except CoreError:
+        raise
     except (ValueError, OverflowError):  # math.sin(inf) for an overflowing omega dt
         x_next = np.array(math.nan)
     if not np.isfinite(x_next).all():

@@ -62,6 +62,10 @@ class Model:
     :ivar description: one line for documentation and help texts.
     :ivar exact_scalar: the same closed form on plain lists of floats for one robot,
         ``exact_scalar(x_list, u_list, dt, p) -> list`` (the per-tick hot path), or None.
+    :ivar time_varying: True for a system x' = f(t, x, u, p) whose right-hand side depends
+        on time: ``f`` (and ``exact``, as ``exact(t, x, u, dt, p)``) then take the time [s]
+        first, and the integrators pass each stage's time. False (every registered robot):
+        ``f(x, u, p)``.
     """
 
     name: str
@@ -77,6 +81,23 @@ class Model:
     input_domain: tuple = field(default=())
     description: str = ''
     exact_scalar: Optional[Callable] = None
+    time_varying: bool = False
+
+    @classmethod
+    def ode(cls, f, state_names=('x',), *, name='ode', state_units=None, time_varying=True,
+            exact=None, description='') -> 'Model':
+        """
+        Return an input-free model of x' = f(t, x, u, p) (or f(x, u, p), time_varying=False).
+
+        The chapter's IVP as it stands: ``Model.ode(lambda t, x, u, p: x * np.sin(t) ** 2)``;
+        drive it with ``rollout(model, x0, np.zeros((T, 0)), dt, t0=t0)`` (no inputs: zero
+        columns). ``u`` is then an empty array and ``p`` an empty dict.
+        """
+        state_names = tuple(state_names)
+        units = tuple(state_units) if state_units is not None else ('1',) * len(state_names)
+        return cls(name=name, state_names=state_names, state_units=units, input_names=(),
+                   input_units=(), param_defaults={}, f=f, exact=exact,
+                   input_domain=(), description=description, time_varying=time_varying)
 
     @property
     def n_states(self) -> int:

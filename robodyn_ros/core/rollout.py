@@ -4,9 +4,11 @@ import math
 
 import numpy as np
 
+from . import adaptive
 from .errors import CoreError
 from .integrators import (
-    _advance, _as_float_array, check_dt, check_input, check_state, resolve_method, wrap_heading)
+    _advance, _as_float_array, check_dt, check_input, check_state, check_time, resolve_method,
+    wrap_heading)
 from .limits import apply_limits, validate_limits
 from .models import get_model, resolve_params
 from .noise import ProcessNoise, validate_noise_std
@@ -18,7 +20,8 @@ BLOCK_SIZE = 4096
 """Robots per block of a batched rollout (a few hundred kB per state array)."""
 
 
-def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=None):
+def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=None, *,
+            t0=0.0, rtol=None, atol=None):
     """
     Simulate T steps of one trajectory or a batch, the input held over each step.
 
@@ -34,6 +37,9 @@ def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=Non
     :param method: integrator name; None -> default_integrator(model).
     :param limits: InputLimits or None.
     :param noise: ProcessNoise or None.
+    :param t0: time of x0 [s]; step k runs from t0 + k dt (seen by time-varying models only).
+    :param rtol: relative tolerance of an adaptive method (rk45, dop853, lsoda).
+    :param atol: absolute tolerance of an adaptive method.
 
     :returns: States of shape (T + 1, n) or (B, T + 1, n); index 0 is x0.
 
@@ -42,9 +48,11 @@ def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=Non
     """
     model = get_model(model)
     method = resolve_method(model, method)
+    tolerances = adaptive.check_tolerances(method, rtol, atol)
     p = resolve_params(model, p)
     x = check_state(model, x0, 'x0').copy()
     dt = check_dt(dt)
+    t0 = check_time(t0, 't0')
     batch = x.shape[:-1]
     controls = _as_float_array(controls, 'controls')
     m = model.n_inputs
@@ -77,12 +85,14 @@ def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=Non
     history = np.empty((n_steps + 1,) + x.shape[::-1])
     history[0] = x.T
     with np.errstate(over='ignore', invalid='ignore'):  # overflow is reported below
-        _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, history)
+        _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, history,
+             t0, tolerances)
     # (T + 1, n) for one trajectory; (T + 1, n, B) -> (B, T + 1, n) as a view for a batch.
     return history.transpose(2, 0, 1) if batch else history
 
 
-def _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, history):
+def _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, history, t0,
+         tolerances):
     """Fill history[1:] step by step (unchecked inner loop of rollout)."""
     batch = x.shape[:-1]
     m = model.n_inputs
@@ -100,13 +110,13 @@ def _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, 
             if limits is not None:
                 u, _ = apply_limits(limits, u, u_prev[i], dt)
                 u_prev[i] = u
-            x_next = _advance(model, method, x_blocks[i], u, dt, p)
+            x_next = _advance(model, method, x_blocks[i], u, dt, p, t0 + k * dt, tolerances)
             if increment is not None:
                 x_next += increment[b]
             wrap_heading(model, x_next)
             # One cheap reduction per block; the elementwise test only if the sum is not finite.
             if not math.isfinite(x_next.sum()) and not np.isfinite(x_next).all():
                 raise CoreError(f'rollout produced a non-finite state at step {k + 1} '
-                                f'(t = {(k + 1) * dt:g} s): input or step too large')
+                                f'(t = {t0 + (k + 1) * dt:g} s): input or step too large')
             x_blocks[i] = x_next
             slab[b] = x_next

@@ -108,7 +108,8 @@ class Simulator:
     def set_method(self, method) -> None:
         """Change the integration method (None -> the model's default)."""
         self.method = resolve_method(self.model, method)
-        self._exact_scalar = self.model.exact_scalar if self.method == 'exact' else None
+        self._exact_scalar = self.model.exact_scalar \
+            if self.method == 'exact' and not self.model.time_varying else None
 
     def set_params(self, params) -> None:
         """Update some or all model parameters (the others keep their values)."""
@@ -144,7 +145,7 @@ class Simulator:
 
     def reset(self, x0=None) -> None:
         """
-        Set the state (zeros if None), applied input to zero and the tick count to 0.
+        Set the state (zeros if None), applied input to zero, the tick count and time to 0.
 
         The noise generator is not restarted (call reseed for that).
         """
@@ -160,6 +161,7 @@ class Simulator:
         self._x = x
         self._u = [0.0] * self._m
         self.ticks = 0
+        self.time = 0.0  # [s] simulated time since reset: the sum of the steps' dt
 
     def set_u_applied(self, u) -> None:
         """
@@ -216,7 +218,7 @@ class Simulator:
         else:
             with np.errstate(over='ignore', invalid='ignore'):
                 x = _advance(self.model, self.method, np.array(self._x), np.array(u), dt,
-                             self._params).tolist()
+                             self._params, self.time).tolist()
         # Checked before the noise draw: a refused step must not consume a sample, or the
         # node's noise stream would drift from a replay of its applied inputs.
         self._check_finite(x, dt, u)
@@ -233,6 +235,7 @@ class Simulator:
         self._x = x
         self._u = u
         self.ticks += 1
+        self.time += dt
         return StepResult(np.array(x), np.array(u), clipped)
 
     def step_or_hold(self, u_cmd, dt) -> tuple:

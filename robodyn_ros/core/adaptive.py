@@ -1,0 +1,116 @@
+"""
+Adaptive reference integration: scipy.integrate.solve_ivp over each zero-order-hold step.
+
+The same step / rollout interface as the fixed-step methods (``method='rk45'``, ``'dop853'``
+or ``'lsoda'``, with ``rtol`` / ``atol``): the input is held over the step and the solver
+restarts at every step boundary, where a held input may jump (restarting there is what an
+adaptive solver should do at a discontinuity). The chapter's Problem 1 uses ``odeint``, whose
+LSODA is ``'lsoda'`` here.
+
+scipy is an optional dependency of the core: it is imported on use (when an adaptive method
+is chosen), never when ``robodyn_ros.core`` is imported, and its absence is reported by
+name (``MissingDependency``). The rest of the core is numpy only (test_layering).
+
+A batch is integrated one trajectory at a time, so each keeps its own step-size control and
+the vectorisation contract ``step(x)[b] == step(x[b])`` holds bit for bit (solving the
+flattened batch as one system would couple the step sizes through the error norm). This is a
+reference, not a fast path.
+"""
+
+import math
+
+import numpy as np
+
+from .errors import CoreError, MissingDependency
+
+__all__ = ['ADAPTIVE_METHODS', 'DEFAULT_RTOL', 'DEFAULT_ATOL', 'adaptive_step',
+           'check_tolerances', 'solve_ivp_function']
+
+ADAPTIVE_METHODS = {'rk45': 'RK45', 'dop853': 'DOP853', 'lsoda': 'LSODA'}
+"""Adaptive method names -> scipy.integrate.solve_ivp method names."""
+
+DEFAULT_RTOL = 1e-10
+"""Default relative tolerance: tight, since these are references (scipy's own is 1e-3)."""
+DEFAULT_ATOL = 1e-12
+"""Default absolute tolerance [state units] (scipy's own is 1e-6)."""
+
+
+def solve_ivp_function(method='an adaptive method'):
+    """
+    Return scipy.integrate.solve_ivp, imported now.
+
+    :raises MissingDependency: scipy is not installed (the message names it and the method).
+    """
+    try:
+        from scipy.integrate import solve_ivp
+    except ImportError as exc:
+        raise MissingDependency(
+            f'integrator {method!r} needs scipy (scipy.integrate.solve_ivp), which is not '
+            'installed: pip install scipy, or apt install python3-scipy') from exc
+    return solve_ivp
+
+
+def check_tolerances(method, rtol, atol):
+    """
+    Return (rtol, atol) for an adaptive method, defaults filled in; None for another method.
+
+    :raises CoreError: a tolerance that is not a finite positive number, or one given for a
+        fixed-step method (where it would silently do nothing).
+    """
+    if method not in ADAPTIVE_METHODS:
+        if rtol is not None or atol is not None:
+            raise CoreError(f'rtol / atol apply to the adaptive methods '
+                            f'({", ".join(ADAPTIVE_METHODS)}) only, not to {method!r}')
+        return None
+    out = []
+    for name, value, default in (('rtol', rtol, DEFAULT_RTOL), ('atol', atol, DEFAULT_ATOL)):
+        if value is None:
+            out.append(default)
+            continue
+        if isinstance(value, (bool, np.bool_, str, bytes)):
+            raise CoreError(f'{name} must be a positive number, got {value!r}')
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise CoreError(f'{name} must be a positive number, got {value!r}') from None
+        if not (math.isfinite(value) and value > 0.0):
+            raise CoreError(f'{name} must be finite and > 0, got {value}')
+        out.append(value)
+    return tuple(out)
+
+
+def adaptive_step(model, method, x, u, dt, p, t=None, tolerances=None):
+    """
+    Integrate one step of dt with u held by solve_ivp (unchecked); return a new array.
+
+    ``method`` is a key of ADAPTIVE_METHODS; x (n,) or (B, n), u (m,) or (B, m).
+
+    ``t`` [s] is the start time for a time-varying model (None: autonomous, the solver's
+    clock starts at 0). A solver failure gives a NaN state, which the callers report.
+    """
+    solve_ivp = solve_ivp_function(method)
+    rtol, atol = tolerances if tolerances is not None else (DEFAULT_RTOL, DEFAULT_ATOL)
+    f = model.f
+    t0 = 0.0 if t is None else t
+    scipy_method = ADAPTIVE_METHODS[method]
+
+    def solve(x_row, u_row):
+        if t is None:
+            def rhs(_, y):
+                return np.array(f(y, u_row, p), dtype=float)  # a copy: f may return y
+        else:
+            def rhs(time, y):
+                return np.array(f(time, y, u_row, p), dtype=float)
+        solution = solve_ivp(rhs, (t0, t0 + dt), np.array(x_row, dtype=float),
+                             method=scipy_method, rtol=rtol, atol=atol)
+        if not solution.success:
+            return np.full(x_row.shape, math.nan)
+        return solution.y[:, -1].copy()
+
+    if x.ndim == 1:
+        return solve(x, u)
+    out = np.empty(x.shape)
+    shared = u.ndim == 1
+    for b in range(x.shape[0]):
+        out[b] = solve(x[b], u if shared else u[b])
+    return out
