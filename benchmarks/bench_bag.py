@@ -32,9 +32,11 @@ sys.path.insert(0, str(REPO / 'test'))
 
 from robodyn_ros.bag.compare import compare  # noqa: E402
 from robodyn_ros.bag.output import write_replay  # noqa: E402
+from robodyn_ros.bag.reader import BagReader  # noqa: E402
 from robodyn_ros.bag.replay import load_recording, replay, ReplaySpec  # noqa: E402
-from robodyn_ros.bag.storage import BagReader, BagWriter, message_class, serialize  # noqa: E402
 from robodyn_ros.bag.synthetic import odometry_message, twist_message  # noqa: E402
+from robodyn_ros.bag.typestore import message_class, serialize  # noqa: E402
+from robodyn_ros.bag.writer import BagWriter  # noqa: E402
 from robodyn_ros.core import body_velocity, Simulator, twist_to_input  # noqa: E402
 
 RATE = 50.0  # [Hz]

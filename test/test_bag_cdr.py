@@ -8,7 +8,7 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.cdr import odometry_fields, twist_fields, twist_stamped_fields
-from robodyn_ros.bag.storage import TYPESTORE
+from robodyn_ros.bag.typestore import TYPESTORE
 
 DATA = Path(__file__).resolve().parent / 'data'
 

@@ -15,7 +15,7 @@ import pytest
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.compare import compare, path_length
 from robodyn_ros.bag.replay import load_recording, replay
-from robodyn_ros.bag.storage import type_hash
+from robodyn_ros.bag.typestore import type_hash
 from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, load_spec
 
 DATA = Path(__file__).resolve().parent / 'data'

@@ -24,7 +24,7 @@ from robodyn_ros.bag import (
     BagExistsError, BagFormatError, BagNotFoundError, BagReader, BagWriteError, BagWriter,
     detect_storage, QosSpec, STORAGES, TopicNotFoundError, TopicTypeError,
     UnsupportedSerializationError)
-from robodyn_ros.bag.storage import type_hash
+from robodyn_ros.bag.typestore import type_hash
 import yaml
 
 BEST_EFFORT = QosSpec(history='keep_last', depth=5, reliability='best_effort',
@@ -157,7 +157,7 @@ def test_metadata_promising_messages_the_storage_lacks(tmp_path):
 
 
 METADATA_VERSIONS = list(range(4, 10))
-"""Every metadata version the reader claims (doc of robodyn_ros.bag.storage: 4 to 9)."""
+"""Every metadata version the reader claims (doc of robodyn_ros.bag.reader: 4 to 9)."""
 
 
 def _humble_metadata(version: int, storage_file: str, storage: str) -> dict:
@@ -238,7 +238,7 @@ def test_old_metadata_over_mcap(tmp_path, version):
 
 def test_file_compressed_bag(tmp_path):
     from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-    from robodyn_ros.bag.storage import TYPESTORE
+    from robodyn_ros.bag.typestore import TYPESTORE
     bag = tmp_path / 'zbag'
     writer = Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3)
     writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
@@ -340,7 +340,7 @@ def test_bad_metadata_yaml(tmp_path):
 
 def test_unsupported_serialisation(tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from robodyn_ros.bag.storage import TYPESTORE
+    from robodyn_ros.bag.typestore import TYPESTORE
     bag = tmp_path / 'bag'
     writer = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()

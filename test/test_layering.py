@@ -5,6 +5,9 @@ Import layering, read from the source with ast (see doc/ARCHITECTURE.md).
   message packages, no rosbags, nothing from the other layers.
 - bag imports core only (of this package); node imports core only; rosbags is imported only
   in bag (cli reaches it through bag).
+- ``robodyn_ros.cdr_patch`` (the sentinel-patching template node and bag output share) is the
+  one module outside the layers that bag and node may import; it imports the standard library
+  only.
 - Importing robodyn_ros.core in a fresh interpreter loads no ROS or bag module.
 """
 
@@ -72,8 +75,12 @@ def test_core_imports_only_stdlib_numpy_and_itself():
     assert not bad, 'core must import only the standard library and numpy:\n' + '\n'.join(bad)
 
 
-@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag'}),
-                                            ('node', {'core', 'node'})])
+SHARED = {'cdr_patch'}
+"""Modules of robodyn_ros outside the layers that both bag and node may import."""
+
+
+@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag'} | SHARED),
+                                            ('node', {'core', 'node'} | SHARED)])
 def test_layers_import_only_downwards(layer, allowed):
     bad = []
     for path in layer_files(layer):
@@ -83,6 +90,17 @@ def test_layers_import_only_downwards(layer, allowed):
                 bad.append(f'{path.relative_to(PACKAGE.parent)}:{line}: {name}')
     assert not bad, f'{layer} may import only {sorted(allowed)} of robodyn_ros:\n' + \
         '\n'.join(bad)
+
+
+def test_shared_modules_import_only_the_standard_library():
+    bad = []
+    for name in sorted(SHARED):
+        path = PACKAGE / f'{name}.py'
+        assert path.exists(), path
+        for module, line in imports_of(path):
+            if module.split('.')[0] not in STDLIB:
+                bad.append(f'{path.relative_to(PACKAGE.parent)}:{line}: {module}')
+    assert not bad, 'shared modules may import only the standard library:\n' + '\n'.join(bad)
 
 
 def test_only_bag_imports_rosbags():

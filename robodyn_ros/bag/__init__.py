@@ -1,16 +1,18 @@
 """
 robodyn_ros.bag: rosbag2 bags on top of rosbags, offline replay and comparison.
 
-The only package that imports rosbags. ``storage`` reads and writes bags, ``replay`` steps the
-core through a bag's commands as sim_node does, ``compare`` measures a replay against the
-recorded odometry, ``output`` writes a replay as a bag, ``synthetic`` builds bags from arrays.
+The only package that imports rosbags. ``reader`` and ``writer`` read and write bags (``qos``
+and ``typestore`` are what they share), ``replay`` steps the core through a bag's commands as
+sim_node does, ``compare`` measures a replay against the recorded odometry, ``output`` writes a
+replay as a bag, ``synthetic`` builds bags from arrays.
 """
 
 from robodyn_ros.bag.errors import (
     BagError, BagExistsError, BagFormatError, BagNotFoundError, BagWriteError,
     TopicNotFoundError, TopicTypeError, UnsupportedSerializationError)
-from robodyn_ros.bag.storage import (
-    BagReader, BagWriter, detect_storage, QosSpec, STORAGES, TopicInfo)
+from robodyn_ros.bag.qos import QosSpec
+from robodyn_ros.bag.reader import BagReader, detect_storage, TopicInfo
+from robodyn_ros.bag.writer import BagWriter, STORAGES
 
 __all__ = [
     'BagError', 'BagExistsError', 'BagFormatError', 'BagNotFoundError', 'BagWriteError',

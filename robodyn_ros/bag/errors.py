@@ -31,3 +31,11 @@ class BagExistsError(BagError):
 
 class BagWriteError(BagError):
     """The bag cannot be written (unwritable path, full disk, closed writer)."""
+
+
+def one_line(err: BaseException) -> str:
+    """Return the first line of an exception's message (a KeyError's key quoted)."""
+    text = str(err).strip()
+    if isinstance(err, KeyError) and err.args:
+        text = repr(err.args[0])
+    return (text.splitlines()[0] if text else type(err).__name__).rstrip('.')

@@ -3,57 +3,42 @@
 from __future__ import annotations
 
 import os
-import struct
 from typing import Any
 
 import numpy as np
 
+from robodyn_ros.bag.qos import RELIABLE_10
 from robodyn_ros.bag.replay import ODOMETRY, POSE_STAMPED, ReplayResult
-from robodyn_ros.bag.storage import BagWriter, message_class, QosSpec, serialize
+from robodyn_ros.bag.typestore import message_class, serialize
+from robodyn_ros.bag.writer import BagWriter
+from robodyn_ros.cdr_patch import PatchTemplate
 from robodyn_ros.core.frames import yaw_to_quaternion
 
-RELIABLE_10 = QosSpec(history='keep_last', depth=10, reliability='reliable',
-                      durability='volatile')
-"""The QoS sim_node offers on odom and pose."""
 
-
-def _stamp(ns: int) -> Any:
-    sec, nanosec = divmod(int(ns), 1_000_000_000)
+def _stamp(sec: int, nanosec: int) -> Any:
     return message_class('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec)
 
 
-class _Patchable:
+class _Template:
     """
-    CDR bytes of one message whose stamp and chosen float64 fields are patched in place.
+    One message type of the output, built from (sec, nanosec, *floats) and patched per tick.
 
-    The offsets are found by serialising the message once with distinct sentinel values, so
-    rosbags' serialiser stays the only authority on the layout; frame ids are fixed per bag.
+    The sentinel template (``robodyn_ros.cdr_patch``, shared with the node) finds the offsets
+    in rosbags' own serialisation; frame ids are fixed per bag.
     """
 
     def __init__(self, build: Any, msgtype: str, n_values: int) -> None:
-        sentinels = [1.0e300 / (7 + i) for i in range(n_values)]
-        self.data = serialize(build(_SENTINEL_NS, sentinels), msgtype)
-        self.offsets = [self._find(struct.pack('<d', v)) for v in sentinels]
-        sec, nsec = divmod(_SENTINEL_NS, 1_000_000_000)
-        self.stamp_offset = self._find(struct.pack('<iI', sec, nsec))
-
-    def _find(self, pattern: bytes) -> int:
-        first = self.data.find(pattern)
-        if first < 0 or self.data.find(pattern, first + 1) >= 0:
-            raise AssertionError('sentinel not unique in the serialised template')
-        return first
+        self.build = build
+        self.msgtype = msgtype
+        self.patch = PatchTemplate(['i', 'I'] + ['d'] * n_values,
+                                   lambda values: serialize(build(*values), msgtype))
 
     def render(self, t_ns: int, values: list[float]) -> bytes:
-        """Return the template's bytes with this stamp and these values."""
-        data = bytearray(self.data)
-        sec, nsec = divmod(int(t_ns), 1_000_000_000)
-        struct.pack_into('<iI', data, self.stamp_offset, sec, nsec)
-        for offset, value in zip(self.offsets, values):
-            struct.pack_into('<d', data, offset, value)
-        return bytes(data)
-
-
-_SENTINEL_NS = 1_234_567_891_987_654_321
+        """Return the serialised message with this stamp and these values."""
+        sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+        if self.patch.ready:
+            return self.patch.render(sec, nanosec, *values)
+        return serialize(self.build(sec, nanosec, *values), self.msgtype)
 
 
 def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage: str = 'mcap',
@@ -75,13 +60,13 @@ def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage:
     spec = result.spec
     zero36 = np.zeros(36)
 
-    def pose(values: list[float]) -> Any:  # values: x, y, qz, qw
+    def pose(values: tuple[float, ...]) -> Any:  # values: x, y, qz, qw
         return pose_cls(position=point_cls(x=values[0], y=values[1], z=0.0),
                         orientation=quat_cls(x=0.0, y=0.0, z=values[2], w=values[3]))
 
-    def odom(t_ns: int, values: list[float]) -> Any:  # values: x, y, qz, qw, v, w
+    def odom(sec: int, nanosec: int, *values: float) -> Any:  # x, y, qz, qw, v, w
         return message_class(ODOMETRY)(
-            header=header_cls(stamp=_stamp(t_ns), frame_id=spec.odom_frame_id),
+            header=header_cls(stamp=_stamp(sec, nanosec), frame_id=spec.odom_frame_id),
             child_frame_id=spec.base_frame_id,
             pose=message_class('geometry_msgs/msg/PoseWithCovariance')(
                 pose=pose(values), covariance=zero36),
@@ -90,13 +75,13 @@ def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage:
                                 angular=vector_cls(x=0.0, y=0.0, z=values[5])),
                 covariance=zero36))
 
-    def pose_stamped(t_ns: int, values: list[float]) -> Any:
+    def pose_stamped(sec: int, nanosec: int, *values: float) -> Any:
         return message_class(POSE_STAMPED)(
-            header=header_cls(stamp=_stamp(t_ns), frame_id=spec.odom_frame_id),
+            header=header_cls(stamp=_stamp(sec, nanosec), frame_id=spec.odom_frame_id),
             pose=pose(values))
 
-    odom_template = _Patchable(odom, ODOMETRY, 6)
-    pose_template = _Patchable(pose_stamped, POSE_STAMPED, 4)
+    odom_template = _Template(odom, ODOMETRY, 6)
+    pose_template = _Template(pose_stamped, POSE_STAMPED, 4)
     count = 0
     with BagWriter(path, storage=storage, overwrite=overwrite) as writer:
         writer.add_topic(odom_topic, ODOMETRY, qos=[RELIABLE_10])

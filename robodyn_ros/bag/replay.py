@@ -33,7 +33,7 @@ import numpy as np
 
 from robodyn_ros.bag.cdr import odometry_fields, twist_fields, twist_stamped_fields
 from robodyn_ros.bag.errors import BagError, BagFormatError, TopicNotFoundError, TopicTypeError
-from robodyn_ros.bag.storage import BagReader
+from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.core import (
     body_velocity, CommandHold, CoreError, get_model, limited_twist_to_input, Simulator,
     tick_period_ns, TwistLimits, wheel_speeds_to_input)

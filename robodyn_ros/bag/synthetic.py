@@ -14,10 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from robodyn_ros.bag.output import RELIABLE_10
+from robodyn_ros.bag.qos import RELIABLE_10
 from robodyn_ros.bag.replay import (
     ODOMETRY, POSE_COV_STAMPED as POSE_COV, TWIST, TWIST_STAMPED, WHEELS)
-from robodyn_ros.bag.storage import BagWriter, message_class, serialize
+from robodyn_ros.bag.typestore import message_class, serialize
+from robodyn_ros.bag.writer import BagWriter
 from robodyn_ros.core.frames import yaw_to_quaternion
 
 

@@ -18,8 +18,8 @@ import sys
 from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
+from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.replay import load_recording, replay, ReplayResult, ReplaySpec
-from robodyn_ros.bag.storage import BagReader
 from robodyn_ros.core import CoreError
 from robodyn_ros.node.params import build_config, check_type, defaults, ParamError, SPECS
 from robodyn_ros.node.sim_node import NODE_NAME

@@ -46,7 +46,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from robodyn_ros.bag.errors import BagError, BagExistsError, BagWriteError
-from robodyn_ros.bag.storage import BagWriter, QosSpec, STORAGES
+from robodyn_ros.bag.qos import QosSpec
+from robodyn_ros.bag.writer import BagWriter, STORAGES
 from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, EXIT_ERROR, EXIT_FAIL, EXIT_OK
 from robodyn_ros.node.cmdline import init_rclpy, split_ros_args
 

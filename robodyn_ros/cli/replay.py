@@ -17,7 +17,7 @@ import time
 
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.bag.output import write_replay
-from robodyn_ros.bag.storage import STORAGES
+from robodyn_ros.bag.writer import STORAGES
 from robodyn_ros.cli.common import add_replay_arguments, EXIT_OK, run_main, run_replay
 
 PROG = 'replay'

@@ -1,0 +1,91 @@
+"""
+Sentinel patching: a message's serialised CDR bytes with chosen fields rewritten in place.
+
+Building and serialising a whole message per tick costs far more than changing the few fields a
+tick changes (stamp, pose, twist). A :class:`PatchTemplate` serialises the message once with a
+distinct sentinel value in each of those fields, finds each sentinel's offset in the bytes (it
+must occur exactly once) and from then on writes the values at those offsets. The serialiser
+stays the only authority on the layout: no offset is written here.
+
+Used by the node (``node/patched.py``, rclpy's serialiser) and by the bag output
+(``bag/output.py``, rosbags' serialiser). Standard library only, so both layers may import it
+(``test/test_layering.py`` allows exactly this module).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import struct
+from typing import Any
+
+__all__ = ['CDR_LE', 'CODES', 'PatchTemplate', 'sentinel']
+
+CDR_LE = b'\x00\x01'
+"""CDR encapsulation header (representation id, options) of little-endian plain CDR."""
+
+CODES = {'d': 'double', 'i': 'int32', 'I': 'uint32'}
+"""The struct codes a patched field may have."""
+
+
+def sentinel(code: str, index: int) -> Any:
+    """Return a value of field ``index`` whose packed bytes are unlikely elsewhere in a message."""
+    if code == 'd':
+        return struct.unpack('<d', struct.pack('<Q', 0x5EA5C0DE00000000 + 0x1000 * index + 1))[0]
+    if code == 'i':
+        return 0x2EA5C000 + index
+    return 0x3A5AC000 + index
+
+
+class PatchTemplate:
+    """
+    The bytes of one message, serialised once, with ``codes`` fields rewritten per render.
+
+    :param codes: The struct code of each patched field, in the order ``render`` takes values.
+    :param serialize: Called once with the sentinel values (one per field, in that order); it
+        sets them on the template message and returns the message's serialised bytes.
+    :param names: The fields' names, for messages (default: their indices).
+
+    :raises ValueError: An unknown struct code.
+
+    When the bytes are not little-endian plain CDR or a sentinel is not found exactly once,
+    :attr:`ready` is False (``reason`` says why) and the caller serialises each message itself.
+    """
+
+    def __init__(self, codes: Sequence[str], serialize: Callable[[list[Any]], bytes],
+                 names: Sequence[str] | None = None) -> None:
+        labels = [repr(n) for n in names] if names is not None \
+            else [str(i) for i in range(len(codes))]
+        for label, code in zip(labels, codes):
+            if code not in CODES:
+                raise ValueError(f'field {label}: unknown struct code {code!r}')
+        self.sentinels = [sentinel(code, index) for index, code in enumerate(codes)]
+        self.reason = ''
+        self._buffer: bytearray | None = None
+        self._packers: list[tuple[Callable[..., None], int]] = []
+        data = serialize(list(self.sentinels))
+        if data[:2] != CDR_LE:
+            self.reason = f'not little-endian plain CDR (header {bytes(data[:2])!r})'
+            return
+        for index, code in enumerate(codes):
+            packer = struct.Struct('<' + code)
+            pattern = packer.pack(self.sentinels[index])
+            offset = data.find(pattern)
+            if offset < 0 or data.find(pattern, offset + 1) >= 0:
+                self.reason = f'field {labels[index]}: sentinel found {data.count(pattern)} times'
+                return
+            self._packers.append((packer.pack_into, offset))
+        self._buffer = bytearray(data)
+
+    @property
+    def ready(self) -> bool:
+        """Whether :meth:`render` can patch (else the caller serialises each message)."""
+        return self._buffer is not None
+
+    def render(self, *values: Any) -> bytes:
+        """Return the template's bytes with the fields set to ``values`` (requires ready)."""
+        buffer = self._buffer
+        if buffer is None:
+            raise RuntimeError(f'no patchable template: {self.reason}')
+        for (pack_into, offset), value in zip(self._packers, values):
+            pack_into(buffer, offset, value)
+        return bytes(buffer)
