@@ -25,9 +25,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'sim_node = robodyn_ros.node.sim_node:main',
-            'drive = robodyn_ros.node.drive:main',
-            'record = robodyn_ros.cli.record:main',
+            'sim_node = robodyn_ros.cli.entry:sim_node',
+            'drive = robodyn_ros.cli.entry:drive',
+            'record = robodyn_ros.cli.entry:record',
             'replay = robodyn_ros.cli.replay:main',
             'regress = robodyn_ros.cli.regress:main',
             'plot = robodyn_ros.cli.plot:main',

@@ -16,8 +16,9 @@ a publisher appears (QoS matched to the publishers: best effort if any publisher
 local if all are). ``--discovery-timeout`` (default 5 s) only warns about topics that still
 have no publisher by then; they stay watched.
 
-Stopping: Ctrl-C, SIGTERM, the end of ``--duration`` or ``--max-messages``. Messages already
-delivered are drained, then the bag is closed (index and metadata written), so every message
+Stopping: Ctrl-C, SIGTERM or SIGHUP (any number, at any moment: exit 0), the end of
+``--duration`` or ``--max-messages``. Messages already delivered are drained, then the bag is
+closed (index and metadata written), so every message
 received before the signal is in the bag and the bag opens. An existing bag is never
 overwritten unless ``--overwrite`` (then it is replaced only once the new bag is closed).
 With ``--use-sim-time`` each message is stamped with the /clock time at receipt instead (as
@@ -33,10 +34,8 @@ from dataclasses import dataclass
 import datetime
 import importlib
 from pathlib import Path
-import signal
 import sys
 import time
-from types import FrameType
 from typing import Any
 
 import rclpy
@@ -44,11 +43,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from robodyn_ros.bag.errors import BagError, BagExistsError, BagWriteError
 from robodyn_ros.bag.storage import BagWriter, QosSpec, STORAGES
 from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, EXIT_ERROR, EXIT_FAIL, EXIT_OK
-from robodyn_ros.node.cmdline import init_rclpy, split_ros_args
+from robodyn_ros.node.cmdline import init_rclpy, split_ros_args, stop_on_signals, StopRequest
 
 PROG = 'record'
 DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'wheel_speeds', 'odom', 'pose', 'joint_states')
@@ -274,12 +272,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _record_until_stopped(opts: argparse.Namespace, recorder: 'Recorder',
-                          executor: SingleThreadedExecutor, stop: dict) -> None:
+                          executor: SingleThreadedExecutor, stop: StopRequest) -> None:
     """Spin the recorder until a signal, the duration or the count; then drain DDS."""
     start = time.monotonic()
     warned = False
     next_poll = start
-    while stop['signal'] is None and not recorder.stop_requested:
+    while not stop.is_set() and not recorder.stop_requested:
         now = time.monotonic()
         if opts.duration is not None and now - start >= opts.duration:
             break
@@ -332,7 +330,10 @@ def main(args: list[str] | None = None) -> int:
             return usage_error(f'{opts.params_file}: {err.strerror}')
     output = opts.output or datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
     # rclpy first: bad --ros-args must not leave a half-made bag behind.
-    reason = init_rclpy(['record'] + ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    # Signals are stop requests from the start (run_main) to the end: a second Ctrl-C while
+    # the index is written does not cut it short.
+    stop = stop_on_signals()
+    reason = init_rclpy(['record'] + ros_args)
     if reason is not None:
         return usage_error(f'invalid --ros-args: {reason}')
     try:
@@ -349,14 +350,6 @@ def main(args: list[str] | None = None) -> int:
     if params_text is not None:
         writer.set_custom_data(EMBEDDED_PARAMS_KEY, params_text)
 
-    stop = {'signal': None}
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop['signal'] = signum
-
-    # Our handlers stay installed until the bag is closed: a second Ctrl-C while the index is
-    # written must not cut it short.
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     recorder = None
     executor = SingleThreadedExecutor()
     code = EXIT_OK
@@ -381,8 +374,6 @@ def main(args: list[str] | None = None) -> int:
             writer.close()
         except BagWriteError as err:
             close_error = err
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     if close_error is not None:
         print(f'{PROG}: error: {close_error}', file=sys.stderr)
         return EXIT_FAIL

@@ -1,7 +1,16 @@
-"""Command-line helpers shared by the package's ROS executables."""
+"""
+Command-line helpers shared by the package's ROS executables: arguments, rclpy, stop signals.
+
+Imports nothing heavy at module level: ``run_main`` (the executables' entry) must make the stop
+signals harmless before rclpy and the message packages are imported.
+"""
 
 import contextlib
-from typing import Any, Iterator
+import importlib
+import signal
+import sys
+import threading
+from typing import Any, Callable, Iterator
 
 
 def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
@@ -22,10 +31,15 @@ def init_rclpy(args: list[str], **kwargs: Any) -> str | None:
     """
     Call ``rclpy.init(args=args, **kwargs)``; return None, or the reason it refused the args.
 
+    rclpy's own signal handlers are not installed (``SignalHandlerOptions.NO``): the stop
+    signals are ``stop_on_signals``'s, which the caller polls or is woken by.
+
     rclpy raises its private RCLError (a RuntimeError) with the rcl source location appended;
     the reason returned is the part a user can act on, for a one-line message.
     """
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    kwargs.setdefault('signal_handler_options', SignalHandlerOptions.NO)
     try:
         rclpy.init(args=args, **kwargs)
     except RuntimeError as exc:
@@ -33,22 +47,125 @@ def init_rclpy(args: list[str], **kwargs: Any) -> str | None:
     return None
 
 
-@contextlib.contextmanager
-def until_shutdown(context: Any) -> Iterator[None]:
-    """
-    Run a spin loop whose end by Ctrl-C or SIGTERM is a normal end (exit 0, no traceback).
+# The signals that end a run normally: Ctrl-C, a `kill` / launch shutdown, a closed terminal.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
-    Besides KeyboardInterrupt and ExternalShutdownException, rclpy's signal handler can shut
-    ``context`` down at any moment from its own thread: while the executor builds its next wait
-    set (rclpy's private RCLError, "the given context is not valid") or while a node is still
-    being made (NotInitializedException, "Failed to create publisher"). Once ``context`` is shut
-    down any such error is the end of the run and is swallowed; otherwise it is raised.
+
+class StopRequest:
     """
-    from rclpy.executors import ExternalShutdownException
+    Whether a stop signal arrived, with the callables to run (once) when it does.
+
+    ``wake`` callables (e.g. a guard condition's ``trigger``, to end an executor's wait) are
+    registered only while what they touch exists (``waking``); registration, removal and the
+    calls hold one lock, so a signal never touches an rclpy object being destroyed (rclpy's
+    own handler triggers guard conditions from a signal thread at any moment, which is the
+    core dump of a second Ctrl-C while the node shuts down).
+    """
+
+    def __init__(self) -> None:
+        """Start with no stop requested."""
+        self._lock = threading.Lock()
+        self._event = threading.Event()
+        self._wakers: list[Callable[[], None]] = []
+        self.signum: int | None = None
+
+    def is_set(self) -> bool:
+        """Return whether a stop was requested."""
+        return self._event.is_set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait up to ``timeout`` s for a stop request; return whether there is one."""
+        return self._event.wait(timeout)
+
+    def request(self, signum: int) -> None:
+        """Record a stop by ``signum`` (the first number is kept); run the wakers."""
+        with self._lock:
+            if self.signum is None:
+                self.signum = signum
+            self._event.set()
+            for wake in self._wakers:
+                wake()
+
+    @contextlib.contextmanager
+    def waking(self, wake: Callable[[], None]) -> Iterator[None]:
+        """Run ``wake`` on a stop request while inside the block (at once if one came)."""
+        with self._lock:
+            self._wakers.append(wake)
+            if self._event.is_set():
+                wake()
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._wakers.remove(wake)
+
+
+class _SignalThread:
+    """A thread that takes STOP_SIGNALS synchronously (sigwait) while they are blocked."""
+
+    def __init__(self, stop: StopRequest) -> None:
+        self.stop = stop
+        self._closing = False
+        self._thread = threading.Thread(target=self._run, name='stop-signals', daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            signum = signal.sigwait(STOP_SIGNALS)
+            if self._closing:
+                return
+            self.stop.request(signum)
+
+    def close(self) -> None:
+        """End the thread; later signals stay blocked and pending (they end nothing)."""
+        self._closing = True
+        if self._thread.is_alive() and self._thread.ident is not None:
+            signal.pthread_kill(self._thread.ident, signal.SIGHUP)
+            self._thread.join(timeout=1.0)
+
+
+_STOP: StopRequest | None = None
+_THREAD: _SignalThread | None = None
+
+
+def stop_on_signals() -> StopRequest:
+    """
+    Make SIGINT, SIGTERM and SIGHUP requests to stop (process-wide, once); return the request.
+
+    Called first thing in an executable (``robodyn_ros.cli.entry``, before rclpy and the
+    message packages are imported, so a signal during the imports is a stop too), in the main
+    thread: the signals are blocked there, so in every thread started later (rclpy's, the
+    middleware's), and one thread takes them with ``sigwait``: no signal handler runs in an
+    arbitrary thread at an arbitrary moment. Python handlers are installed as well, for a
+    process whose earlier threads do not block them (called from an already running program).
+    rclpy must then be initialised with ``SignalHandlerOptions.NO`` (``init_rclpy`` does).
+    """
+    global _STOP, _THREAD
+    if _STOP is not None:
+        return _STOP
+    stop = StopRequest()
+    for signum in STOP_SIGNALS:
+        # Only sets the flag: a Python handler runs between bytecodes of the main thread,
+        # maybe inside a `with stop._lock` block, so it must not take the lock.
+        signal.signal(signum, lambda num, frame: stop._event.set())
+    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    _STOP = stop
+    _THREAD = _SignalThread(stop)
+    return stop
+
+
+def run_main(module: str) -> None:
+    """
+    Stop on signals, then import ``module`` and exit with the code its ``main()`` returns.
+
+    A stop signal at any moment from here to the exit ends the process with code 0 and no
+    traceback: ``main`` sees the request and ends its run (a bag is closed, a node destroyed).
+    """
+    stop_on_signals()
+    code: Any = 0
     try:
-        yield
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: B902 - rclpy raises RCLError (private) and several others
-        if context.ok():
-            raise
+        code = importlib.import_module(module).main()
+    finally:
+        if _THREAD is not None:
+            _THREAD.close()
+    sys.exit(code)

@@ -44,7 +44,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
-from .cmdline import init_rclpy, split_ros_args, until_shutdown
+from .cmdline import init_rclpy, split_ros_args, stop_on_signals
 from ..core.commands import twist_to_input
 from ..core.errors import CoreError
 from ..core.models import resolve_params
@@ -208,6 +208,8 @@ class Driver(Node):
             if now - self.matched_at < self.start_delay:
                 return
             self.t_start = now
+            self.get_logger().info(
+                f'sending on {self.publisher.topic_name} for {self.duration:g} s')
         t = now - self.t_start
         if t >= self.duration:
             self.publisher.publish(self._message(0.0, 0.0))
@@ -277,25 +279,29 @@ def main(args: list[str] | None = None) -> int:
         print(f'drive: error: {err}', file=sys.stderr)
         return 2
     topic = opts.topic or ('wheel_speeds' if opts.kind == 'wheels' else 'cmd_vel')
+    stop = stop_on_signals()
     reason = init_rclpy(['drive'] + ros_args)
     if reason is not None:
         print(f'drive: error: invalid --ros-args: {reason}', file=sys.stderr)
         return 2
+    if stop.is_set():  # a signal during the imports or rclpy's start
+        rclpy.try_shutdown()
+        return 0
     node = None
     try:
-        with until_shutdown(rclpy.get_default_context()):
-            node = Driver(profile, kind=opts.kind, topic=topic, rate=opts.rate,
-                          duration=duration, wheel_params=wheel_params,
-                          values_are_wheels=bool(opts.file) and opts.kind == 'wheels',
-                          wait_subscribers=opts.wait_subscribers,
-                          min_subscribers=opts.min_subscribers, start_delay=opts.start_delay)
-            while rclpy.ok() and not node.done:
+        node = Driver(profile, kind=opts.kind, topic=topic, rate=opts.rate,
+                      duration=duration, wheel_params=wheel_params,
+                      values_are_wheels=bool(opts.file) and opts.kind == 'wheels',
+                      wait_subscribers=opts.wait_subscribers,
+                      min_subscribers=opts.min_subscribers, start_delay=opts.start_delay)
+        wake = node.create_guard_condition(lambda: None)  # ends the wait on a stop signal
+        with stop.waking(wake.trigger):
+            while not stop.is_set() and not node.done:
                 rclpy.spin_once(node, timeout_sec=0.1)
-            if node.done:
-                # The last (zero) command must reach the subscribers before the process goes.
-                node.publisher.wait_for_all_acked(Duration(seconds=1.0))
-                node.get_logger().info(
-                    f'sent {node.sent} commands on {topic} over {duration:g} s')
+        if node.done:
+            # The last (zero) command must reach the subscribers before the process goes.
+            node.publisher.wait_for_all_acked(Duration(seconds=1.0))
+            node.get_logger().info(f'sent {node.sent} commands on {topic} over {duration:g} s')
     finally:
         if node is not None:
             node.destroy_node()

@@ -49,6 +49,7 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -57,7 +58,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .cmdline import init_rclpy, until_shutdown
+from .cmdline import init_rclpy, stop_on_signals
 from .convert import all_finite, pose_fields, twist_fields
 from .params import build_config, check_value, ParamError, PARAMETERS, SimConfig, SPECS
 from .patched import PatchedMessage
@@ -748,35 +749,46 @@ def make_driver(node: SimNode) -> Driver:
     return driver
 
 
-def main(args: list[str] | None = None) -> None:
-    """Run sim_node until Ctrl-C or SIGTERM (exit 0); exit 2 on an invalid parameter."""
+def main(args: list[str] | None = None) -> int:
+    """
+    Run sim_node until SIGINT, SIGTERM or SIGHUP (exit 0); exit 2 on an invalid parameter.
+
+    A stop signal at any moment (``cmdline.stop_on_signals``) ends the run the same way: what
+    exists is torn down in order, by this thread, with no signal handler touching rclpy.
+    """
+    stop = stop_on_signals()
     reason = init_rclpy(args)
     if reason is not None:
         print(f'[{NODE_NAME}] invalid arguments: {reason}', file=sys.stderr, flush=True)
-        sys.exit(2)
-    node = None
+        return 2
+    if stop.is_set():  # a signal during the imports or rclpy's start
+        rclpy.try_shutdown()
+        return 0
     try:
-        with until_shutdown(rclpy.get_default_context()):
-            node = SimNode()
+        node = SimNode()
     except ParamError as exc:
         print(f'[{NODE_NAME}] invalid parameter: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
-        sys.exit(2)
-    if node is None:  # Ctrl-C or SIGTERM while starting
-        rclpy.try_shutdown()
-        return
+        return 2
     # The tick thread needs the GIL promptly even while callbacks run (default is 5 ms).
     sys.setswitchinterval(2e-4)
     driver = make_driver(node)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    wake = node.create_guard_condition(lambda: None)  # ends the executor's wait on a stop
     try:
-        with until_shutdown(node.context):
-            driver.start()
-            rclpy.spin(node)
+        with stop.waking(wake.trigger):
+            if not stop.is_set():
+                driver.start()
+            while not stop.is_set():
+                executor.spin_once()
     finally:
         driver.stop()
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -1,0 +1,24 @@
+"""
+The console-script entry points of the long-running executables (sim_node, drive, record).
+
+Each makes SIGINT, SIGTERM and SIGHUP stop requests first (``node.cmdline.run_main``), then
+imports its module: a signal at any moment from the process start to its exit, during the
+imports too, ends the run with exit 0 and no traceback.
+"""
+
+from robodyn_ros.node.cmdline import run_main
+
+
+def sim_node() -> None:
+    """Run ``robodyn_ros.node.sim_node.main``."""
+    run_main('robodyn_ros.node.sim_node')
+
+
+def drive() -> None:
+    """Run ``robodyn_ros.node.drive.main``."""
+    run_main('robodyn_ros.node.drive')
+
+
+def record() -> None:
+    """Run ``robodyn_ros.cli.record.main``."""
+    run_main('robodyn_ros.cli.record')

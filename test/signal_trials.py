@@ -1,0 +1,134 @@
+"""
+Signal trials: start an executable, send stop signals at set moments, classify how it ended.
+
+Shared by test_signals.py (a few trials per case) and benchmarks/bench_signals.py (many, a
+table of counts). A trial is clean when the process exits with code 0, printed no traceback
+and, for ``record``, left a bag that opens (its metadata written).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import pathlib
+import signal
+import subprocess
+import tempfile
+import time
+from typing import Iterator, Sequence
+
+from rosproc import exe_path, RosProcess
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+#: executable -> (arguments before --ros-args, the line it prints once running).
+EXECUTABLES = {
+    'sim_node': ((), 'at 50 Hz, frames'),
+    'drive': (('--duration', '120', '--wait-subscribers', '0', '--start-delay', '0'),
+              'sending on'),
+    'record': (('--overwrite',), 'record: recording'),
+}
+
+
+@dataclasses.dataclass
+class Outcome:
+    """How one trial ended."""
+
+    exe: str
+    signals: tuple[int, ...]
+    returncode: int
+    traceback: bool
+    bag_ok: bool | None  # record only: the bag opens
+    output: str
+
+    @property
+    def clean(self) -> bool:
+        """Exit 0, no traceback, and (record) a bag that opens."""
+        return self.returncode == 0 and not self.traceback and self.bag_ok is not False
+
+    def describe(self) -> str:
+        """Return a one-line summary (for failure messages and tables)."""
+        names = '+'.join(signal.Signals(s).name for s in self.signals)
+        return (f'{self.exe} {names}: rc={self.returncode} traceback={self.traceback} '
+                f'bag_ok={self.bag_ok}')
+
+
+def signal_pairs() -> Iterator[tuple[int, int]]:
+    """Cycle through every ordered pair of stop signals."""
+    return itertools.cycle(itertools.product(SIGNALS, SIGNALS))
+
+
+def _bag_opens(path: pathlib.Path) -> bool:
+    from robodyn_ros.bag import BagReader
+    try:
+        with BagReader(path) as reader:
+            reader.topics  # noqa: B018 - opening and listing is the check
+    except Exception:  # noqa: B902 - any failure to open is the finding
+        return False
+    return (path / 'metadata.yaml').is_file()
+
+
+def signals_blocked(pid: int) -> bool:
+    """Return whether process ``pid``'s main thread blocks every stop signal (/proc SigBlk)."""
+    try:
+        status = pathlib.Path(f'/proc/{pid}/status').read_text()
+    except OSError:
+        return False
+    mask = int(status.split('SigBlk:', 1)[1].split()[0], 16)
+    return all(mask >> (sig - 1) & 1 for sig in SIGNALS)
+
+
+def wait_signals_blocked(proc: RosProcess, timeout: float) -> None:
+    """Wait until the process blocks the stop signals: the first thing its own code does."""
+    end = time.monotonic() + timeout
+    while not signals_blocked(proc.proc.pid):
+        assert proc.returncode is None, f'exited with {proc.returncode}:\n{proc.output()}'
+        assert time.monotonic() < end, f'stop signals not blocked after {timeout} s'
+        _pause(proc, 0.001)
+
+
+def _pause(proc: RosProcess, seconds: float) -> None:
+    """Let ``seconds`` pass while watching the process (returns early if it exits)."""
+    if seconds > 0.0:
+        try:
+            proc.wait(timeout=seconds)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+def run_trial(exe: str, domain: int, signals: Sequence[int], *, origin: str,
+              delay: float = 0.0, gap: float = 0.0, timeout: float = 30.0,
+              exe_dir: str | None = None) -> Outcome:
+    """
+    Start ``exe``, send ``signals`` (``gap`` s apart), wait for the exit, classify it.
+
+    :param origin: the first signal goes ``delay`` s after this moment: ``'exec'`` the
+        process was started (``Popen`` returned), ``'blocked'`` its code blocked the stop
+        signals (its first statement, ``cmdline.stop_on_signals``: before that the
+        interpreter's own start-up decides), ``'ready'`` it printed its running line.
+    :param exe_dir: where the executables are (default: this checkout's, ``exe_path``).
+    """
+    args, ready = EXECUTABLES[exe]
+    with tempfile.TemporaryDirectory(prefix='signal-trial-') as tmp:
+        bag = pathlib.Path(tmp) / 'bag'
+        if exe == 'record':
+            args = (*args, '-o', str(bag))
+        path = str(pathlib.Path(exe_dir) / exe) if exe_dir else exe_path(exe)
+        with RosProcess(domain, path, args=args) as proc:
+            if origin == 'ready':
+                proc.wait_for_output(ready, timeout=timeout)
+            elif origin == 'blocked':
+                wait_signals_blocked(proc, timeout)
+            _pause(proc, delay)
+            for index, sig in enumerate(signals):
+                if index:
+                    _pause(proc, gap)
+                if proc.returncode is None:
+                    proc.proc.send_signal(sig)
+            try:
+                rc = proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:  # hung: counted as -9
+                rc = proc.stop(signal.SIGKILL)
+            out = proc.output()
+        bag_ok = _bag_opens(bag) if exe == 'record' else None
+    return Outcome(exe, tuple(signals), rc, 'Traceback' in out, bag_ok, out)
