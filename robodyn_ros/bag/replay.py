@@ -32,7 +32,7 @@ import numpy as np
 
 from robodyn_ros.bag.cdr import odometry_fields, twist_fields, twist_stamped_fields
 from robodyn_ros.bag.errors import BagError, BagFormatError, TopicNotFoundError, TopicTypeError
-from robodyn_ros.bag.storage import BagReader
+from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.core import (
     CoreError, get_model, RobotSpec, stamp_is_stale, tick_period_ns, TickEngine,
     wheel_speeds_to_input)
