@@ -4,7 +4,8 @@ Import layering, read from the source with ast (see doc/ARCHITECTURE.md).
 - robodyn_ros/core imports only the standard library, numpy and itself: no rclpy, no ROS
   message packages, no rosbags, nothing from the other layers.
 - bag imports core only (of this package); node imports core only; rosbags is imported only
-  in bag (cli reaches it through bag).
+  in bag (cli reaches it through bag). maps (map files: PyYAML, Pillow) imports core only and
+  no ROS module; node and bag may import it.
 - Importing robodyn_ros.core in a fresh interpreter loads no ROS or bag module.
 """
 
@@ -72,8 +73,9 @@ def test_core_imports_only_stdlib_numpy_and_itself():
     assert not bad, 'core must import only the standard library and numpy:\n' + '\n'.join(bad)
 
 
-@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag'}),
-                                            ('node', {'core', 'node'})])
+@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag', 'maps'}),
+                                            ('node', {'core', 'node', 'maps'}),
+                                            ('maps', {'core', 'maps'})])
 def test_layers_import_only_downwards(layer, allowed):
     bad = []
     for path in layer_files(layer):
@@ -83,6 +85,13 @@ def test_layers_import_only_downwards(layer, allowed):
                 bad.append(f'{path.relative_to(PACKAGE.parent)}:{line}: {name}')
     assert not bad, f'{layer} may import only {sorted(allowed)} of robodyn_ros:\n' + \
         '\n'.join(bad)
+
+
+def test_maps_imports_no_ros_module():
+    bad = [f'{path.relative_to(PACKAGE.parent)}:{line}: {name}'
+           for path in layer_files('maps') for name, line in imports_of(path)
+           if is_ros_module(name.split('.')[0])]
+    assert layer_files('maps') and not bad, 'maps must not import ROS:\n' + '\n'.join(bad)
 
 
 def test_only_bag_imports_rosbags():

@@ -2,7 +2,8 @@
 robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a notebook).
 
 Models ``x' = f(x, u, p)`` with the batch axis first, integrators, input limits, seeded
-process noise, rollouts, the command mapping and the per-tick Simulator. See
+process noise, rollouts, the command mapping, the per-tick Simulator and the world geometry
+(occupancy grid, ray-cast scans, footprint collisions). See
 doc/ARCHITECTURE.md ("Core API").
 
 For example::
@@ -28,6 +29,9 @@ from .models import (
 from .noise import ProcessNoise, validate_noise_std
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
+from .world import (
+    cast_rays, compose_pose, disc_penetration, gate_steps, grid_penetration, LaserSpec,
+    NO_RETURN_MODES, OccupancyGrid, scan)
 
 __all__ = [
     'CoreError',
@@ -42,4 +46,6 @@ __all__ = [
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
+    'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan', 'compose_pose',
+    'grid_penetration', 'disc_penetration', 'gate_steps',
 ]

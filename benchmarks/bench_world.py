@@ -1,0 +1,199 @@
+"""
+Benchmark of the world geometry: laser scans and collision checks (prints tables; asserts nothing).
+
+Run with ``./robodyn bench bench_world`` (about a minute). Tables:
+
+1. Scan cost per robot per scan, 360 and 1080 beams, range_max 12 m and 30 m, in a
+   4000 x 4000-cell map (0.05 m cells: 200 m x 200 m of 10 m rooms with doors and pillars),
+   ``core.world.scan`` against the same exact grid traversal written per beam in plain Python
+   (Amanatides-Woo), with the floor: one numpy gather of exactly the cells the beams
+   traverse (what any numpy grid caster must at least read). The two casters' ranges are
+   compared (max |diff|).
+2. Collision check cost per tick (``gate_steps``, footprint 0.2 m, grid and robot-robot) at
+   N = 1, 10, 100 robots, with the floor: one numpy call on (N, 2) positions.
+3. Core budget of a fleet of 10 robots scanning at 10 Hz (360 beams, 12 m) while ticking at
+   50 Hz: the share of one core the scans and collision checks take (no DDS, no messages: the
+   node's fleet is not built yet).
+"""
+
+import math
+import os
+import platform
+import time
+
+from bench_core import best_time, table
+import numpy as np
+from robodyn_ros.core.world import gate_steps, grid_penetration, LaserSpec, OccupancyGrid, scan
+
+RES = 0.05          # [m]
+CELLS = 4000
+ROOM = 200          # [cells] room pitch (10 m)
+WALL = 4            # [cells] wall thickness
+DOOR = 20           # [cells] door width (1 m)
+
+
+def office_map(seed=0) -> OccupancyGrid:
+    """Build a 4000 x 4000 grid of 10 m rooms with a door in each wall and a few round pillars."""
+    rng = np.random.default_rng(seed)
+    occ = np.zeros((CELLS, CELLS), dtype=bool)
+    for k in range(0, CELLS + 1, ROOM):
+        occ[max(k - WALL // 2, 0):k + WALL // 2, :] = True
+        occ[:, max(k - WALL // 2, 0):k + WALL // 2] = True
+    for k in range(ROOM, CELLS, ROOM):              # a door in each inner wall of each room
+        for m in range(0, CELLS, ROOM):
+            d = m + ROOM // 2 - DOOR // 2
+            occ[k - WALL // 2:k + WALL // 2, d:d + DOOR] = False
+            occ[d:d + DOOR, k - WALL // 2:k + WALL // 2] = False
+    yy, xx = np.mgrid[0:12, 0:12]
+    disc = (xx - 5.5) ** 2 + (yy - 5.5) ** 2 <= 36
+    for cx, cy in rng.integers(20, CELLS - 20, size=(3000, 2)):
+        occ[cy - 6:cy + 6, cx - 6:cx + 6] |= disc
+    return OccupancyGrid(occ, RES)
+
+
+def free_poses(grid, n, rng, clearance=0.3):
+    """Return n random poses whose footprint of radius ``clearance`` is free."""
+    out = []
+    while len(out) < n:
+        xy = rng.uniform(1.0, CELLS * RES - 1.0, size=(4 * n, 2))
+        ok = grid_penetration(grid, xy, clearance) == 0.0
+        out += [(x, y, rng.uniform(-math.pi, math.pi)) for x, y in xy[ok]]
+    return out[:n]
+
+
+def python_ray(buf, width, height, ox, oy, angle, cap):
+    """One beam, exact traversal in plain Python floats (grid units); inf if nothing hit."""
+    dx, dy = math.cos(angle), math.sin(angle)
+    i, j = math.floor(ox), math.floor(oy)
+    if buf[j * width + i]:
+        return 0.0
+    step_i = 1 if dx > 0 else -1
+    step_j = 1 if dy > 0 else -1
+    t_x = ((i + 1 - ox) / dx if dx > 0 else (i - ox) / dx) if dx != 0 else math.inf
+    t_y = ((j + 1 - oy) / dy if dy > 0 else (j - oy) / dy) if dy != 0 else math.inf
+    dt_x = abs(1.0 / dx) if dx != 0 else math.inf
+    dt_y = abs(1.0 / dy) if dy != 0 else math.inf
+    while True:
+        if t_x < t_y:
+            t, i, t_x = t_x, i + step_i, t_x + dt_x
+        else:
+            t, j, t_y = t_y, j + step_j, t_y + dt_y
+        if t > cap or not (0 <= i < width and 0 <= j < height):
+            return math.inf
+        if buf[j * width + i]:
+            return t
+
+
+def python_scan(grid, buf, pose, spec):
+    """Scan with one Python loop iteration per beam (the per-beam reference)."""
+    x, y, yaw = pose
+    ox, oy = x / grid.resolution, y / grid.resolution
+    cap = spec.range_max / grid.resolution
+    return [python_ray(buf, grid.width, grid.height, ox, oy, yaw + a, cap) * grid.resolution
+            for a in spec.beam_angles()]
+
+
+def traversed_cells(grid, pose, spec):
+    """Flat indices of every cell the beams enter up to their hit (for the gather floor)."""
+    buf = grid.occupied.reshape(-1)
+    cells = []
+    for a in spec.beam_angles():
+        ox, oy = pose[0] / grid.resolution, pose[1] / grid.resolution
+        n = int(spec.range_max / grid.resolution * 2) + 2
+        s = np.arange(n) * 0.5
+        i = np.floor(ox + s * math.cos(pose[2] + a)).astype(np.intp)
+        j = np.floor(oy + s * math.sin(pose[2] + a)).astype(np.intp)
+        flat = np.clip(j, 0, grid.height - 1) * grid.width + np.clip(i, 0, grid.width - 1)
+        flat = flat[np.r_[True, flat[1:] != flat[:-1]]]     # each cell once
+        hit = np.flatnonzero(buf[flat])
+        cells.append(flat[:hit[0] + 1] if hit.size else flat)
+    return np.concatenate(cells)
+
+
+def scan_table(grid):
+    """Table 1."""
+    rng = np.random.default_rng(1)
+    poses = free_poses(grid, 8, rng)
+    buf = bytes(grid.occupied.reshape(-1))
+    flat = grid.occupied.reshape(-1)
+    rows = []
+    for range_max in (12.0, 30.0):
+        for beams in (360, 1080):
+            spec = LaserSpec(angle_min=-math.pi, angle_increment=2 * math.pi / beams,
+                             angle_max=math.pi - 2 * math.pi / beams * 0.5,
+                             range_min=0.1, range_max=range_max)
+            t_core = sum(best_time(lambda p=p: scan(grid, p, spec)) for p in poses) / len(poses)
+            python_poses = poses[:4]
+            t_py = sum(best_time(lambda p=p: python_scan(grid, buf, p, spec), 2)
+                       for p in python_poses) / len(python_poses)
+            diff = 0.0
+            for p in python_poses:
+                a, b = scan(grid, p, spec), np.array(python_scan(grid, buf, p, spec))
+                assert np.array_equal(np.isinf(a), np.isinf(b)), 'the casters disagree'
+                both = np.isfinite(a)
+                diff = max(diff, float(np.max(np.abs(a[both] - b[both]), initial=0.0)))
+            floors = [traversed_cells(grid, p, spec) for p in poses]
+            t_floor = sum(best_time(lambda c=c: flat[c]) for c in floors) / len(floors)
+            cells = sum(c.size for c in floors) / len(floors)
+            rows.append([beams, f'{range_max:g}', f'{cells:.0f}', f'{t_core * 1e3:.2f}',
+                         f'{t_py * 1e3:.1f}', f'{t_py / t_core:.0f}x',
+                         f'{t_floor * 1e3:.3f}', f'{diff:.1e}'])
+    table(f'1. Scan cost per robot per scan [ms], {CELLS} x {CELLS} cells of {RES} m '
+          '(mean over 8 poses; Python over 4)',
+          ['beams', 'range_max [m]', 'cells/scan', 'core.scan', 'per-beam Python', 'ratio',
+           'floor: 1 gather', 'max |diff| [m]'], rows)
+
+
+def collision_table(grid):
+    """Table 2."""
+    rng = np.random.default_rng(2)
+    rows = []
+    for n in (1, 10, 100):
+        poses = np.array(free_poses(grid, n, rng))[:, :2]
+        step = poses + rng.normal(scale=0.01, size=poses.shape)
+        t_gate = best_time(lambda: gate_steps(grid, poses, step, 0.2), 20)
+        t_floor = best_time(lambda: np.hypot(poses[:, 0], step[:, 1]), 20)
+        rows.append([n, f'{t_gate * 1e6:.1f}', f'{t_gate / n * 1e6:.2f}',
+                     f'{t_floor * 1e6:.2f}'])
+    table('2. Collision check per tick [us] (gate_steps: grid + robot pairs, r = 0.2 m)',
+          ['N', 'per tick', 'per robot', 'floor: 1 numpy call'], rows)
+
+
+def fleet_table(grid):
+    """Table 3."""
+    rng = np.random.default_rng(3)
+    poses = free_poses(grid, 10, rng)
+    spec = LaserSpec(angle_increment=2 * math.pi / 360, range_max=12.0)
+    xy = np.array(poses)[:, :2]
+    scan(grid, poses[0], spec)          # warm-up
+    t0 = time.perf_counter()
+    for _ in range(10):                 # one simulated second: 10 scans per robot
+        for p in poses:
+            scan(grid, p, spec)
+    t_scan = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(50):                 # 50 ticks of collision checks
+        gate_steps(grid, xy, xy + 0.004, 0.2)
+    t_gate = time.perf_counter() - t0
+    table('3. Core budget of 10 robots, scans at 10 Hz (360 beams, 12 m), ticks at 50 Hz, per '
+          'simulated second', ['part', 'CPU [ms]', 'share of one core'],
+          [['100 scans', f'{t_scan * 1e3:.1f}', f'{t_scan:.1%}'],
+           ['50 collision checks', f'{t_gate * 1e3:.2f}', f'{t_gate:.2%}']])
+
+
+def main():
+    """Print all tables."""
+    print(f'robodyn_ros world benchmark: numpy {np.__version__}, Python '
+          f'{platform.python_version()}, {os.cpu_count()} CPUs, {platform.machine()}')
+    t0 = time.perf_counter()
+    grid = office_map()
+    print(f'map: {grid.width} x {grid.height} cells, {grid.occupied.mean():.1%} occupied '
+          f'(built in {time.perf_counter() - t0:.1f} s)')
+    scan_table(grid)
+    collision_table(grid)
+    fleet_table(grid)
+    print(f'\n(total {time.perf_counter() - t0:.0f} s)')
+
+
+if __name__ == '__main__':
+    main()
