@@ -6,6 +6,9 @@ Import layering, read from the source with ast (see doc/ARCHITECTURE.md).
 - bag imports core only (of this package); node imports core only; rosbags is imported only
   in bag (cli reaches it through bag). maps (map files: PyYAML, Pillow) imports core only and
   no ROS module; node and bag may import it.
+- ``robodyn_ros.cdr_patch`` (the sentinel-patching template node and bag output share) is the
+  one module outside the layers that bag and node may import; it imports the standard library
+  only.
 - Importing robodyn_ros.core in a fresh interpreter loads no ROS or bag module.
 """
 
@@ -73,8 +76,12 @@ def test_core_imports_only_stdlib_numpy_and_itself():
     assert not bad, 'core must import only the standard library and numpy:\n' + '\n'.join(bad)
 
 
-@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag', 'maps'}),
-                                            ('node', {'core', 'node', 'maps'}),
+SHARED = {'cdr_patch'}
+"""Modules of robodyn_ros outside the layers that both bag and node may import."""
+
+
+@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag', 'maps'} | SHARED),
+                                            ('node', {'core', 'node', 'maps'} | SHARED),
                                             ('maps', {'core', 'maps'})])
 def test_layers_import_only_downwards(layer, allowed):
     bad = []
@@ -92,6 +99,17 @@ def test_maps_imports_no_ros_module():
            for path in layer_files('maps') for name, line in imports_of(path)
            if is_ros_module(name.split('.')[0])]
     assert layer_files('maps') and not bad, 'maps must not import ROS:\n' + '\n'.join(bad)
+
+
+def test_shared_modules_import_only_the_standard_library():
+    bad = []
+    for name in sorted(SHARED):
+        path = PACKAGE / f'{name}.py'
+        assert path.exists(), path
+        for module, line in imports_of(path):
+            if module.split('.')[0] not in STDLIB:
+                bad.append(f'{path.relative_to(PACKAGE.parent)}:{line}: {module}')
+    assert not bad, 'shared modules may import only the standard library:\n' + '\n'.join(bad)
 
 
 def test_only_bag_imports_rosbags():
