@@ -3,8 +3,9 @@ robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a not
 
 Models ``x' = f(x, u, p)`` (or time-varying ``f(t, x, u, p)``) with the batch axis first,
 integrators (fixed-step, exact, and scipy's adaptive solvers on demand), input limits, seeded
-process noise, rollouts, the command mapping, the per-tick Simulator and the per-robot tick
-engine the node and the offline replay share. See
+process noise, rollouts, the command mapping, the per-tick Simulator, the per-robot tick
+engine the node and the offline replay share, and the world geometry (occupancy grid,
+ray-cast scans, footprint collisions). See
 doc/ARCHITECTURE.md ("Core API").
 
 For example::
@@ -32,6 +33,9 @@ from .models import (
 from .noise import ProcessNoise, validate_noise_std
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
+from .world import (
+    cast_rays, compose_pose, disc_penetration, gate_steps, grid_penetration, LaserSpec,
+    NO_RETURN_MODES, OccupancyGrid, scan)
 
 __all__ = [
     'CoreError', 'MissingDependency', 'ADAPTIVE_METHODS',
@@ -47,4 +51,6 @@ __all__ = [
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
     'RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'stamp_is_stale',
+    'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan', 'compose_pose',
+    'grid_penetration', 'disc_penetration', 'gate_steps',
 ]
