@@ -4,7 +4,8 @@ robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a not
 Models ``x' = f(x, u, p)`` (or time-varying ``f(t, x, u, p)``) with the batch axis first,
 integrators (fixed-step, exact, and scipy's adaptive solvers on demand), input limits, seeded
 process noise, rollouts, the command mapping, the per-tick Simulator, the per-robot tick
-engine the node and the offline replay share, and the world geometry (occupancy grid,
+engine the node and the offline replay share, the fleet stepper (many robots, one batched
+integration per model and method), and the world geometry (occupancy grid,
 ray-cast scans, footprint collisions). See
 doc/ARCHITECTURE.md ("Core API").
 
@@ -22,6 +23,7 @@ from .commands import (
     limited_twist_to_input, STEERING_INPUTS, twist_to_input, wheel_rates, wheel_speeds_to_input)
 from .engine import EngineCounts, Refusal, RobotSpec, stamp_is_stale, TickEngine, TickResult
 from .errors import CoreError, MissingDependency
+from .fleet import batch_step, FleetEngine
 from .frames import quaternion_to_yaw, yaw_to_quaternion
 from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
@@ -51,6 +53,7 @@ __all__ = [
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
     'RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'stamp_is_stale',
+    'FleetEngine', 'batch_step',
     'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan', 'compose_pose',
     'grid_penetration', 'disc_penetration', 'gate_steps',
 ]

@@ -279,21 +279,43 @@ class TickEngine:
         :raises CoreError: never for a command (refusals are in the result); only for an
             internal inconsistency.
         """
+        u_cmd, twist_clipped, timed_out = self.decide(t_ns)
+        step, refusal = self._sim.step_or_hold(u_cmd, self._dt)
+        return self.complete(step, refusal, twist_clipped, timed_out)
+
+    # ``tick`` in two halves around the step, so that core.fleet can step many robots' decided
+    # inputs in one batch and still give each robot exactly this tick:
+    # decide (hold, timeout, twist limits, mapping) -> step -> complete (counts, result).
+
+    def decide(self, t_ns: int) -> tuple:
+        """
+        Decide the input of the tick ``t_ns``: the part of ``tick`` before the step.
+
+        :returns: (u_cmd, twist_clipped, timed_out): the model input to step (before the input
+            limits), whether the twist limits changed the command, whether the hold timed out.
+        """
         values, timed_out = self._hold.current(t_ns * 1e-9)
-        counts = self.counts
         if timed_out and not self._timed_out:
-            counts.timeouts += 1
+            self.counts.timeouts += 1
         self._timed_out = timed_out
-        sim = self._sim
         if self._kind is _INPUT and not timed_out:
-            u_cmd = values
-            twist_clipped = False
-        else:  # a twist; or no command yet, or timed out: a zero twist
-            u_cmd, twist_clipped = limited_twist_to_input(
-                self._model, float(values[0]), float(values[1]), self._params, sim.state,
-                sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
-                dt=self._dt)
-        step, refusal = sim.step_or_hold(u_cmd, self._dt)
+            return values, False, timed_out
+        # A twist; or no command yet, or timed out: a zero twist.
+        sim = self._sim
+        u_cmd, twist_clipped = limited_twist_to_input(
+            self._model, float(values[0]), float(values[1]), self._params, sim.state,
+            sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
+            dt=self._dt)
+        return u_cmd, twist_clipped, timed_out
+
+    def complete(self, step, refusal, twist_clipped: bool, timed_out: bool) -> TickResult:
+        """
+        Count and report a stepped tick: the part of ``tick`` after the step.
+
+        :param step: the ``StepResult`` of the step (or hold) under the decided input.
+        :param refusal: the CoreError that refused the decided input, or None.
+        """
+        counts = self.counts
         clipped = step.clipped or twist_clipped
         fresh = self._fresh
         if clipped:
@@ -306,6 +328,11 @@ class TickEngine:
         u = step.u_applied.tolist()
         twist = body_velocity_scalar(self._model, x, u, self._params)
         return TickResult(x, u, twist, clipped, timed_out, refusal, fresh, self.epoch)
+
+    @property
+    def simulator(self) -> Simulator:
+        """Return the robot's ``Simulator`` (for a batch stepper; configure through here)."""
+        return self._sim
 
     # --- state -------------------------------------------------------------------------------
 

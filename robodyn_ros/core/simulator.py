@@ -183,6 +183,11 @@ class Simulator:
         return np.array(self._x)
 
     @property
+    def state_list(self) -> list:
+        """Return a copy of the current state as a list of floats (no array built)."""
+        return list(self._x)
+
+    @property
     def u_applied(self) -> np.ndarray:
         """Return the input applied over the last step (a copy); zeros before the first."""
         return np.array(self._u)
@@ -193,6 +198,31 @@ class Simulator:
 
         :raises CoreError: wrong length or non-finite command, dt <= 0, a command outside the
             model's domain, or a non-finite result; the state is then left unchanged.
+        """
+        u, clipped, dt = self.prepare_step(u_cmd, dt)
+        if self._exact_scalar is not None:
+            try:
+                x = self._exact_scalar(self._x, u, dt, self._params)
+            except (ValueError, OverflowError):  # math.sin(inf) for an overflowing omega dt
+                x = [math.nan]
+        else:
+            with np.errstate(over='ignore', invalid='ignore'):
+                x = _advance(self.model, self.method, np.array(self._x), np.array(u), dt,
+                             self._params, self.time).tolist()
+        return self.finish_step(x, u, clipped, dt)
+
+    # A step in three parts, so that a batch of robots (core.fleet) can integrate many
+    # robots' prepared inputs in one call and still give each robot exactly this step:
+    # prepare_step (command checks, limits, domain) -> integrate -> finish_step (finiteness,
+    # noise, heading wrap, commit).
+
+    def prepare_step(self, u_cmd, dt) -> tuple:
+        """
+        Check a command and dt and apply the limits: the part of ``step`` before integrating.
+
+        :returns: (u, clipped, dt): the input to integrate (a list), whether the limits changed
+            the command, and dt as a float.
+        :raises CoreError: as ``step`` (nothing changes).
         """
         u = _float_list(u_cmd, self._m, 'command', self.model,
                         self.model.input_names)
@@ -210,15 +240,18 @@ class Simulator:
                 raise CoreError(
                     f'input {self.model.input_names[j]!r} = {u[j]} outside the open interval '
                     f'({lo:.6g}, {hi:.6g}) {self.model.input_units[j]}')
-        if self._exact_scalar is not None:
-            try:
-                x = self._exact_scalar(self._x, u, dt, self._params)
-            except (ValueError, OverflowError):  # math.sin(inf) for an overflowing omega dt
-                x = [math.nan]
-        else:
-            with np.errstate(over='ignore', invalid='ignore'):
-                x = _advance(self.model, self.method, np.array(self._x), np.array(u), dt,
-                             self._params, self.time).tolist()
+        return u, clipped, dt
+
+    def finish_step(self, x, u, clipped, dt) -> StepResult:
+        """
+        Take the integrated state ``x`` (a list) of a prepared step: the part after integrating.
+
+        Checks it is finite, adds the noise draw, wraps the heading and commits state, input,
+        tick count and time.
+
+        :raises CoreError: a non-finite result (nothing changes; a noise draw is consumed only
+            if the integrated state was finite, as in ``step``).
+        """
         # Checked before the noise draw: a refused step must not consume a sample, or the
         # node's noise stream would drift from a replay of its applied inputs.
         self._check_finite(x, dt, u)
@@ -252,7 +285,14 @@ class Simulator:
         try:
             return self.step(u_cmd, dt), None
         except CoreError as exc:
-            refusal = exc
+            return self.hold_after_refusal(exc, dt)
+
+    def hold_after_refusal(self, refusal, dt) -> tuple:
+        """
+        Do what ``step_or_hold`` does once the command was refused: last input, else hold.
+
+        :returns: (StepResult, refusal).
+        """
         try:
             return self.step(self._u, dt), refusal
         except CoreError:

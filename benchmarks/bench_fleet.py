@@ -1,0 +1,122 @@
+"""
+Benchmark of the fleet stepper's core cost per robot-tick (prints tables; asserts nothing).
+
+Run with ``./robodyn bench bench_fleet`` (about half a minute). For N = 1, 10, 100, 1000
+robots, each driven by a held twist (so every tick maps, limits and steps a command), the
+best wall time of a tick divided by N, in microseconds per robot-tick:
+
+- ``single``: N separate ``TickEngine`` objects ticked one after the other (what N nodes, or
+  one node looping over N engines, would cost);
+- ``fleet``: one ``FleetEngine.tick`` (the per-robot rules, one batched integration per
+  model and method);
+- ``floor``: the numpy floor in the same run: the bare batched exact integration alone
+  (``batch_step`` on the (N, 3) state, no rules, no noise), the least a tick can cost.
+
+Table 1 is a fleet of diff_drive robots; table 2 a mixed fleet (half diff_drive, half
+bicycle, noise on every robot with its own seed), two batches per tick.
+"""
+
+import argparse
+import math
+import os
+import platform
+import time
+
+import numpy as np
+from robodyn_ros.core import batch_step, FleetEngine, get_model, RobotSpec, TickEngine
+
+T0 = 1_000_000_000_000  # [ns]
+DT_NS = 20_000_000  # 50 Hz
+
+
+def table(title, header, rows):
+    """Print a plain-text table."""
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
+    print(f'\n{title}')
+    print('  '.join(str(h).rjust(w) for h, w in zip(header, widths)))
+    print('  '.join('-' * w for w in widths))
+    for row in rows:
+        print('  '.join(str(c).rjust(w) for c, w in zip(row, widths)))
+
+
+def per_tick(fn, budget):
+    """Best wall time [s] of one call of fn(k) over repeated runs lasting about ``budget`` s."""
+    fn(0)  # warm-up
+    best = math.inf
+    k = 1
+    deadline = time.perf_counter() + budget
+    while k < 5 or time.perf_counter() < deadline:
+        t0 = time.perf_counter()
+        fn(k)
+        best = min(best, time.perf_counter() - t0)
+        k += 1
+    return best
+
+
+def specs_for(n, mixed):
+    """Return n robot specs: diff_drive, or alternately diff_drive and bicycle with noise."""
+    specs = {}
+    for i in range(n):
+        if mixed and i % 2:
+            specs[f'r{i}'] = RobotSpec(model='bicycle', cmd_vel_timeout=0.0,
+                                       noise_std=(0.01, 0.01, 0.01), noise_seed=i)
+        else:
+            specs[f'r{i}'] = RobotSpec(model='diff_drive', cmd_vel_timeout=0.0,
+                                       noise_std=(0.01, 0.01, 0.01) if mixed else None,
+                                       noise_seed=i)
+    return specs
+
+
+def measure(n, mixed, budget):
+    """Return (single, fleet, floor) [s per robot-tick] for n robots."""
+    specs = specs_for(n, mixed)
+    singles = [TickEngine(spec) for spec in specs.values()]
+    fleet = FleetEngine(specs)
+    for i, engine in enumerate(singles):
+        engine.offer_twist(0.2, 0.01 * (i % 50), T0)
+        fleet[f'r{i}'].offer_twist(0.2, 0.01 * (i % 50), T0)
+
+    def tick_singles(k):
+        t_ns = T0 + k * DT_NS
+        for engine in singles:
+            engine.tick(t_ns)
+
+    def tick_fleet(k):
+        fleet.tick(T0 + k * DT_NS)
+
+    model = get_model('diff_drive')
+    x = np.zeros((n, 3))
+    u = np.tile([6.0, 5.0], (n, 1))
+    p = dict(model.param_defaults)
+
+    def floor(k):
+        batch_step(model, 'exact', x, u, 0.02, p)
+
+    return (per_tick(tick_singles, budget) / n, per_tick(tick_fleet, budget) / n,
+            per_tick(floor, budget) / n)
+
+
+def main():
+    """Print the tables."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--budget', type=float, default=1.0,
+                        help='seconds of timing per cell (default 1)')
+    parser.add_argument('--sizes', type=int, nargs='+', default=[1, 10, 100, 1000])
+    args = parser.parse_args()
+    print(f'{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, '
+          f'Python {platform.python_version()}, numpy {np.__version__}')
+    for title, mixed in (('1. diff_drive fleet, no noise', False),
+                         ('2. mixed fleet (diff_drive + bicycle, noise per robot, 2 batches)',
+                          True)):
+        rows = []
+        for n in args.sizes:
+            single, fleet, floor = measure(n, mixed, args.budget)
+            rows.append([n, f'{single * 1e6:.2f}', f'{fleet * 1e6:.2f}', f'{floor * 1e6:.3f}',
+                         f'{single / fleet:.2f}', f'{fleet * n * 1e3:.3f}'])
+        table(f'{title}: best time per robot-tick [us]',
+              ['N', 'single', 'fleet', 'numpy floor', 'single/fleet', 'fleet tick [ms]'],
+              rows)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,246 @@
+"""
+The fleet stepper in-process: N robots ticked as batches equal N single TickEngines, bit for bit.
+
+The reference is independent of the batching: each robot's twin is a plain ``TickEngine``
+(its own Simulator stepping one robot on plain floats) fed the same commands at the same
+stamps. Every field of every tick is compared by its bits (``float.hex``, so -0.0 and 0.0
+differ), over a mixed fleet that exercises what each robot keeps to itself: model parameters,
+input and twist limits, timeouts, stale stamps, steering input, seeded noise, refusals of
+commands outside the model's domain or overflowing the state, resets and teleports.
+"""
+
+import math
+import random
+
+from closed_forms import arc
+import pytest
+from robodyn_ros.core import (
+    CoreError, FleetEngine, InputLimits, RobotSpec, TickEngine, TwistLimits)
+from robodyn_ros.core import fleet as fleet_module
+
+T0 = 1_000_000_000_000  # [ns] an arbitrary clock origin
+DT_NS = 20_000_000  # 50 Hz
+
+
+def tick_ns(k):
+    """Stamp [ns] of tick k."""
+    return T0 + k * DT_NS
+
+
+def mixed_specs():
+    """Return name -> RobotSpec: several robots per (model, method) group, all different."""
+    specs = {}
+    for i in range(4):
+        specs[f'dd{i}'] = RobotSpec(
+            model='diff_drive', params={'wheel_radius': 0.03 + 0.005 * i},
+            noise_std=(0.01 * i, 0.02, 0.005 * i) if i else None, noise_seed=100 + i,
+            cmd_vel_timeout=0.1 + 0.1 * i, x0=(i, -i, 0.3 * i),
+            limits=InputLimits.symmetric((8.0 + i, 9.0), (40.0, None)) if i % 2 else None,
+            twist_limits=TwistLimits(linear_upper=0.3, linear_rate=2.0) if i == 3 else None)
+    for i in range(3):
+        specs[f'car{i}'] = RobotSpec(
+            model='bicycle', params={'wheelbase': 0.25 + 0.05 * i},
+            steering_input='angle' if i == 2 else 'yaw_rate',
+            noise_std=(0.01, 0.01, 0.01), noise_seed=7 + i, cmd_vel_timeout=0.3,
+            limits=InputLimits(upper=(1.0, 0.5), lower=(-1.0, -0.5), rate=(None, 3.0)))
+    for i, method in enumerate(('rk4', 'rk4', 'euler', 'midpoint')):
+        specs[f'uni{i}'] = RobotSpec(model='unicycle', method=method, cmd_vel_timeout=0.25,
+                                     noise_std=(0.0, 0.03, 0.01), noise_seed=i)
+    specs['car_rk'] = RobotSpec(model='bicycle', method='rk4', noise_std=(0.02, 0.0, 0.01),
+                                noise_seed=3)
+    specs['dyn0'] = RobotSpec(model='unicycle_dynamic', noise_std=(0.0, 0.0, 0.01, 0.02),
+                              noise_seed=5, limits=InputLimits.symmetric((2.0, 1.5)))
+    specs['dyn1'] = RobotSpec(model='unicycle_dynamic', x0=(1.0, 1.0, 3.0, 0.2))
+    specs['di0'] = RobotSpec(model='double_integrator', method='euler',
+                             noise_std=(0.01, 0.01, 0.0, 0.0), noise_seed=9)
+    return specs
+
+
+def bits(values):
+    """Return the exact bits of a sequence of floats."""
+    return [float(v).hex() for v in values]
+
+
+def fingerprint(result):
+    """Every field of a TickResult, floats by their bits."""
+    return (bits(result.state), bits(result.u_applied), bits(result.twist), result.clipped,
+            result.timed_out, None if result.refusal is None else str(result.refusal),
+            result.fresh, result.epoch)
+
+
+def offer(rng, name, engine, k):
+    """Offer a random command (or none) to the robot at tick k; the same for both twins."""
+    now = tick_ns(k)
+    roll = rng.random()
+    if roll < 0.45 or (k // 30) % 3 == 2:  # every third spell of 30 ticks silent: timeouts
+        return
+    if roll < 0.75:
+        engine.offer_twist(rng.uniform(-1.5, 1.5), rng.uniform(-2.5, 2.5), now)
+    elif roll < 0.80:  # stamped: fresh, or older than every timeout (stale)
+        age = rng.choice((0, DT_NS, 60 * DT_NS))
+        engine.offer_twist(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), now, now - age)
+    elif roll < 0.85 and name.startswith('dd'):
+        engine.offer_wheel_speeds(rng.uniform(-10, 10), rng.uniform(-10, 10), now)
+    elif roll < 0.90:
+        model = engine.model
+        if model.name == 'bicycle':  # a steering angle outside (-pi/2, pi/2): refused
+            engine.offer_input((0.5, rng.choice((0.2, 1.7, -2.0))), now)
+        else:
+            engine.offer_input([rng.uniform(-2, 2) for _ in range(model.n_inputs)], now)
+    elif roll < 0.92:  # overflows the state: refused, the last input drives instead
+        engine.offer_input([1e308] * engine.model.n_inputs, now)
+    elif roll < 0.94:
+        engine.offer_twist(math.nan, 0.0, now)
+    elif roll < 0.96:
+        engine.teleport(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-4, 4))
+    elif roll < 0.97:
+        engine.reset()
+    else:
+        engine.offer_twist(rng.uniform(-0.5, 0.5), 0.0, now)
+
+
+def drive(specs, ticks, seed=1, min_batch=1):
+    """Drive a fleet and each robot's single twin with the same commands; return both."""
+    fleet = FleetEngine(specs, min_batch=min_batch)
+    singles = {name: TickEngine(spec) for name, spec in specs.items()}
+    fleet_out = {name: [] for name in specs}
+    single_out = {name: [] for name in specs}
+    rng_fleet, rng_single = random.Random(seed), random.Random(seed)
+    for k in range(1, ticks + 1):
+        for name in specs:
+            offer(rng_fleet, name, fleet[name], k)
+            offer(rng_single, name, singles[name], k)
+        for name, result in fleet.tick(tick_ns(k)).items():
+            fleet_out[name].append(fingerprint(result))
+        for name, engine in singles.items():
+            single_out[name].append(fingerprint(engine.tick(tick_ns(k))))
+    return fleet, singles, fleet_out, single_out
+
+
+@pytest.mark.parametrize('min_batch', [1, FleetEngine.MIN_BATCH])
+def test_a_mixed_fleet_ticks_bit_for_bit_as_single_engines_including_noise(min_batch):
+    # min_batch 1: every group, even of one robot, is one batched core call.
+    specs = mixed_specs()
+    fleet, singles, fleet_out, single_out = drive(specs, 400, min_batch=min_batch)
+    for name in specs:
+        assert fleet_out[name] == single_out[name], name
+        assert vars(fleet[name].counts) == vars(singles[name].counts), name
+    # The run exercised what it claims: refusals, timeouts, clipping, stale stamps and noise.
+    refused = sum(r[5] is not None for out in fleet_out.values() for r in out)
+    counts = [fleet[name].counts for name in specs]
+    assert refused > 20
+    assert sum(c.timeouts for c in counts) > 20
+    assert sum(c.limited_ticks for c in counts) > 20
+    assert sum(c.stale for c in counts) > 5
+    assert any('outside the open interval' in r[5] for r in fleet_out['car_rk'] if r[5])
+    assert any('non-finite' in r[5] for out in fleet_out.values() for r in out if r[5])
+
+
+def test_noise_is_per_robot_and_seeded():
+    # Two robots alike but for the seed drift apart; alone, each draws what it draws in the
+    # fleet (the previous test), so the fleet did not share or reorder the streams.
+    spec = RobotSpec(model='diff_drive', noise_std=(0.05, 0.05, 0.05), noise_seed=1)
+    specs = {'a': spec, 'b': RobotSpec(**{**vars(spec), 'noise_seed': 2}), 'c': spec}
+    fleet = FleetEngine(specs)
+    for k in range(1, 51):
+        for name in specs:
+            fleet[name].offer_twist(0.2, 0.1, tick_ns(k))
+        out = fleet.tick(tick_ns(k))
+    assert out['a'].state == out['c'].state
+    assert out['a'].state != out['b'].state
+    clean = arc((0.0, 0.0, 0.0), 0.2, 0.1, 50 * 0.02)
+    assert out['a'].state != pytest.approx(clean, abs=1e-6)
+
+
+def test_robots_sharing_model_and_method_are_one_core_call_on_a_batch(monkeypatch):
+    calls = []
+    real = fleet_module.batch_step
+
+    def counting(model, method, x, u, dt, p):
+        calls.append((model.name, method, x.shape, u.shape))
+        return real(model, method, x, u, dt, p)
+
+    monkeypatch.setattr(fleet_module, 'batch_step', counting)
+    specs = mixed_specs()
+    fleet = FleetEngine(specs, min_batch=1)
+    for name in specs:
+        fleet[name].offer_twist(0.3, 0.2, tick_ns(1))
+    fleet.tick(tick_ns(1))
+    assert sorted(calls) == sorted([
+        ('diff_drive', 'exact', (4, 3), (4, 2)), ('bicycle', 'exact', (3, 3), (3, 2)),
+        ('unicycle', 'rk4', (2, 3), (2, 2)), ('unicycle', 'euler', (1, 3), (1, 2)),
+        ('unicycle', 'midpoint', (1, 3), (1, 2)), ('bicycle', 'rk4', (1, 3), (1, 2)),
+        ('unicycle_dynamic', 'rk4', (2, 4), (2, 2)),
+        ('double_integrator', 'euler', (1, 4), (1, 2))])
+    assert [key for key, _ in fleet.groups()][0] == ('diff_drive', 'exact', 0.02)
+    # By default a group smaller than MIN_BATCH steps robot by robot: only the 4 diff_drives
+    # are batched.
+    calls.clear()
+    FleetEngine(specs).tick(tick_ns(1))
+    assert calls == [('diff_drive', 'exact', (4, 3), (4, 2))]
+
+
+def test_a_large_batch_of_one_model_matches_single_engines():
+    # 200 diff-drive robots with per-robot geometry in one batch, against the closed form too.
+    specs = {f'r{i}': RobotSpec(model='diff_drive', cmd_vel_timeout=0.0,
+                                params={'wheel_separation': 0.1 + 0.001 * i},
+                                x0=(0.1 * i, 0.0, 0.0)) for i in range(200)}
+    fleet = FleetEngine(specs)
+    singles = {name: TickEngine(spec) for name, spec in specs.items()}
+    for i, name in enumerate(specs):
+        fleet[name].offer_twist(0.2, 0.01 * (i - 100), tick_ns(1))
+        singles[name].offer_twist(0.2, 0.01 * (i - 100), tick_ns(1))
+    for k in range(1, 101):
+        out = fleet.tick(tick_ns(k))
+        for name, engine in singles.items():
+            assert fingerprint(out[name]) == fingerprint(engine.tick(tick_ns(k)))
+    for i, name in enumerate(specs):
+        pose = arc((0.1 * i, 0.0, 0.0), 0.2, 0.01 * (i - 100), 100 * 0.02)
+        assert out[name].state == pytest.approx(pose, abs=1e-9)
+
+
+def test_robots_added_and_removed_between_ticks_leave_the_others_undisturbed():
+    spec = RobotSpec(model='unicycle', cmd_vel_timeout=0.0, noise_std=(0.01, 0.01, 0.01),
+                     noise_seed=4)
+    fleet = FleetEngine({'a': spec})
+    alone = TickEngine(spec)
+    fleet['a'].offer_twist(0.5, 0.2, tick_ns(1))
+    alone.offer_twist(0.5, 0.2, tick_ns(1))
+    out = {}
+    for k in range(1, 101):
+        if k == 30:
+            fleet.add('b', RobotSpec(model='unicycle', x0=(2.0, 3.0, 1.0)))
+            fleet['b'].offer_twist(1.0, 0.0, tick_ns(k))
+        if k == 31:  # the new robot's first tick moved it from its initial pose
+            assert out['b'].state == pytest.approx(
+                [2.0 + 0.02 * math.cos(1.0), 3.0 + 0.02 * math.sin(1.0), 1.0], abs=1e-15)
+        if k == 60:
+            fleet.remove('b')
+        out = fleet.tick(tick_ns(k))
+        assert fingerprint(out['a']) == fingerprint(alone.tick(tick_ns(k)))
+        assert set(out) == ({'a', 'b'} if 30 <= k < 60 else {'a'})
+
+
+def test_membership_errors_name_the_robot_and_change_nothing():
+    fleet = FleetEngine({'a': RobotSpec(model='unicycle')})
+    with pytest.raises(CoreError, match="'a' is already"):
+        fleet.add('a', RobotSpec(model='unicycle'))
+    with pytest.raises(CoreError, match="no robot 'zz'"):
+        fleet.remove('zz')
+    with pytest.raises(CoreError, match='unknown model'):
+        fleet.add('b', RobotSpec(model='tank'))
+    assert fleet.names == ['a'] and len(fleet) == 1 and 'b' not in fleet
+
+
+def test_reset_puts_every_robot_back_at_rest():
+    specs = {'a': RobotSpec(model='unicycle', x0=(1.0, 2.0, 0.5)),
+             'b': RobotSpec(model='bicycle')}
+    fleet = FleetEngine(specs)
+    for k in range(1, 11):
+        for name in specs:
+            fleet[name].offer_twist(0.5, 0.3, tick_ns(k))
+        fleet.tick(tick_ns(k))
+    fleet.reset()
+    out = fleet.tick(tick_ns(11))
+    assert out['a'].state == [1.0, 2.0, 0.5] and out['b'].state == [0.0, 0.0, 0.0]
+    assert out['a'].u_applied == [0.0, 0.0] and out['a'].epoch == 1
