@@ -31,6 +31,7 @@ setup(
             'replay = robodyn_ros.cli.replay:main',
             'regress = robodyn_ros.cli.regress:main',
             'plot = robodyn_ros.cli.plot:main',
+            'recover = robodyn_ros.cli.recover:main',
         ],
     },
 )

@@ -39,7 +39,8 @@ def _record(domain: int, bag, *args: str) -> rosproc.RosProcess:
 
 @pytest.mark.dds
 @pytest.mark.parametrize('storage, sig', [('mcap', signal.SIGINT),
-                                          ('sqlite3', signal.SIGTERM)])
+                                          ('sqlite3', signal.SIGTERM),
+                                          ('mcap', signal.SIGHUP)])
 def test_record_round_trip(tmp_path, storage, sig):
     bag = tmp_path / 'bag'
     with rosproc.allocate_domain() as lease, rosproc.Probe(lease.domain_id) as probe:
@@ -91,6 +92,46 @@ def test_record_round_trip(tmp_path, storage, sig):
         assert msg.child_frame_id == 'base_link'
     assert [m.linear.x for m in twists] == [0.01 * i for i in range(0, N, 10)]
     assert poses[0].pose.position.y == 4.5
+    if storage == 'mcap':  # publish_time: the sender's source timestamp, before the receipt
+        from mcap.reader import make_reader
+        with next(bag.glob('*.mcap')).open('rb') as stream:
+            times = [(m.publish_time, m.log_time) for _, _, m in
+                     make_reader(stream).iter_messages()]
+        assert all(before <= p <= log <= after for p, log in times), times[:3]
+        assert sum(p < log for p, log in times) == len(times)
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_record_killed_loses_at_most_the_last_second(tmp_path, storage):
+    """A real SIGKILL of record: recover gets every message sent up to 1 s before the kill."""
+    from robodyn_ros.bag import BagInterruptedError
+    from robodyn_ros.bag.recover import recover
+    bag = tmp_path / 'bag'
+    sent: list[int] = []  # wall clock [ns] at which message i was published
+    with rosproc.allocate_domain() as lease, rosproc.Probe(lease.domain_id) as probe:
+        with _record(lease.domain_id, bag, '--storage', storage, 'odom',
+                     '--type', 'odom:=nav_msgs/msg/Odometry') as rec:
+            pub = probe.publisher('/odom', Odometry, rosproc.COLLECT)
+            probe.wait_for_subscriber('/odom', Odometry)
+            end = time.monotonic() + 2.5
+            while time.monotonic() < end:
+                pub.publish(_odom(len(sent)))
+                sent.append(time.time_ns())
+                probe.spin_for(0.01)
+            rec.proc.kill()
+            killed_at = time.time_ns()
+            assert rec.wait(10.0) == -signal.SIGKILL
+    with pytest.raises(BagInterruptedError):
+        BagReader(bag).open()
+    result = recover(bag)
+    with BagReader(result.output) as reader:
+        xs = [reader.decode('nav_msgs/msg/Odometry', d).pose.pose.position.x
+              for _, _, d in reader.messages(['/odom'])]
+    due = sum(t <= killed_at - 1_000_000_000 for t in sent)
+    assert due > 50
+    assert len(xs) >= due, (len(xs), due, len(sent))
+    assert xs == [0.001 * i for i in range(len(xs))]  # in order, none missing, none changed
 
 
 @pytest.mark.dds

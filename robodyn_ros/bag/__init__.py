@@ -8,14 +8,15 @@ replay as a bag, ``synthetic`` builds bags from arrays.
 """
 
 from robodyn_ros.bag.errors import (
-    BagError, BagExistsError, BagFormatError, BagNotFoundError, BagWriteError,
-    TopicNotFoundError, TopicTypeError, UnsupportedSerializationError)
+    BagError, BagExistsError, BagFormatError, BagInterruptedError, BagNotFoundError,
+    BagWriteError, TopicNotFoundError, TopicTypeError, UnsupportedSerializationError)
 from robodyn_ros.bag.qos import QosSpec
 from robodyn_ros.bag.reader import BagReader, detect_storage, TopicInfo
 from robodyn_ros.bag.writer import BagWriter, STORAGES
 
 __all__ = [
-    'BagError', 'BagExistsError', 'BagFormatError', 'BagNotFoundError', 'BagWriteError',
+    'BagError', 'BagExistsError', 'BagFormatError', 'BagInterruptedError', 'BagNotFoundError',
+    'BagWriteError',
     'TopicNotFoundError', 'TopicTypeError', 'UnsupportedSerializationError',
     'BagReader', 'BagWriter', 'detect_storage', 'QosSpec', 'STORAGES', 'TopicInfo',
 ]

@@ -13,6 +13,10 @@ class BagFormatError(BagError):
     """The bag is corrupt, truncated, of an unknown storage or inconsistent with its metadata."""
 
 
+class BagInterruptedError(BagFormatError):
+    """The bag was never closed (its recorder was killed, or is still recording)."""
+
+
 class UnsupportedSerializationError(BagError):
     """A topic is stored in a serialisation other than CDR."""
 

@@ -23,6 +23,7 @@ from typing import Any
 from robodyn_ros.bag.errors import (
     BagError,
     BagFormatError,
+    BagInterruptedError,
     BagNotFoundError,
     one_line,
     TopicNotFoundError,
@@ -50,6 +51,15 @@ MAGIC_ZSTD = b'\x28\xb5\x2f\xfd'
 
 METADATA_VERSION = 9
 """The rosbag2 metadata version Jazzy writes (and the newest the reader reads)."""
+
+RECORDING_KEY = 'robodyn_ros.recording'
+RECORDING_VALUE = 'in progress'
+"""``custom_data`` mark of the metadata.yaml written at open (not in the one written on close)."""
+
+
+def recover_hint(path: Path | str) -> str:
+    """Return the advice given for a bag whose recording did not end cleanly."""
+    return f'`recover {path}` rebuilds a readable copy from what reached the disk'
 
 
 @dataclass(frozen=True)
@@ -143,7 +153,13 @@ def detect_storage(path: Path) -> str:
         f'{path}: not an mcap or sqlite3 storage file (starts with {head[:8]!r})')
 
 
-def _load_metadata(path: Path) -> dict[str, Any]:
+def load_metadata(path: Path) -> dict[str, Any]:
+    """
+    Return the ``rosbag2_bagfile_information`` of a metadata.yaml.
+
+    :raises BagFormatError: Unreadable, not YAML, or without that key.
+
+    """
     try:
         document = YAML(typ='safe').load(path.read_text())
     except OSError as err:
@@ -205,7 +221,7 @@ class BagReader:
         if self.path.is_dir():
             meta_path = self.path / 'metadata.yaml'
             if meta_path.exists():
-                metadata = _load_metadata(meta_path)
+                metadata = load_metadata(meta_path)
                 files = self._files_from_metadata(metadata)
             else:
                 files = self._scan_directory()
@@ -222,6 +238,10 @@ class BagReader:
         custom = metadata.get('custom_data') if metadata is not None else None
         if isinstance(custom, dict):
             self.custom_data = {str(k): str(v) for k, v in custom.items()}
+        if self.custom_data.get(RECORDING_KEY) == RECORDING_VALUE:
+            raise BagInterruptedError(
+                f'{self.path}: interrupted recording (never closed: metadata.yaml is the one '
+                f'written when it was opened); {recover_hint(self.path)}')
 
         kinds: set[str] = set()
         for file in files:
@@ -231,12 +251,18 @@ class BagReader:
                 kind = detect_storage(file)
                 if kind == 'zstd':
                     raise BagFormatError(f'{file}: nested zstd compression')
+            journal = file.with_name(file.name + '-journal')
+            if kind == 'sqlite3' and journal.exists() and journal.stat().st_size > 0:
+                raise BagInterruptedError(
+                    f'{file}: interrupted recording (its journal {journal.name} is left: the '
+                    f'writer died inside a transaction); {recover_hint(self.path)}')
             reader = McapReader(file) if kind == 'mcap' else Sqlite3Reader(file)
             try:
                 reader.open()
             except Exception as err:  # noqa: B902 - the storage libraries raise many kinds
                 raise BagFormatError(
-                    f'{file}: corrupt or truncated {kind} storage ({one_line(err)})') from None
+                    f'{file}: corrupt or truncated {kind} storage ({one_line(err)}); if its '
+                    f'recording was interrupted, {recover_hint(self.path)}') from None
             self._readers.append(reader)
             kinds.add(kind)
         self.storage = '+'.join(sorted(kinds))
@@ -264,14 +290,22 @@ class BagReader:
 
     def _scan_directory(self) -> list[Path]:
         files = []
+        empty = []
         for file in sorted(self.path.iterdir()):
             if file.is_file():
+                if file.stat().st_size == 0:
+                    empty.append(file.name)
+                    continue
                 try:
                     kind = detect_storage(file)
                 except BagError:
                     continue
                 if kind in ('mcap', 'sqlite3'):
                     files.append(file)
+        if not files and empty:
+            raise BagFormatError(
+                f'{self.path}: no metadata.yaml, and {", ".join(empty)} '
+                f'{"is" if len(empty) == 1 else "are"} empty (0 bytes): nothing was recorded')
         if not files:
             raise BagNotFoundError(
                 f'{self.path}: neither metadata.yaml nor any mcap or sqlite3 file in directory')

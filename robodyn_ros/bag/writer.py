@@ -1,32 +1,56 @@
 """
-Writing rosbag2 bags the way Jazzy's rosbag2 does, on top of rosbags.
+Writing rosbag2 bags the way Jazzy's rosbag2 does, crash-safe, on rosbags' storage plugins.
 
 Metadata version 9, mcap by default (sqlite3 on request), message definitions and RIHS01 type
-hashes from the rosbags Jazzy typestore, the offered QoS profiles of each topic and the receive
-timestamp of each message.
+hashes from the rosbags Jazzy typestore, the offered QoS profiles of each topic, the receive
+timestamp of each message and (mcap) the sender's source timestamp as its publish time;
+``ros_distro`` is ``$ROS_DISTRO`` (``jazzy`` when unset).
+
+Crash safety: written data reaches the disk at least every ``FLUSH_INTERVAL`` (``plugins``
+says how, per storage); ``metadata.yaml`` is written at open (marked as a recording in
+progress), rewritten when a topic or custom data is added, and rewritten complete on close. A
+bag whose writer died keeps that mark, which the reader reports, naming ``recover``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 import contextlib
+from io import StringIO
 import os
 from pathlib import Path
 import shutil
 import sqlite3
 import tempfile
+import time
 from types import TracebackType
+from typing import Any
 
 from robodyn_ros.bag.errors import BagExistsError, BagWriteError, one_line
+from robodyn_ros.bag.plugins import FLUSH_INTERVAL, McapStorage, Sqlite3Storage
 from robodyn_ros.bag.qos import qos_to_rosbags, QosSpec
-from robodyn_ros.bag.reader import METADATA_VERSION
+from robodyn_ros.bag.reader import METADATA_VERSION, RECORDING_KEY, RECORDING_VALUE
 from robodyn_ros.bag.typestore import knows_type, TYPESTORE
-from rosbags.interfaces import Connection
-from rosbags.rosbag2 import (
-    CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError)
+from rosbags.interfaces import (
+    Connection, ConnectionExtRosbag2, MessageDefinition, MessageDefinitionFormat)
+from rosbags.rosbag2.enums import CompressionMode
+from rosbags.rosbag2.metadata import dump_qos_v9
+from ruamel.yaml import YAML
+
+try:  # Python 3.14 ships zstd in the standard library; rosbags depends on the backport.
+    from compression import zstd  # type: ignore[import-not-found]
+except ImportError:  # pragma: no cover - depends on the interpreter
+    from backports import zstd  # type: ignore[no-redef]
 
 STORAGES = ('mcap', 'sqlite3')
 """Storage plugins the writer offers; ``mcap`` is Jazzy's default."""
+
+__all__ = ['BagWriter', 'FLUSH_INTERVAL', 'ros_distro', 'STORAGES']
+
+
+def ros_distro() -> str:
+    """Return the ROS distribution a bag is written for: ``$ROS_DISTRO``, else ``jazzy``."""
+    return os.environ.get('ROS_DISTRO', '').strip() or 'jazzy'
 
 
 @contextlib.contextmanager
@@ -44,12 +68,20 @@ def _refused_write(what: str, after: str = '') -> Iterator[None]:
         raise BagWriteError(f'{what}: {reason}{after}') from None
 
 
+def _yaml_text(document: Any) -> str:
+    yaml = YAML(typ='safe')
+    yaml.default_flow_style = False
+    stream = StringIO()
+    yaml.dump(document, stream)
+    return stream.getvalue()
+
+
 class BagWriter:
     """
-    Write a new rosbag2 bag the way Jazzy's rosbag2 does (metadata version 9).
+    Write a new rosbag2 bag the way Jazzy's rosbag2 does (metadata version 9), crash-safe.
 
     Messages are serialised CDR bytes (from ``rclpy.serialization.serialize_message`` or
-    :func:`serialize`); ``write`` takes the receive timestamp in nanoseconds.
+    ``typestore.serialize``); ``write`` takes the receive timestamp in nanoseconds.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, storage: str = 'mcap',
@@ -75,20 +107,31 @@ class BagWriter:
         self.compress = compress
         if self.path.exists() and not overwrite:
             raise BagExistsError(f'{self.path} exists already, not overwriting')
-        self._writer: Writer | None = None
+        self.ros_distro = ros_distro()
+        self._plugin: McapStorage | Sqlite3Storage | None = None
+        self._target = self.path  # where the bag is written (a staging directory with overwrite)
         self._staging: Path | None = None
         self._connections: dict[str, Connection] = {}
+        self._types: set[str] = set()
+        self._custom_data: dict[str, str] = {}
+        self._start_ns = 2**63 - 1
+        self._end_ns = 0
+        self._next_flush = 0.0
         self.counts: dict[str, int] = {}
+
+    @property
+    def _message_compressed(self) -> bool:
+        return self.compress and self.storage == 'sqlite3'
 
     def open(self) -> None:  # noqa: A003 - the rosbags vocabulary
         """
-        Create the bag directory and its storage file.
+        Create the bag directory, its storage file (header on disk) and its metadata.yaml.
 
         :raises BagExistsError: The path appeared meanwhile and overwriting is off.
         :raises BagWriteError: The path cannot be created.
 
         """
-        target = self.path
+        self._target = self.path
         if self.path.exists():
             if not self.overwrite:
                 raise BagExistsError(f'{self.path} exists already, not overwriting')
@@ -97,43 +140,70 @@ class BagWriter:
                     prefix=f'.{self.path.name}.partial-', dir=self.path.parent))
             except OSError as err:
                 raise BagWriteError(f'cannot create bag {self.path}: {err.strerror}') from None
-            target = self._staging / self.path.name
-        plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
+            self._target = self._staging / self.path.name
+        try:
+            self._target.mkdir(mode=0o755, parents=True)
+        except FileExistsError:
+            raise BagExistsError(f'{self.path} exists already, not overwriting') from None
+        except OSError as err:
+            raise BagWriteError(f'cannot create bag {self.path}: {err.strerror}') from None
         try:
             with _refused_write(f'cannot create bag {self.path}'):
-                self._writer = Writer(target, version=METADATA_VERSION, storage_plugin=plugin)
-                if self.compress:
-                    self._writer.set_compression(
-                        CompressionMode.STORAGE if self.storage == 'mcap'
-                        else CompressionMode.MESSAGE, CompressionFormat.ZSTD)
-                self._writer.open()
-        except WriterError as err:
-            raise BagExistsError(one_line(err)) from None
+                if self.storage == 'mcap':
+                    self._plugin = McapStorage(
+                        self._target, CompressionMode.STORAGE if self.compress
+                        else CompressionMode.NONE)
+                else:
+                    self._plugin = Sqlite3Storage(self._target, CompressionMode.NONE,
+                                                  self.ros_distro)
+                self._write_metadata(complete=False)
         except BagWriteError:
-            self._writer = None
+            self._plugin = None
             raise
+        self._next_flush = time.monotonic() + FLUSH_INTERVAL
 
-    def add_topic(self, topic: str, msgtype: str, *, qos: Sequence[QosSpec] = ()) -> None:
+    def add_topic(self, topic: str, msgtype: str, *, qos: Sequence[QosSpec] = (),
+                  msgdef: str | None = None, type_hash: str | None = None) -> None:
         """
-        Register a topic with its Jazzy message definition, type hash and offered QoS.
+        Register a topic with its message definition, type hash and offered QoS.
+
+        :param msgdef: The ``ros2msg`` definition; default: the Jazzy typestore's.
+        :param type_hash: The RIHS01 hash; default: the Jazzy typestore's. Both must be given
+            for a type the typestore lacks (``recover`` keeps what a bag recorded).
 
         :raises BagWriteError: Bag not open, unknown message type or topic added twice.
 
         """
-        writer = self._require_open()
+        plugin = self._require_open()
         if topic in self._connections:
             raise BagWriteError(f'topic {topic} added twice to {self.path}')
-        if not knows_type(msgtype):
+        known = knows_type(msgtype)
+        if not known and not (msgdef and type_hash):
             raise BagWriteError(f'message type {msgtype} is not a ROS 2 Jazzy type known here')
+        if msgdef is None:
+            msgdef, _ = TYPESTORE.generate_msgdef(msgtype, ros_version=2)
+        offered = [qos_to_rosbags(q) for q in qos]
+        conn = Connection(
+            id=len(self._connections) + 1, topic=topic, msgtype=msgtype,
+            msgdef=MessageDefinition(MessageDefinitionFormat.MSG, msgdef),
+            digest=type_hash or TYPESTORE.hash_rihs01(msgtype), msgcount=0,
+            ext=ConnectionExtRosbag2(serialization_format='cdr', offered_qos_profiles=offered),
+            owner=self)
         with _refused_write(f'cannot write bag {self.path}'):
-            self._connections[topic] = writer.add_connection(
-                topic, msgtype, typestore=TYPESTORE,
-                offered_qos_profiles=[qos_to_rosbags(q) for q in qos])
-        self.counts[topic] = 0
+            if msgtype not in self._types:
+                plugin.add_msgtype(conn)
+                self._types.add(msgtype)
+            plugin.add_connection(conn, _yaml_text(dump_qos_v9(offered)).strip())
+            self._connections[topic] = conn
+            self.counts[topic] = 0
+            self._write_metadata(complete=False)
 
     def set_custom_data(self, key: str, value: str) -> None:
-        """Store a string in the metadata's ``custom_data`` (written on close)."""
-        self._require_open().set_custom_data(key, str(value))
+        """Store a string in the metadata's ``custom_data`` (metadata.yaml is rewritten)."""
+        self._require_open()
+        self._custom_data[str(key)] = str(value)
+        with _refused_write(f'cannot write bag {self.path}'):
+            self._write_metadata(complete=False)
 
     knows_type = staticmethod(knows_type)
 
@@ -141,20 +211,51 @@ class BagWriter:
         """Tell whether a topic is registered."""
         return topic in self._connections
 
-    def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
+    def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview,
+              publish_time_ns: int | None = None) -> None:
         """
         Append one serialised message received at ``timestamp_ns``.
+
+        :param publish_time_ns: The sender's source timestamp (mcap ``publish_time``, as
+            rosbag2 writes it); None: the receive timestamp.
 
         :raises BagWriteError: Bag not open, topic not registered, or the disk refused the write.
 
         """
-        writer = self._require_open()
+        plugin = self._require_open()
         conn = self._connections.get(topic)
         if conn is None:
             raise BagWriteError(f'topic {topic} was not added to {self.path}')
+        timestamp = int(timestamp_ns)
+        if self._message_compressed:
+            data = zstd.compress(data)
         with _refused_write(f'cannot write bag {self.path}'):
-            writer.write(conn, int(timestamp_ns), data)
-        self.counts[topic] += 1
+            plugin.write(conn, timestamp, data,
+                         None if publish_time_ns is None else int(publish_time_ns))
+            self.counts[topic] += 1
+            self._start_ns = min(self._start_ns, timestamp)
+            self._end_ns = max(self._end_ns, timestamp)
+            if time.monotonic() >= self._next_flush:
+                self._flush()
+
+    def flush(self, *, force: bool = False) -> None:
+        """
+        Put what was written on disk if the last flush is ``FLUSH_INTERVAL`` old (or ``force``).
+
+        ``write`` does this by itself; call it also while no messages arrive (the recorder's
+        loop does), so that the last messages before a pause do not wait in memory.
+
+        :raises BagWriteError: The disk refused the write.
+
+        """
+        if self._plugin is not None and (force or time.monotonic() >= self._next_flush):
+            with _refused_write(f'cannot write bag {self.path}'):
+                self._flush()
+
+    def _flush(self) -> None:
+        assert self._plugin is not None
+        self._plugin.flush()
+        self._next_flush = time.monotonic() + FLUSH_INTERVAL
 
     def close(self) -> None:
         """
@@ -163,43 +264,93 @@ class BagWriter:
         :raises BagWriteError: The disk refused the final writes (the bag is then incomplete).
 
         """
-        writer, self._writer = self._writer, None
-        if writer is None:
+        plugin, self._plugin = self._plugin, None
+        if plugin is None:
             return
         with _refused_write(f'cannot finish bag {self.path}', '; the bag is incomplete'):
-            writer.close()
+            info = self._metadata(complete=True)
+            plugin.close(METADATA_VERSION, _yaml_text(info).strip())
+            self._write_yaml(info)
         if self._staging is not None:
-            staged = self._staging / self.path.name
-            old = self._staging / (self.path.name + '.old')
-            try:
-                os.replace(self.path, old)
-                os.replace(staged, self.path)
-            except OSError as err:
-                if old.exists() and not self.path.exists():
-                    os.replace(old, self.path)  # put the old bag back where it was
-                self._staging = None  # keep both bags: nothing below may remove them
-                raise BagWriteError(
-                    f'cannot replace {self.path}: {err.strerror}; old bag kept, new bag left '
-                    f'at {staged}') from None
-            shutil.rmtree(self._staging, ignore_errors=True)
-            self._staging = None
+            self._replace_old_bag()
+
+    def _replace_old_bag(self) -> None:
+        assert self._staging is not None
+        staged = self._target
+        old = self._staging / (self.path.name + '.old')
+        try:
+            os.replace(self.path, old)
+            os.replace(staged, self.path)
+        except OSError as err:
+            if old.exists() and not self.path.exists():
+                os.replace(old, self.path)  # put the old bag back where it was
+            self._staging = None  # keep both bags: nothing below may remove them
+            raise BagWriteError(
+                f'cannot replace {self.path}: {err.strerror}; old bag kept, new bag left '
+                f'at {staged}') from None
+        shutil.rmtree(self._staging, ignore_errors=True)
+        self._staging = None
 
     def abort(self) -> None:
-        """Give up without index or metadata (used after a write error)."""
-        writer, self._writer = self._writer, None
-        if writer is not None:
+        """Give up without index (used after a write error); what was flushed stays."""
+        plugin, self._plugin = self._plugin, None
+        if plugin is not None:
             try:
-                writer.abort()
+                plugin.abort()
             except Exception:  # noqa: B902 - aborting must not raise over the first error
                 pass
         if self._staging is not None:
             shutil.rmtree(self._staging, ignore_errors=True)
             self._staging = None
 
-    def _require_open(self) -> Writer:
-        if self._writer is None:
+    # -- metadata ----------------------------------------------------------------------------
+
+    def _metadata(self, *, complete: bool) -> dict[str, Any]:
+        """Return ``rosbag2_bagfile_information`` as Jazzy writes it, for the bag so far."""
+        suffix = '.mcap' if self.storage == 'mcap' else '.db3'
+        name = self._target.name + suffix
+        count = sum(self.counts.values())
+        start = self._start_ns if count else 0
+        duration = max(0, self._end_ns - self._start_ns) if count else 0
+        custom = dict(self._custom_data)
+        if not complete:
+            custom[RECORDING_KEY] = RECORDING_VALUE
+        return {
+            'version': METADATA_VERSION,
+            'storage_identifier': self.storage,
+            'relative_file_paths': [name],
+            'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': count,
+            'topics_with_message_count': [
+                {'topic_metadata': {
+                    'name': conn.topic, 'type': conn.msgtype, 'serialization_format': 'cdr',
+                    'offered_qos_profiles': dump_qos_v9(
+                        conn.ext.offered_qos_profiles),  # type: ignore[union-attr]
+                    'type_description_hash': conn.digest},
+                 'message_count': self.counts[topic] if complete else 0}
+                for topic, conn in self._connections.items()],
+            'compression_format': 'zstd' if self._message_compressed else '',
+            'compression_mode': 'message' if self._message_compressed else '',
+            'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration}, 'message_count': count}],
+            'custom_data': custom or None,
+            'ros_distro': self.ros_distro,
+        }
+
+    def _write_metadata(self, *, complete: bool) -> None:
+        self._write_yaml(self._metadata(complete=complete))
+
+    def _write_yaml(self, info: dict[str, Any]) -> None:
+        path = self._target / 'metadata.yaml'
+        tmp = path.with_suffix('.yaml.tmp')
+        tmp.write_text(_yaml_text({'rosbag2_bagfile_information': info}), 'utf8')
+        tmp.replace(path)
+
+    def _require_open(self) -> McapStorage | Sqlite3Storage:
+        if self._plugin is None:
             raise BagWriteError(f'bag {self.path} is not open for writing')
-        return self._writer
+        return self._plugin
 
     def __enter__(self) -> BagWriter:
         """Open on entering the context."""

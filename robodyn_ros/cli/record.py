@@ -16,9 +16,12 @@ a publisher appears (QoS matched to the publishers: best effort if any publisher
 local if all are). ``--discovery-timeout`` (default 5 s) only warns about topics that still
 have no publisher by then; they stay watched.
 
-Stopping: Ctrl-C, SIGTERM, the end of ``--duration`` or ``--max-messages``. Messages already
-delivered are drained, then the bag is closed (index and metadata written), so every message
-received before the signal is in the bag and the bag opens. An existing bag is never
+Stopping: Ctrl-C, SIGTERM, SIGHUP (the terminal closed), the end of ``--duration`` or
+``--max-messages``. Messages already delivered are drained, then the bag is closed (index and
+metadata written), so every message received before the signal is in the bag and the bag opens.
+Crash safety: what is received reaches the disk at least every 0.5 s (``bag.plugins``) and
+metadata.yaml is written at open, so after a SIGKILL of the recorder only the
+last second is missing; ``recover`` rebuilds a readable bag from the rest. An existing bag is never
 overwritten unless ``--overwrite`` (then it is replaced only once the new bag is closed).
 With ``--use-sim-time`` each message is stamped with the /clock time at receipt instead (as
 rosbag2's option), so a faster-than-real-time sim_node's raw commands replay against its
@@ -192,6 +195,15 @@ class Recorder(Node):
                 return
             self._on_message(topic, taken[0], taken[1])
 
+    def flush(self) -> None:
+        """Put what was received on disk once the writer's flush interval has passed."""
+        if self.error is None:
+            try:
+                self.writer.flush()
+            except BagError as err:
+                self.error = str(err)
+                self.stop_requested = True
+
     def _on_message(self, topic: _Topic, data: bytes, info: dict[str, int]) -> None:
         if self.error is not None or self.stop_requested and self.max_messages is not None \
                 and self.total >= self.max_messages:
@@ -213,7 +225,8 @@ class Recorder(Node):
                 offered = [qos_spec(i.qos_profile)
                            for i in self.get_publishers_info_by_topic(topic.name)]
                 self.writer.add_topic(topic.name, topic.msgtype or '', qos=offered)
-            self.writer.write(topic.name, stamp, data)
+            self.writer.write(topic.name, stamp, data,
+                              int(info.get('source_timestamp') or 0) or None)
         except BagError as err:
             self.error = str(err)
             self.stop_requested = True
@@ -296,6 +309,7 @@ def _record_until_stopped(opts: argparse.Namespace, recorder: 'Recorder',
                           f'after {opts.discovery_timeout:g} s; still watching',
                           file=sys.stderr)
         executor.spin_once(timeout_sec=0.02)
+        recorder.flush()
     # Drain what DDS already delivered (stops when a short spin brings nothing new).
     drain_end = time.monotonic() + DRAIN_LIMIT
     while recorder.error is None and time.monotonic() < drain_end:
@@ -357,7 +371,8 @@ def main(args: list[str] | None = None) -> int:
 
     # Our handlers stay installed until the bag is closed: a second Ctrl-C while the index is
     # written must not cut it short.
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, on_signal)
+                for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     recorder = None
     executor = SingleThreadedExecutor()
     code = EXIT_OK
