@@ -11,19 +11,20 @@ import math
 import numpy as np
 import pytest
 from robodyn_ros.core import (
-    CoreError, get_model, InputLimits, ProcessNoise, resolve_method, rollout, Simulator, step,
-    twist_to_input, validate_limits, validate_noise_std, validate_params,
+    CoreError, get_model, InputLimits, Model, ProcessNoise, resolve_method, rollout, Simulator,
+    step, twist_to_input, validate_limits, validate_noise_std, validate_params,
     wheel_speeds_to_input)
 
 NAN, INF = float('nan'), float('inf')
+# A user model without a closed form (every registered model has one).
+NO_EXACT = Model.ode(lambda x, u, p: -x, time_varying=False, name='decay')
 X3, U2 = np.zeros(3), np.array([0.5, 0.1])
 
 STEP_CASES = [
     # (model, x, u, dt, p, method, message pattern)
     ('tricycle', X3, U2, 0.1, None, None, "unknown model 'tricycle'.*unicycle"),
     ('unicycle', X3, U2, 0.1, None, 'verlet', "unknown integrator 'verlet'.*rk4"),
-    ('unicycle_dynamic', np.zeros(4), U2, 0.1, None, 'exact', 'no exact discretisation'),
-    ('double_integrator', np.zeros(4), U2, 0.1, None, 'exact', 'no exact discretisation'),
+    (NO_EXACT, np.zeros(1), np.zeros(0), 0.1, None, 'exact', 'no exact discretisation'),
     ('unicycle', np.zeros(2), U2, 0.1, None, None, r'state must have shape \(3,\)'),
     ('unicycle', np.zeros((5, 4)), U2, 0.1, None, None, r'state must have shape'),
     ('unicycle', np.zeros((2, 5, 3)), U2, 0.1, None, None, r'state must have shape'),
@@ -115,7 +116,7 @@ def test_validators_for_live_parameters():
     with pytest.raises(ValueError, match="noise std of 'theta' must be finite"):
         validate_noise_std('unicycle', (0.1, 0.1, NAN))
     with pytest.raises(ValueError, match='no exact discretisation'):
-        resolve_method('unicycle_dynamic', 'exact')
+        resolve_method(NO_EXACT, 'exact')
     with pytest.raises(ValueError, match="unknown model 'car'"):
         get_model('car')
 

@@ -231,7 +231,7 @@ def test_registry_labels_and_units():
         assert model.state_names == states and model.input_names == inputs
         assert model.input_units == input_units
         assert len(model.state_units) == len(states)
-        assert (model.exact is not None) == (name in WHEELED)
+        assert model.exact is not None  # every registered model has its closed form
         assert model.heading_index == (None if name == 'double_integrator' else 2)
     assert MODELS['diff_drive'].param_defaults == {'wheel_radius': R_WHEEL,
                                                    'wheel_separation': L_TRACK}

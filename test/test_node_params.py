@@ -53,12 +53,13 @@ def test_defaults_build():
     assert cfg.timeout == 0.5
     assert (cfg.odom_frame, cfg.base_frame) == ('odom', 'base_link')
     assert not cfg.limits.active
-    assert config(model='unicycle_dynamic').method == 'rk4'
+    # auto: the exact zero-order-hold step, which every model the node offers has.
+    assert config(model='unicycle_dynamic').method == 'exact'
 
 
 @pytest.mark.parametrize('changes, name', [
     ({'model': 'tricycle'}, 'model'),
-    ({'integrator': 'exact', 'model': 'unicycle_dynamic'}, 'integrator'),
+    ({'integrator': 'rk45', 'model': 'unicycle'}, 'integrator'),  # adaptive: core only
     ({'wheel_radius': -0.1}, 'wheel_radius'),
     ({'publish_rate': 0.0}, 'publish_rate'),
     ({'publish_rate': 1500.0}, 'publish_rate'),

@@ -36,7 +36,7 @@ def domain():
     ({'linear.x.max_acceleration': 0.0}, 'linear.x.max_acceleration'),
     ({'model': 'unicycle', 'process_noise_std': [0.1, 0.1]}, 'process_noise_std'),
     ({'model': 'bicycle', 'max_steering_angle': 2.0}, 'max_steering_angle'),
-    ({'model': 'unicycle_dynamic', 'integrator': 'exact'}, 'integrator'),
+    ({'model': 'unicycle', 'integrator': 'rk45'}, 'integrator'),  # adaptive: not offered
     ({'pose_covariance_diagonal': [0.1, -1.0, 0.0, 0.0, 0.0, 0.0]}, 'pose_covariance_diagonal'),
 ])
 def test_bad_parameters_refused_at_start(domain, params, name):

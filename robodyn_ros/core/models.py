@@ -15,6 +15,19 @@ with S = sin(omega dt) / omega and C = (1 - cos(omega dt)) / omega = 2 sin^2(ome
 omega. For |omega dt| below a small threshold both are evaluated from their Taylor series,
 S = dt (1 - a^2/6 + a^4/120), C = dt (a/2 - a^3/24 + a^5/720) with a = omega dt, so the
 straight-line limit omega -> 0 keeps full double precision instead of dividing 0 by 0.
+
+The dynamically extended unicycle with (omega, a) held (v = v0 + a t, theta = theta0 +
+omega t) has one too. With h = omega dt / 2 and the mid-step heading theta_m = theta0 + h,
+
+    x+ + i y+ = x + i y + dt e^(i theta_m) [(v0 + a dt / 2) sinc(h) + i a dt g(h)],
+    sinc(h) = sin(h) / h,  g(h) = (sin h - h cos h) / (2 h^2) = h/6 - h^3/60 + ...,
+
+the integral of (v0 + a s) e^(i theta(s)) over the step: the chord runs along the mid-step
+heading with the mean speed times sinc(h), plus a sideways part from the acceleration. No
+division by v or a, so v crossing zero is ordinary; sinc comes from its series below |h| =
+1e-3 and g from its (11-term) series below |h| = 1.5, where the closed form would cancel, so
+omega -> 0, a -> 0 and both keep full precision. The double integrator's is the polynomial
+x+ = x + dt (v + a dt / 2), v+ = v + a dt.
 """
 
 from dataclasses import dataclass, field
@@ -29,7 +42,7 @@ __all__ = [
     'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
     'resolve_params',
     'validate_params', 'arc_displacement', 'arc_step_scalar', 'diff_drive_twist',
-    'bicycle_yaw_rate', 'cos_sin',
+    'bicycle_yaw_rate', 'cos_sin', 'sinc_g',
 ]
 
 ModelFunction = Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray]
@@ -270,10 +283,94 @@ def _unicycle_dynamic_f(x, u, p):
     return _planar_rates(x, x[..., 3], u[..., 0], u[..., 1])
 
 
+_SINC_SERIES = 1e-3  # below: sinc from 1 - h^2/6 + h^4/120 (next term h^6/5040 < 2e-22)
+_G_SERIES = 1.5  # below: g from its series; above, sin h - h cos h cancels by at most 1.2x
+# (sin h - h cos h) / h^3 = sum_{k >= 1} (-1)^(k+1) 2k h^(2k-2) / (2k+1)!; the first omitted
+# term (k = 12) is below 3e-18 relative at |h| = 1.5.
+_G_COEFFS = tuple((-1) ** (k + 1) * 2 * k / math.factorial(2 * k + 1) for k in range(1, 12))
+
+
+def _horner(coeffs, z):
+    acc = coeffs[-1]
+    for c in coeffs[-2::-1]:
+        acc = acc * z + c
+    return acc
+
+
+def sinc_g(h):
+    """
+    Return (sin(h) / h, (sin h - h cos h) / (2 h^2)), elementwise, full precision at h -> 0.
+
+    The two coefficients of the extended unicycle's exact step (see the module docstring);
+    floats or arrays.
+    """
+    h2 = h * h
+    small = np.abs(h) < _SINC_SERIES
+    mid = np.abs(h) < _G_SERIES
+    sin_h = np.sin(h)
+    sinc = np.where(small, 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0), sin_h / np.where(small, 1.0, h))
+    h_big = np.where(mid, 1.0, h)
+    g = np.where(mid, 0.5 * h * _horner(_G_COEFFS, h2),
+                 (sin_h - h_big * np.cos(h_big)) / (2.0 * h_big * h_big))
+    return sinc, g
+
+
+def _sinc_g_scalar(h):
+    """``sinc_g`` on one float (the single-robot hot path), the same formulas."""
+    h2 = h * h
+    sin_h = math.sin(h)
+    sinc = 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0) if -_SINC_SERIES < h < _SINC_SERIES \
+        else sin_h / h
+    if -_G_SERIES < h < _G_SERIES:
+        g = 0.5 * h * _horner(_G_COEFFS, h2)
+    else:
+        g = (sin_h - h * math.cos(h)) / (2.0 * h2)
+    return sinc, g
+
+
+def _unicycle_dynamic_exact(x, u, dt, p):
+    theta, v = x[..., 2], x[..., 3]
+    omega, a = u[..., 0], u[..., 1]
+    h = (0.5 * dt) * omega
+    sinc, g = sinc_g(h)
+    along = dt * (v + (0.5 * dt) * a) * sinc  # [m] along the mid-step heading
+    across = (dt * dt) * a * g  # [m] to its left
+    mid = theta + h
+    c, s = np.cos(mid), np.sin(mid)
+    return _pack(x, x[..., 0] + (along * c - across * s), x[..., 1] + (along * s + across * c),
+                 theta + omega * dt, v + a * dt)
+
+
+def _unicycle_dynamic_exact_scalar(x, u, dt, p):
+    theta, v = x[2], x[3]
+    omega, a = u[0], u[1]
+    h = (0.5 * dt) * omega
+    sinc, g = _sinc_g_scalar(h)
+    along = dt * (v + (0.5 * dt) * a) * sinc
+    across = (dt * dt) * a * g
+    mid = theta + h
+    c, s = math.cos(mid), math.sin(mid)
+    return [x[0] + (along * c - across * s), x[1] + (along * s + across * c),
+            theta + omega * dt, v + a * dt]
+
+
 # --- planar double integrator: x = (x, y, v_x, v_y), u = (a_x, a_y) -------------------------
 
 def _double_integrator_f(x, u, p):
     return _pack(x, x[..., 2], x[..., 3], u[..., 0], u[..., 1])
+
+
+def _double_integrator_exact(x, u, dt, p):
+    half = 0.5 * dt
+    return _pack(x, x[..., 0] + dt * (x[..., 2] + half * u[..., 0]),
+                 x[..., 1] + dt * (x[..., 3] + half * u[..., 1]),
+                 x[..., 2] + dt * u[..., 0], x[..., 3] + dt * u[..., 1])
+
+
+def _double_integrator_exact_scalar(x, u, dt, p):
+    half = 0.5 * dt
+    return [x[0] + dt * (x[2] + half * u[0]), x[1] + dt * (x[3] + half * u[1]),
+            x[2] + dt * u[0], x[3] + dt * u[1]]
 
 
 # Plain-float exact steps for the single-robot hot path (Simulator, step):
@@ -332,7 +429,8 @@ MODELS = {
         state_names=('x', 'y', 'theta', 'v'), state_units=('m', 'm', 'rad', 'm/s'),
         input_names=('omega', 'a'), input_units=('rad/s', 'm/s^2'),
         param_defaults={},
-        f=_unicycle_dynamic_f, exact=None, heading_index=2, constraint=_no_slip,
+        f=_unicycle_dynamic_f, exact=_unicycle_dynamic_exact, heading_index=2,
+        constraint=_no_slip, exact_scalar=_unicycle_dynamic_exact_scalar,
         input_domain=(_FREE, _FREE),
         description='dynamically extended unicycle: yaw rate and acceleration'),
     'double_integrator': Model(
@@ -340,7 +438,8 @@ MODELS = {
         state_names=('x', 'y', 'v_x', 'v_y'), state_units=('m', 'm', 'm/s', 'm/s'),
         input_names=('a_x', 'a_y'), input_units=('m/s^2', 'm/s^2'),
         param_defaults={},
-        f=_double_integrator_f, exact=None, heading_index=None, constraint=None,
+        f=_double_integrator_f, exact=_double_integrator_exact, heading_index=None,
+        constraint=None, exact_scalar=_double_integrator_exact_scalar,
         input_domain=(_FREE, _FREE),
         description='planar double integrator: world-frame accelerations'),
 }
