@@ -6,7 +6,8 @@ Import layering, read from the source with ast (see doc/ARCHITECTURE.md).
   optional dependency, imported inside a function of core/adaptive.py (on use, never at
   import time).
 - bag imports core only (of this package); node imports core only; rosbags is imported only
-  in bag (cli reaches it through bag).
+  in bag (cli reaches it through bag). maps (map files: PyYAML, Pillow) imports core only and
+  no ROS module; node and bag may import it.
 - ``robodyn_ros.cdr_patch`` (the sentinel-patching template node and bag output share) is the
   one module outside the layers that bag and node may import; it imports the standard library
   only.
@@ -117,8 +118,9 @@ SHARED = {'cdr_patch'}
 """Modules of robodyn_ros outside the layers that both bag and node may import."""
 
 
-@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag'} | SHARED),
-                                            ('node', {'core', 'node'} | SHARED)])
+@pytest.mark.parametrize('layer, allowed', [('bag', {'core', 'bag', 'maps'} | SHARED),
+                                            ('node', {'core', 'node', 'maps'} | SHARED),
+                                            ('maps', {'core', 'maps'})])
 def test_layers_import_only_downwards(layer, allowed):
     bad = []
     for path in layer_files(layer):
@@ -128,6 +130,13 @@ def test_layers_import_only_downwards(layer, allowed):
                 bad.append(f'{path.relative_to(PACKAGE.parent)}:{line}: {name}')
     assert not bad, f'{layer} may import only {sorted(allowed)} of robodyn_ros:\n' + \
         '\n'.join(bad)
+
+
+def test_maps_imports_no_ros_module():
+    bad = [f'{path.relative_to(PACKAGE.parent)}:{line}: {name}'
+           for path in layer_files('maps') for name, line in imports_of(path)
+           if is_ros_module(name.split('.')[0])]
+    assert layer_files('maps') and not bad, 'maps must not import ROS:\n' + '\n'.join(bad)
 
 
 def test_shared_modules_import_only_the_standard_library():
