@@ -4,7 +4,7 @@ Benchmark of the world geometry: laser scans and collision checks (prints tables
 Run with ``./robodyn bench bench_world`` (about a minute). Tables:
 
 1. Scan cost per robot per scan, 360 and 1080 beams, range_max 12 m and 30 m, in a
-   4000 x 4000-cell map (0.05 m cells: 200 m x 200 m of 10 m rooms with doors and pillars),
+   4000 x 4000-cell map (0.05 m cells: 200 m x 200 m of 10 m rooms with doors, 400 pillars),
    ``core.world.scan`` against the same exact grid traversal written per beam in plain Python
    (Amanatides-Woo), with the floor: one numpy gather of exactly the cells the beams
    traverse (what any numpy grid caster must at least read). The two casters' ranges are
@@ -46,7 +46,7 @@ def office_map(seed=0) -> OccupancyGrid:
             occ[d:d + DOOR, k - WALL // 2:k + WALL // 2] = False
     yy, xx = np.mgrid[0:12, 0:12]
     disc = (xx - 5.5) ** 2 + (yy - 5.5) ** 2 <= 36
-    for cx, cy in rng.integers(20, CELLS - 20, size=(3000, 2)):
+    for cx, cy in rng.integers(20, CELLS - 20, size=(400, 2)):   # one per room on average
         occ[cy - 6:cy + 6, cx - 6:cx + 6] |= disc
     return OccupancyGrid(occ, RES)
 
@@ -187,8 +187,10 @@ def main():
           f'{platform.python_version()}, {os.cpu_count()} CPUs, {platform.machine()}')
     t0 = time.perf_counter()
     grid = office_map()
+    t1 = time.perf_counter()
+    grid.clearance                      # the distance map the caster skips free space with
     print(f'map: {grid.width} x {grid.height} cells, {grid.occupied.mean():.1%} occupied '
-          f'(built in {time.perf_counter() - t0:.1f} s)')
+          f'(built in {t1 - t0:.1f} s, its clearance map in {time.perf_counter() - t1:.1f} s)')
     scan_table(grid)
     collision_table(grid)
     fleet_table(grid)

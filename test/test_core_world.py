@@ -112,6 +112,31 @@ def test_random_grid_matches_the_sampled_reference():
             assert ref - step <= got <= ref + 1e-12
 
 
+def test_clearance_is_the_chessboard_distance():
+    rng = np.random.default_rng(8)
+    for density in (0.0, 0.01, 0.2):
+        occ = rng.random((23, 31)) < density
+        occ[0, 0] = density > 0.0
+        jj, ii = np.mgrid[0:23, 0:31]
+        cells = np.argwhere(occ)
+        if cells.size:
+            brute = np.min(np.maximum(np.abs(jj[..., None] - cells[:, 0]),
+                                      np.abs(ii[..., None] - cells[:, 1])), axis=-1)
+        else:
+            brute = np.full(occ.shape, 30000)
+        np.testing.assert_array_equal(OccupancyGrid(occ, 0.1).clearance, brute)
+
+
+def test_long_open_rays_skip_free_space_exactly():
+    """A 2000-cell corridor with one post: the skip must not jump over it (or the far wall)."""
+    occ = np.zeros((20, 2000), dtype=bool)
+    occ[:, 1999] = True
+    occ[9, 1500] = True
+    grid = OccupancyGrid(occ, 0.01)
+    got = cast_rays(grid, [(0.005, 0.095), (0.005, 0.155)], [0.0, 0.0], 50.0)
+    np.testing.assert_allclose(got, [15.0 - 0.005, 19.99 - 0.005], atol=EXACT)
+
+
 def test_outside_the_grid_and_range_limits():
     grid = room_grid()
     # From outside the room's grid, looking at it: the outer wall face at x = -5.

@@ -16,9 +16,11 @@ Ray casting is exact for the grid (not sampled): every cell a ray enters is ente
 one vertical or one horizontal cell boundary, so the first occupied cell is the one behind the
 first of those crossings whose cell is occupied. The crossings are computed in closed form for
 all rays at once, in windows of growing length along the rays (the loop runs over distance
-windows, not beams), and the reported range is the distance to that boundary: exact for the
-rasterised world, so within one cell (``resolution / |cos|`` along the ray) of a continuous
-wall that the grid rasterises. Discs (other robots) are intersected analytically.
+windows, not beams); before each window a ray skips free space by the grid's chessboard
+distance map (``OccupancyGrid.clearance``, made on first use), which only drops crossings into
+free cells. The reported range is the distance to that boundary: exact for the rasterised
+world, so within one cell (``resolution / |cos|`` along the ray) of a continuous wall that the
+grid rasterises. Discs (other robots) are intersected analytically.
 """
 
 from dataclasses import dataclass
@@ -40,6 +42,7 @@ NO_RETURN_MODES = ('inf', 'range_max')
 
 _FIRST_WINDOW = 16.0  # [cells] first distance window of the ray march; doubles each pass
 _MAX_WINDOW = 512.0
+_CLEAR_CAP = 30000    # [cells] chessboard distances are stored up to this (int16)
 
 
 def _finite_pose(pose, what) -> tuple[float, float, float]:
@@ -107,6 +110,22 @@ class OccupancyGrid:
         object.__setattr__(self, '_padded', padded.reshape(-1))
 
     @property
+    def clearance(self) -> np.ndarray:
+        """
+        (height, width) int16: chessboard distance [cells] to the nearest occupied cell.
+
+        0 on occupied cells; every cell closer than this to a cell is free. Capped at 30000
+        (also where nothing is occupied). Computed on first use (two raster passes, one numpy
+        row at a time) and kept.
+        """
+        cached = self.__dict__.get('_clearance')
+        if cached is None:
+            cached = _chessboard_distance(self.occupied)
+            cached.setflags(write=False)
+            object.__setattr__(self, '_clearance', cached)
+        return cached
+
+    @property
     def width(self) -> int:
         """Cells along x."""
         return self.occupied.shape[1]
@@ -171,6 +190,35 @@ class OccupancyGrid:
 
 
 # --- rays ------------------------------------------------------------------------------------
+
+def _chessboard_distance(occupied):
+    """
+    Exact chessboard distance transform (two-pass chamfer with unit 8-neighbour weights).
+
+    Each pass runs over the rows; inside a row the left-to-right (or right-to-left)
+    recurrence d[i] = min(m[i], d[i - 1] + 1) is one cumulative minimum of m[i] - i.
+    """
+    h, w = occupied.shape
+    big = np.int32(_CLEAR_CAP)
+    d = np.where(occupied, 0, big).astype(np.int32)
+    ramp = np.arange(w, dtype=np.int32)
+    for rows, sign in ((range(h), 1), (range(h - 1, -1, -1), -1)):
+        prev = None
+        for j in rows:
+            m = d[j]
+            if prev is not None:
+                near = prev + 1
+                near[1:] = np.minimum(near[1:], prev[:-1] + 1)
+                near[:-1] = np.minimum(near[:-1], prev[1:] + 1)
+                m = np.minimum(m, near)
+            if sign > 0:
+                m = np.minimum.accumulate(m - ramp) + ramp
+            else:
+                m = (np.minimum.accumulate((m + ramp)[::-1]) - ramp[::-1])[::-1]
+            d[j] = m
+            prev = m
+    return np.minimum(d, big).astype(np.int16)
+
 
 _PAD = 2  # [cells] free border of the padded copy the ray caster gathers from
 
@@ -252,8 +300,17 @@ def _grid_ranges(grid, origins, angles, max_range):
     y_axis = _axis_setup(oy[active], dy[active])
     ax, ay, adx, ady, end = ox[active], oy[active], dx[active], dy[active], t_end[active]
     t_from = np.maximum(t_lo[active] - 1.0, 0.0)
-    window = _FIRST_WINDOW
+    clear = grid.clearance.reshape(-1)
+    window = np.full(active.size, _FIRST_WINDOW)
     while active.size:
+        # Skip free space: from a point in (or, clipped, within two cells of) cell c, every
+        # cell within the chessboard distance D(c) - 1 of c is free, and moving s along the
+        # ray moves each coordinate by at most s; so s = D - 3 crosses only free cells.
+        ci = np.clip(np.floor(ax + t_from * adx), 0, grid.width - 1)
+        cj = np.clip(np.floor(ay + t_from * ady), 0, grid.height - 1)
+        skip = clear[(cj * grid.width + ci).astype(np.intp)] - 3.0
+        t_from = np.where(skip > 0.0, np.minimum(t_from + skip, end), t_from)
+        window = np.where(skip > 0.0, _FIRST_WINDOW, window)
         t_to = t_from + window
         hit = np.minimum(_axis_hits(grid, x_axis, ay, ady, t_from, t_to, end, True),
                          _axis_hits(grid, y_axis, ax, adx, t_from, t_to, end, False))
@@ -265,7 +322,7 @@ def _grid_ranges(grid, origins, angles, max_range):
         y_axis = tuple(v[keep] for v in y_axis)
         ax, ay, adx, ady, end = ax[keep], ay[keep], adx[keep], ady[keep], end[keep]
         t_from = t_to[keep]
-        window = min(2.0 * window, _MAX_WINDOW)
+        window = np.minimum(2.0 * window[keep], _MAX_WINDOW)
     return out
 
 
