@@ -29,6 +29,7 @@ from .models import (
     arc_displacement, body_velocity, body_velocity_scalar, get_model, Model, model_names, MODELS,
     resolve_params, validate_params)
 from .noise import ProcessNoise, validate_noise_std
+from .odometry import EncoderNoise, validate_encoder_noise
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
 from .world import (
@@ -43,7 +44,7 @@ __all__ = [
     'euler', 'midpoint', 'rk4', 'INTEGRATORS', 'integrator_names', 'default_integrator',
     'resolve_method', 'step', 'wrap_angle',
     'InputLimits', 'TwistLimits', 'apply_limits', 'validate_limits',
-    'ProcessNoise', 'validate_noise_std',
+    'ProcessNoise', 'validate_noise_std', 'EncoderNoise', 'validate_encoder_noise',
     'rollout',
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',

@@ -177,6 +177,20 @@ class Simulator:
             raise CoreError(f'u is not finite: {values}')
         self._u = values
 
+    def set_state(self, x) -> None:
+        """
+        Put the state back to x, keeping the applied input, tick count, time and noise stream.
+
+        For a step the world refused (a collision): the robot stays where it was while its
+        command and rate limits go on.
+
+        :raises CoreError: x has the wrong length or is not finite (nothing changes).
+        """
+        values = _float_list(x, self._n, 'x', self.model, self.model.state_names)
+        if not all(math.isfinite(v) for v in values):
+            raise CoreError(f'x is not finite: {values}')
+        self._x = values
+
     @property
     def state(self) -> np.ndarray:
         """Return a copy of the current state vector."""
