@@ -53,12 +53,13 @@ def test_defaults_build():
     assert cfg.robot.cmd_vel_timeout == 0.5
     assert (cfg.robot.odom_frame_id, cfg.robot.base_frame_id) == ('odom', 'base_link')
     assert not cfg.robot.limits.active
-    assert config(model='unicycle_dynamic').robot.method == 'rk4'
+    # auto: the exact zero-order-hold step, which every model the node offers has.
+    assert config(model='unicycle_dynamic').robot.method == 'exact'
 
 
 @pytest.mark.parametrize('changes, name', [
     ({'model': 'tricycle'}, 'model'),
-    ({'integrator': 'exact', 'model': 'unicycle_dynamic'}, 'integrator'),
+    ({'integrator': 'rk45', 'model': 'unicycle'}, 'integrator'),  # adaptive: core only
     ({'wheel_radius': -0.1}, 'wheel_radius'),
     ({'publish_rate': 0.0}, 'publish_rate'),
     ({'publish_rate': 1500.0}, 'publish_rate'),
