@@ -15,7 +15,7 @@ import random
 from closed_forms import arc
 import pytest
 from robodyn_ros.core import (
-    CoreError, FleetEngine, InputLimits, RobotSpec, TickEngine, TwistLimits)
+    CoreError, default_integrator, FleetEngine, InputLimits, RobotSpec, TickEngine, TwistLimits)
 from robodyn_ros.core import fleet as fleet_module
 
 T0 = 1_000_000_000_000  # [ns] an arbitrary clock origin
@@ -48,9 +48,12 @@ def mixed_specs():
                                      noise_std=(0.0, 0.03, 0.01), noise_seed=i)
     specs['car_rk'] = RobotSpec(model='bicycle', method='rk4', noise_std=(0.02, 0.0, 0.01),
                                 noise_seed=3)
-    specs['dyn0'] = RobotSpec(model='unicycle_dynamic', noise_std=(0.0, 0.0, 0.01, 0.02),
-                              noise_seed=5, limits=InputLimits.symmetric((2.0, 1.5)))
-    specs['dyn1'] = RobotSpec(model='unicycle_dynamic', x0=(1.0, 1.0, 3.0, 0.2))
+    specs['dyn0'] = RobotSpec(model='unicycle_dynamic', method='rk4',
+                              noise_std=(0.0, 0.0, 0.01, 0.02), noise_seed=5,
+                              limits=InputLimits.symmetric((2.0, 1.5)))
+    specs['dyn1'] = RobotSpec(model='unicycle_dynamic', method='rk4', x0=(1.0, 1.0, 3.0, 0.2))
+    specs['dyn2'] = RobotSpec(model='unicycle_dynamic', noise_std=(0.01, 0.0, 0.0, 0.01),
+                              noise_seed=6)  # the model's default method
     specs['di0'] = RobotSpec(model='double_integrator', method='euler',
                              noise_std=(0.01, 0.01, 0.0, 0.0), noise_seed=9)
     return specs
@@ -171,6 +174,7 @@ def test_robots_sharing_model_and_method_are_one_core_call_on_a_batch(monkeypatc
         ('unicycle', 'rk4', (2, 3), (2, 2)), ('unicycle', 'euler', (1, 3), (1, 2)),
         ('unicycle', 'midpoint', (1, 3), (1, 2)), ('bicycle', 'rk4', (1, 3), (1, 2)),
         ('unicycle_dynamic', 'rk4', (2, 4), (2, 2)),
+        ('unicycle_dynamic', default_integrator('unicycle_dynamic'), (1, 4), (1, 2)),
         ('double_integrator', 'euler', (1, 4), (1, 2))])
     assert [key for key, _ in fleet.groups()][0] == ('diff_drive', 'exact', 0.02)
     # By default a group smaller than MIN_BATCH steps robot by robot: only the 4 diff_drives
