@@ -18,10 +18,25 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     """
     Return the heading [rad] in (-pi, pi] of a quaternion (its rotation about z, ZYX order).
 
+    Any non-zero finite quaternion is a rotation, normalised or not: (0, 0, 1e200, 1e200) and
+    (0, 0, 1e-200, 1e-200) are both a quarter turn. Components whose squares would overflow or
+    underflow are first scaled by a power of two (exact) bringing the largest to about 1.
+
     :raises ValueError: a zero or non-finite quaternion.
     """
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if not (math.isfinite(norm) and norm > 0.0):
-        raise ValueError(f'quaternion ({x}, {y}, {z}, {w}) is zero or not finite')
+    if not all(math.isfinite(c) for c in (x, y, z, w)):
+        raise ValueError(f'quaternion ({x}, {y}, {z}, {w}) is not finite')
+    largest = max(abs(x), abs(y), abs(z), abs(w))
+    if largest == 0.0:
+        raise ValueError(f'quaternion ({x}, {y}, {z}, {w}) is zero')
+    if not _SAFE_LOW < largest < _SAFE_HIGH:
+        shift = -math.frexp(largest)[1]  # the largest becomes 0.5 <= |c| < 1
+        x, y, z, w = (math.ldexp(c, shift) for c in (x, y, z, w))
     # Scale-free form: a non-normalised quaternion gives the same heading.
     return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
+# Magnitudes of the largest component between which the products above neither overflow nor
+# lose precision to underflow (a quaternion in this range is used exactly as given).
+_SAFE_LOW = 2.0 ** -250
+_SAFE_HIGH = 2.0 ** 250

@@ -79,8 +79,9 @@ def validate_limits(model, limits) -> InputLimits:
     """
     Check limits against a model; returns them normalised to float tuples.
 
-    :raises CoreError: wrong length, a lower bound above its upper bound, a negative rate, or a
-        bound that would pin the input at infinity.
+    :raises CoreError: wrong length, a lower bound above its upper bound, bounds that exclude
+        zero (a zero input, what no command means, would be clipped into motion), a negative
+        rate, or a bound that would pin the input at infinity.
     """
     model = get_model(model)
     m = model.n_inputs
@@ -100,6 +101,9 @@ def validate_limits(model, limits) -> InputLimits:
         if lo > hi:
             raise CoreError(f'lower bound of input {name!r} ({lo} {unit}) is above its upper '
                             f'bound ({hi} {unit})')
+        if lo > 0.0 or hi < 0.0:
+            raise CoreError(f'bounds of input {name!r} [{lo:g}, {hi:g}] {unit} exclude 0; '
+                            'allowed: lower <= 0 <= upper (zero input must stay zero)')
         if r < 0.0:
             raise CoreError(f'rate limit of input {name!r} must be >= 0 ({unit}/s), got {r}')
         dom_lo, dom_hi = model.input_domain[j]
@@ -178,6 +182,23 @@ class TwistLimits:
     angular_upper: float = _NAN
     linear_rate: float = _NAN
     angular_rate: float = _NAN
+
+    def __post_init__(self) -> None:
+        """
+        Refuse bounds that exclude zero or cross, and negative rates (NaN = off passes).
+
+        A zero twist (what no command, a timeout or a reset means) must stay zero.
+        """
+        for what, lo, hi, rate in (
+                ('linear.x', self.linear_lower, self.linear_upper, self.linear_rate),
+                ('angular.z', self.angular_lower, self.angular_upper, self.angular_rate)):
+            if lo > hi:
+                raise CoreError(f'{what} lower bound {lo:g} is above its upper bound {hi:g}')
+            if lo > 0.0 or hi < 0.0:
+                raise CoreError(f'{what} bounds [{lo:g}, {hi:g}] exclude 0; allowed: '
+                                'lower <= 0 <= upper (a zero twist must stay zero)')
+            if rate < 0.0:
+                raise CoreError(f'{what} rate limit must be >= 0, got {rate:g}')
 
     @property
     def has_rate(self) -> bool:

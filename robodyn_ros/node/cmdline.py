@@ -34,17 +34,47 @@ def init_rclpy(args: list[str], **kwargs: Any) -> str | None:
     rclpy's own signal handlers are not installed (``SignalHandlerOptions.NO``): the stop
     signals are ``stop_on_signals``'s, which the caller polls or is woken by.
 
-    rclpy raises its private RCLError (a RuntimeError) with the rcl source location appended;
-    the reason returned is the part a user can act on, for a one-line message.
+    rclpy raises its private RCLError (a RuntimeError) with the rcl source location appended,
+    after rcl logged its own "[ERROR] [rcl]: Failed to parse global arguments" line; the
+    reason returned is the part a user can act on, on one line, and rcl's line is dropped
+    (what rcl writes to stderr during a successful init is passed through).
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     kwargs.setdefault('signal_handler_options', SignalHandlerOptions.NO)
-    try:
-        rclpy.init(args=args, **kwargs)
-    except RuntimeError as exc:
-        return str(exc).split(', at ')[0].replace('failed to initialize rcl: ', '')
+    reason = None
+    with _stderr_captured() as captured:
+        try:
+            rclpy.init(args=args, **kwargs)
+        except RuntimeError as exc:
+            reason = str(exc).split(', at ')[0].replace('failed to initialize rcl: ', '')
+    if reason is not None:
+        return ' '.join(reason.split())
+    if captured:
+        sys.stderr.write(captured[0])
+        sys.stderr.flush()
     return None
+
+
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[list[str]]:
+    """Send file descriptor 2 to a temporary file inside the block; the text is then [0]."""
+    import os
+    import tempfile
+    sys.stderr.flush()
+    captured: list[str] = []
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(2)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            captured.append(tmp.read().decode(errors='replace'))
+        if not captured[0]:
+            captured.clear()
 
 
 # The signals that end a run normally: Ctrl-C, a `kill` / launch shutdown, a closed terminal.

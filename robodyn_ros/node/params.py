@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import re
 from typing import Any, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -36,6 +37,16 @@ NODE_MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic')
 #: ``integrator`` value that picks the model's default (exact where it exists, else rk4).
 AUTO_INTEGRATOR = 'auto'
 MAX_PUBLISH_RATE = 1000.0  # [Hz]
+#: Bound on |x| and |y| of a pose the robot is put at (initial_pose.*, initialpose) [m]: far
+#: beyond any map, and where a float64 still resolves a nanometre-scale step.
+MAX_POSITION = 1e7
+#: Frame ids and joint names: at most this many characters from NAME_CHARS.
+MAX_NAME_LENGTH = 256
+NAME_CHARS = 'A-Z a-z 0-9 _ - . /'
+_NAME_RE = re.compile(r'[A-Za-z0-9_./-]*')
+#: Parameters holding a frame id, a frame prefix or a joint name (checked by ``check_name``).
+NAME_PARAMETERS = ('odom_frame_id', 'base_frame_id', 'tf_frame_prefix', 'left_wheel_joint_name',
+                   'right_wheel_joint_name')
 
 _DOUBLE = ParameterType.PARAMETER_DOUBLE
 _INT = ParameterType.PARAMETER_INTEGER
@@ -120,13 +131,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     # --- limits (diff_drive_controller names, NaN = off) ---
     _limit('linear.x.max_velocity', 'm/s', 'Upper bound on the forward speed'),
     ParamSpec('linear.x.min_velocity', _DOUBLE, NAN,
-              'Lower bound on the forward speed [m/s]; NaN = -linear.x.max_velocity.'),
+              'Lower bound on the forward speed [m/s], <= 0; NaN = -linear.x.max_velocity.'),
     _limit('linear.x.max_acceleration', 'm/s^2', 'Bound on |dv/dt|'),
     _limit('linear.x.max_jerk', 'm/s^3',
            'Bound on |da/dt| of the acceleration input (unicycle_dynamic)'),
     _limit('angular.z.max_velocity', 'rad/s', 'Upper bound on the yaw rate'),
     ParamSpec('angular.z.min_velocity', _DOUBLE, NAN,
-              'Lower bound on the yaw rate [rad/s]; NaN = -angular.z.max_velocity.'),
+              'Lower bound on the yaw rate [rad/s], <= 0; NaN = -angular.z.max_velocity.'),
     _limit('angular.z.max_acceleration', 'rad/s^2', 'Bound on |d omega/dt|'),
     _limit('wheel.max_velocity', 'rad/s', 'Bound on |wheel speed| (diff_drive)'),
     _limit('wheel.max_acceleration', 'rad/s^2', 'Bound on |d wheel speed/dt| (diff_drive)'),
@@ -143,9 +154,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Bicycle: angular.z is a yaw rate (phi = atan(w L / v)) or the steering angle.',
               choices=STEERING_INPUTS),
     # --- initial pose (also the target of ~/reset) ---
-    ParamSpec('initial_pose.x', _DOUBLE, 0.0, 'Initial x in the odom frame [m].'),
-    ParamSpec('initial_pose.y', _DOUBLE, 0.0, 'Initial y in the odom frame [m].'),
-    ParamSpec('initial_pose.yaw', _DOUBLE, 0.0, 'Initial heading [rad].'),
+    ParamSpec('initial_pose.x', _DOUBLE, 0.0, 'Initial x in the odom frame [m].',
+              low=-MAX_POSITION, high=MAX_POSITION),
+    ParamSpec('initial_pose.y', _DOUBLE, 0.0, 'Initial y in the odom frame [m].',
+              low=-MAX_POSITION, high=MAX_POSITION),
+    ParamSpec('initial_pose.yaw', _DOUBLE, 0.0, 'Initial heading [rad].',
+              low=-2.0 * math.pi, high=2.0 * math.pi),
     # --- noise ---
     ParamSpec('process_noise_std', _DARRAY, [],
               "Additive process-noise std per state [state unit/sqrt(s)] in the model's state "
@@ -285,6 +299,34 @@ _TYPE_NAMES = {_DOUBLE: 'a number', _INT: 'an integer', _BOOL: 'true or false',
                _STR: 'a string', _DARRAY: 'a list of numbers'}
 
 
+def wrong_type(name: str, type_: int, value: Any) -> ParamError:
+    """Return the refusal of ``value`` for parameter ``name`` of rcl type ``type_``."""
+    allowed = _TYPE_NAMES.get(type_, Parameter.Type(type_).name.lower())
+    return ParamError(f'parameter {name!r}: {value!r} has the wrong type; allowed: {allowed}')
+
+
+_RCLPY_WRONG_TYPE = re.compile(
+    r"parameter '(?P<name>[^']*)' to '(?P<value>.*)' of type '\w+', expecting type "
+    r"'(?:Type\.)?(?P<expected>\w+)'", re.S)
+
+
+def rclpy_refusal(exc: Exception) -> ParamError:
+    """
+    Return rclpy's refusal of a parameter override (raised while a Node is made) as one line.
+
+    rclpy declares ``use_sim_time`` and ``start_type_description_service`` itself: a wrong
+    type there (``-p use_sim_time:=1``) raises InvalidParameterTypeException from ``Node``.
+    """
+    match = _RCLPY_WRONG_TYPE.search(str(exc))
+    if match is not None:
+        expected = getattr(Parameter.Type, match['expected'], None)
+        allowed = _TYPE_NAMES.get(expected.value, match['expected'].lower()) \
+            if expected is not None else match['expected'].lower()
+        return ParamError(f"parameter {match['name']!r}: {match['value']} has the wrong type; "
+                          f'allowed: {allowed}')
+    return ParamError(' '.join(str(exc).split()))
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -305,8 +347,26 @@ def check_type(spec: ParamSpec, value: Any) -> None:
         _DARRAY: isinstance(value, (list, tuple)) and all(_is_number(v) for v in value),
     }.get(spec.type_, True)
     if not ok:
-        raise ParamError(f'parameter {spec.name!r}: {value!r} has the wrong type; allowed: '
-                         f'{_TYPE_NAMES[spec.type_]}')
+        raise wrong_type(spec.name, spec.type_, value)
+
+
+def check_name(name: str, value: str) -> None:
+    """
+    Check a frame id, frame prefix or joint name (what ``NAME_PARAMETERS`` hold).
+
+    At most ``MAX_NAME_LENGTH`` characters from ``NAME_CHARS`` (ROS name characters plus
+    '-' and '.'): no spaces, newlines or other characters a TF or JointState consumer cannot
+    take. Emptiness is ``build_config``'s rule (an empty prefix is allowed).
+    """
+    if len(value) > MAX_NAME_LENGTH or not _NAME_RE.fullmatch(value):
+        shown = value if len(value) <= 40 else value[:40] + f'... ({len(value)} characters)'
+        raise ParamError(f'parameter {name!r}: {shown!r} is not allowed; allowed: at most '
+                         f'{MAX_NAME_LENGTH} characters from {NAME_CHARS}')
+
+
+def _bound(spec: ParamSpec, bound: float) -> str:
+    """Format a range bound as the parameter's type prints (an integer as an integer)."""
+    return str(int(bound)) if spec.type_ == _INT else f'{bound:g}'
 
 
 def check_value(spec: ParamSpec, value: Any) -> None:
@@ -315,22 +375,29 @@ def check_value(spec: ParamSpec, value: Any) -> None:
     if spec.choices and value not in spec.choices:
         raise ParamError(f'parameter {name!r}: {value!r} is not allowed; allowed: '
                          f'{", ".join(spec.choices)}')
+    if name in NAME_PARAMETERS:
+        check_name(name, value)
     if spec.type_ in (_DOUBLE, _INT):
-        value = float(value)
+        number = float(value)  # compared as a float, printed as given (an integer as such)
         if spec.limit:
-            if not (math.isnan(value) or (value > 0.0 and value < math.inf)):
+            if not (math.isnan(number) or (number > 0.0 and number < math.inf)):
                 raise ParamError(f'parameter {name!r}: {value} is not allowed; '
                                  'allowed: NaN (off) or a finite value > 0')
             return
-        if math.isnan(value) and name.endswith('.min_velocity'):
-            return
-        if not math.isfinite(value):
+        if name.endswith('.min_velocity'):
+            if not (math.isnan(number) or number <= 0.0):
+                raise ParamError(f'parameter {name!r}: {value} is above 0; allowed: NaN '
+                                 '(= -max_velocity) or a finite value <= 0 (the bounds must '
+                                 'contain 0, or the robot moves with no command)')
+            if math.isnan(number):
+                return
+        if not math.isfinite(number):
             raise ParamError(f'parameter {name!r}: {value} is not allowed; allowed: a finite '
                              'number')
-        if spec.low is not None and value < spec.low or spec.high is not None and \
-                value > spec.high:
+        if spec.low is not None and number < spec.low or spec.high is not None and \
+                number > spec.high:
             raise ParamError(f'parameter {name!r}: {value} is out of range; allowed: '
-                             f'[{spec.low:g}, {spec.high:g}]')
+                             f'[{_bound(spec, spec.low)}, {_bound(spec, spec.high)}]')
     elif spec.type_ == _DARRAY:
         seq = [float(v) for v in value]
         if name.endswith('_covariance_diagonal') and len(seq) != 6:
@@ -411,6 +478,13 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
     if odom_frame == base_frame:
         raise ParamError(f"parameters 'odom_frame_id' and 'base_frame_id' are both "
                          f'{odom_frame!r}; allowed: two different frames')
+    joints = (values['left_wheel_joint_name'], values['right_wheel_joint_name'])
+    for key, joint in zip(('left_wheel_joint_name', 'right_wheel_joint_name'), joints):
+        if not joint:
+            raise ParamError(f'parameter {key!r}: empty joint name; allowed: a non-empty name')
+    if joints[0] == joints[1]:
+        raise ParamError(f"parameters 'left_wheel_joint_name' and 'right_wheel_joint_name' are "
+                         f'both {joints[0]!r}; allowed: two different names')
     return SimConfig(
         values=dict(values), model=model_name, method=method,
         dt=1.0 / float(values['publish_rate']), model_params=model_params, limits=limits,
@@ -419,7 +493,7 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
         x0=tuple(x0), pose_covariance=_diag36(values['pose_covariance_diagonal']),
         twist_covariance=_diag36(values['twist_covariance_diagonal']),
         odom_frame=odom_frame, base_frame=base_frame,
-        joint_names=(values['left_wheel_joint_name'], values['right_wheel_joint_name']),
+        joint_names=joints,
         steering_input=values['steering_input'])
 
 

@@ -60,7 +60,8 @@ from std_srvs.srv import Trigger
 
 from .cmdline import init_rclpy, stop_on_signals
 from .convert import all_finite, pose_fields, twist_fields
-from .params import build_config, check_value, ParamError, PARAMETERS, SimConfig, SPECS
+from .params import (build_config, check_value, MAX_POSITION, ParamError, PARAMETERS,
+                     rclpy_refusal, SimConfig, SPECS, wrong_type)
 from .patched import PatchedMessage
 from .timing import make_sim_time_driver
 from ..core.commands import limited_twist_to_input, wheel_rates, wheel_speeds_to_input
@@ -138,9 +139,7 @@ def _declare_all(node: Node) -> dict[str, Any]:
         value = override.value
         overrides[spec.name] = _as_declared_type(spec, override)
         if overrides[spec.name].type_.value != spec.type_:
-            kind = Parameter.Type(spec.type_).name.lower().replace('_', ' ')
-            raise ParamError(f'parameter {spec.name!r}: {value!r} has the wrong type; allowed: '
-                             f'a {kind}')
+            raise wrong_type(spec.name, spec.type_, value)
         check_value(spec, overrides[spec.name].value)
     values = {}
     for spec in PARAMETERS:
@@ -148,6 +147,11 @@ def _declare_all(node: Node) -> dict[str, Any]:
             param = node.declare_parameter(spec.name, spec.default_value(), spec.descriptor())
         except ParameterException as exc:
             raise ParamError(f'parameter {spec.name!r}: {exc}') from None
+        if param.type_ == Parameter.Type.NOT_SET:
+            # Declared by type alone (an empty array): give it its (empty) value, so that
+            # GetParameters, `ros2 param get` and `ros2 param dump` can read it.
+            param = Parameter(spec.name, Parameter.Type(spec.type_), spec.declared_value(None))
+            node.set_parameters([param])
         values[spec.name] = spec.declared_value(param.value)
     known = set(SPECS) | {'use_sim_time', 'start_type_description_service'}
     unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_'))
@@ -167,7 +171,10 @@ class SimNode(Node):
 
         :raises ParamError: an invalid parameter (the message names it and what is allowed).
         """
-        super().__init__(NODE_NAME, **kwargs)
+        try:
+            super().__init__(NODE_NAME, **kwargs)
+        except ParameterException as exc:  # rclpy's own parameters (use_sim_time ...)
+            raise rclpy_refusal(exc) from None
         self._lock = threading.Lock()
         self.counters = Counters()
         values = _declare_all(self)
@@ -287,6 +294,22 @@ class SimNode(Node):
         if self._tf_msg is not None:
             self._tf_msg.header.frame_id = cfg.odom_frame
             self._tf_msg.child_frame_id = cfg.base_frame
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]
+                                  ) -> SetParametersResult:
+        """
+        Refuse a set of an undeclared parameter naming it (the parameter services call this).
+
+        rclpy's own refusal reads "undeclared parameter(s): []" (it lists an exhausted
+        generator); this one names the parameters and points at the declared ones.
+        """
+        unknown = [p.name for p in parameter_list if not self.has_parameter(p.name)]
+        if unknown:
+            return SetParametersResult(
+                successful=False,
+                reason=f'undeclared parameter(s): {", ".join(unknown)}; allowed: the '
+                       f'parameters this node declares (ros2 param list)')
+        return super().set_parameters_atomically(parameter_list)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a live change as a whole; apply it at the next tick or refuse it all."""
@@ -413,8 +436,11 @@ class SimNode(Node):
             if not (all_finite(fields) and all_finite(msg.pose.covariance)):
                 raise ValueError('a NaN or Inf field')
             yaw = quaternion_to_yaw(*fields[3:])
+            if abs(fields[0]) > MAX_POSITION or abs(fields[1]) > MAX_POSITION:
+                raise ValueError(f'a position beyond {MAX_POSITION:g} m')
         except ValueError as exc:
-            self._reject('pose', f'initialpose with {exc}: {fields}')
+            self._reject('pose', f'initialpose with {exc}: '
+                         f'({", ".join(f"{v:.6g}" for v in fields)})')
             return
         frame = msg.header.frame_id.lstrip('/')
         if frame and frame != self.config.odom_frame:
@@ -422,8 +448,8 @@ class SimNode(Node):
                        f'{self.config.odom_frame!r} (no TF lookup)')
         with self._lock:
             self._reset_to([fields[0], fields[1], yaw] + [0.0] * (self.sim.model.n_states - 3))
-        self.get_logger().info(f'teleported to x={fields[0]:.3f} y={fields[1]:.3f} '
-                               f'yaw={yaw:.3f} at rest')
+        self.get_logger().info(f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
+                               f'yaw={yaw:.6g} at rest')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

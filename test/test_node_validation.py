@@ -1,0 +1,156 @@
+"""
+sim_node over DDS against the validation gaps of issue 9: start-up types, live bounds, reads.
+
+Start-up: a wrong type for a parameter rclpy itself declares (``use_sim_time``,
+``start_type_description_service``), on the command line or in a params file, and an
+unparsable params file, are one line of output and exit 2. Live (one node for the module):
+a positive min_velocity is refused with the reason and the robot, given no command, stays
+exactly where it was; an undeclared parameter is refused naming it; process_noise_std reads
+back at its default (empty); an initialpose with a valid unnormalised quaternion of huge or
+tiny components is applied (a quarter turn), one beyond the position bound is rejected with
+a short log line.
+"""
+
+import math
+
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+import pytest
+from rosproc import allocate_domain, RosProcess, sim_session, stamp_nanoseconds
+
+pytestmark = pytest.mark.dds
+
+X0 = (1.0, 2.0, 0.5)
+PARAMS = {'model': 'unicycle', 'publish_rate': 50.0, 'initial_pose.x': X0[0],
+          'initial_pose.y': X0[1], 'initial_pose.yaw': X0[2], 'publish_joint_states': False,
+          'enable_odom_tf': False}
+
+
+def yaw_of(q):
+    """Heading of a planar quaternion (independent of the node's formula: z, w only)."""
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+@pytest.fixture(scope='module')
+def domain():
+    """One domain for the short-lived processes of this module."""
+    with allocate_domain() as lease:
+        yield lease.domain_id
+
+
+def _one_line_exit_2(proc):
+    rc = proc.wait(timeout=20.0)
+    out = proc.output()
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert rc == 2, out
+    assert len(lines) == 1, out
+    assert 'Traceback' not in out
+    return lines[0]
+
+
+@pytest.mark.parametrize('name, value, allowed', [
+    ('use_sim_time', 1, 'true or false'), ('use_sim_time', 'maybe', 'true or false'),
+    ('start_type_description_service', 5, 'true or false')])
+def test_wrong_type_of_an_rclpy_parameter_is_one_line(domain, tmp_path, name, value, allowed):
+    path = tmp_path / 'p.yaml'
+    path.write_text(f'robodyn_sim:\n  ros__parameters:\n    {name}: {value}\n')
+    for kwargs in ({'params': {name: value}}, {'params_files': [str(path)]}):
+        with RosProcess(domain, **kwargs) as proc:
+            line = _one_line_exit_2(proc)
+        assert line == (f'[robodyn_sim] invalid parameter: parameter {name!r}: {value} has the '
+                        f'wrong type; allowed: {allowed}')
+
+
+def test_unparsable_params_file_is_one_line(domain, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('robodyn_sim:\n  ros__parameters:\n    model: [unclosed\n')
+    with RosProcess(domain, params_files=[str(bad)]) as proc:
+        line = _one_line_exit_2(proc)
+    assert line.startswith('[robodyn_sim] invalid arguments: ') and str(bad) in line
+
+
+def test_integer_refusal_prints_an_integer(domain):
+    with RosProcess(domain, params={'noise_seed': -1}) as proc:
+        line = _one_line_exit_2(proc)
+    assert "'noise_seed': -1 is out of range; allowed: [0, 4611686018427387904]" in line
+
+
+@pytest.fixture(scope='module')
+def node():
+    """One unicycle sim_node for the live checks; yield (process, probe)."""
+    with sim_session(PARAMS) as session:
+        yield session
+
+
+def _odom_after(probe, stamp_ns, count):
+    return probe.wait_for('odom', Odometry,
+                          lambda m: stamp_nanoseconds(m.header.stamp) > stamp_ns, count=count)
+
+
+def test_positive_min_velocity_refused_live_and_the_robot_stays(node):
+    _, probe = node
+    for name in ('linear.x.min_velocity', 'angular.z.min_velocity'):
+        for value in (0.2, 1e308):
+            (result,) = probe.set_parameters({name: value})
+            assert not result.successful
+            assert repr(name) in result.reason and 'contain 0' in result.reason, result.reason
+            assert math.isnan(probe.get_parameters([name])[0])
+    # No command was ever sent: every odom is the initial pose, at rest.
+    last = probe.wait_for('odom', Odometry)[-1]
+    for m in _odom_after(probe, stamp_nanoseconds(last.header.stamp), 25):
+        p = m.pose.pose
+        assert (p.position.x, p.position.y) == (X0[0], X0[1])
+        assert yaw_of(p.orientation) == pytest.approx(X0[2], abs=1e-12)
+        assert m.twist.twist.linear.x == 0.0 and m.twist.twist.angular.z == 0.0
+
+
+def test_undeclared_parameter_refused_naming_it(node):
+    _, probe = node
+    (result,) = probe.set_parameters({'no_such_parameter': 1.0})
+    assert not result.successful
+    assert 'no_such_parameter' in result.reason and '[]' not in result.reason, result.reason
+
+
+def test_process_noise_std_readable_at_its_default(node):
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import GetParameters
+    _, probe = node
+    req = GetParameters.Request(names=['process_noise_std'])
+    (value,) = probe.call(GetParameters, '/robodyn_sim/get_parameters', req).values
+    assert value.type == ParameterType.PARAMETER_DOUBLE_ARRAY
+    assert list(value.double_array_value) == []
+
+
+def _pose(x, y, qz, qw):
+    msg = PoseWithCovarianceStamped()
+    msg.header.frame_id = 'odom'
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = qz, qw
+    return msg
+
+
+@pytest.mark.parametrize('scale', [1e200, 1e-200])
+def test_initialpose_with_an_unnormalised_quaternion_is_applied(node, scale):
+    proc, probe = node
+    probe.wait_for_subscriber('initialpose', PoseWithCovarianceStamped)
+    target_x = 5.0 + math.log10(scale)  # a different place per case
+    probe.publish('initialpose', _pose(target_x, -1.0, scale, scale))
+    odoms = probe.subscribe('odom', Odometry)
+    probe.wait_until(lambda: any(m.pose.pose.position.x == target_x for m in odoms), 5.0,
+                     'the teleport')
+    m = next(m for m in odoms if m.pose.pose.position.x == target_x)
+    assert m.pose.pose.position.y == -1.0
+    assert yaw_of(m.pose.pose.orientation) == pytest.approx(math.pi / 2, abs=1e-12)
+
+
+def test_initialpose_beyond_the_bound_is_rejected_in_a_short_line(node):
+    proc, probe = node
+    probe.wait_for_subscriber('initialpose', PoseWithCovarianceStamped)
+    last = probe.wait_for('odom', Odometry)[-1]
+    probe.publish('initialpose', _pose(1e200, 0.0, 0.0, 1.0))
+    proc.wait_for_output('initialpose with a position beyond 1e+07 m', timeout=5.0)
+    lines = [ln for ln in proc.output().splitlines() if 'initialpose with a position' in ln]
+    assert len(lines[-1]) < 300, lines[-1]
+    # Every odom from before the rejection to well after it is where the robot was.
+    after = _odom_after(probe, stamp_nanoseconds(last.header.stamp), 10)
+    assert all(m.pose.pose.position.x == last.pose.pose.position.x for m in after)
