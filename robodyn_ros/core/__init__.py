@@ -1,8 +1,10 @@
 """
 robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a notebook).
 
-Models ``x' = f(x, u, p)`` with the batch axis first, integrators, input limits, seeded
-process noise, rollouts, the command mapping and the per-tick Simulator. See
+Models ``x' = f(x, u, p)`` (or time-varying ``f(t, x, u, p)``) with the batch axis first,
+integrators (fixed-step, exact, and scipy's adaptive solvers on demand), input limits, seeded
+process noise, rollouts, the command mapping, the per-tick Simulator and the world geometry
+(occupancy grid, ray-cast scans, footprint collisions). See
 doc/ARCHITECTURE.md ("Core API").
 
 For example::
@@ -14,9 +16,10 @@ For example::
     (101, 3)
 """
 
+from .adaptive import ADAPTIVE_METHODS
 from .commands import (
     limited_twist_to_input, STEERING_INPUTS, twist_to_input, wheel_rates, wheel_speeds_to_input)
-from .errors import CoreError
+from .errors import CoreError, MissingDependency
 from .frames import quaternion_to_yaw, yaw_to_quaternion
 from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
@@ -28,9 +31,12 @@ from .models import (
 from .noise import ProcessNoise, validate_noise_std
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
+from .world import (
+    cast_rays, compose_pose, disc_penetration, gate_steps, grid_penetration, LaserSpec,
+    NO_RETURN_MODES, OccupancyGrid, scan)
 
 __all__ = [
-    'CoreError',
+    'CoreError', 'MissingDependency', 'ADAPTIVE_METHODS',
     'quaternion_to_yaw', 'yaw_to_quaternion',
     'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
     'resolve_params', 'validate_params', 'arc_displacement',
@@ -42,4 +48,6 @@ __all__ = [
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
+    'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan', 'compose_pose',
+    'grid_penetration', 'disc_penetration', 'gate_steps',
 ]
