@@ -61,7 +61,7 @@ def test_bounds_touching_zero_are_allowed(base):
     cfg = config(model='unicycle', **{f'{base}__min_velocity': 0.0,
                                       f'{base}__max_velocity': 0.5})
     index = 0 if base == 'linear__x' else 1
-    assert cfg.limits.lower[index] == 0.0 and cfg.limits.upper[index] == 0.5
+    assert cfg.robot.limits.lower[index] == 0.0 and cfg.robot.limits.upper[index] == 0.5
 
 
 def test_core_refuses_bounds_excluding_zero():
@@ -81,9 +81,9 @@ def test_core_refuses_bounds_excluding_zero():
 def test_a_robot_with_zero_bounds_at_rest_stays_at_rest():
     # The accepted extreme, min = max = 0: no command and a zero input leave the robot still.
     cfg = config(model='unicycle', linear__x__min_velocity=0.0, linear__x__max_velocity=1e-9)
-    sim = Simulator('unicycle', limits=cfg.limits)
+    sim = Simulator('unicycle', limits=cfg.robot.limits)
     for _ in range(100):
-        sim.step([0.0, 0.0], cfg.dt)
+        sim.step([0.0, 0.0], 0.02)
     assert list(sim.state) == [0.0, 0.0, 0.0]
 
 
