@@ -3,6 +3,7 @@ Start robodyn_ros sim_node with a chosen config.
 
     ros2 launch robodyn_ros sim.launch.py                          # config/diff_drive.yaml
     ros2 launch robodyn_ros sim.launch.py config:=unicycle         # config/unicycle.yaml
+    ros2 launch robodyn_ros sim.launch.py config:=fleet            # six robots in one node
     ros2 launch robodyn_ros sim.launch.py params_file:=/path/my.yaml namespace:=robot1
 """
 
@@ -21,7 +22,8 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument(
             'config', default_value='diff_drive',
-            description='Name of a shipped config: diff_drive, unicycle or bicycle.'),
+            description='Name of a shipped config: diff_drive, unicycle, bicycle or fleet (a '
+                        'mixed fleet of diff_drive and bicycle robots in one node).'),
         DeclareLaunchArgument(
             'params_file', default_value=default_params,
             description='Parameters file (default: the shipped config named by config).'),

@@ -15,10 +15,11 @@ map onto each model's inputs is in ``limits_for_model`` and in doc/node.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import re
 from typing import Any, Mapping
+import zlib
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.parameter import Parameter
@@ -56,6 +57,7 @@ _INT = ParameterType.PARAMETER_INTEGER
 _BOOL = ParameterType.PARAMETER_BOOL
 _STR = ParameterType.PARAMETER_STRING
 _DARRAY = ParameterType.PARAMETER_DOUBLE_ARRAY
+_SARRAY = ParameterType.PARAMETER_STRING_ARRAY
 
 
 class ParamError(ValueError):
@@ -75,6 +77,9 @@ class ParamSpec:
     high: float | None = None
     choices: tuple = ()
     limit: bool = False  # a "NaN = off, else > 0" limit
+    node_level: bool = False
+    """One value for the whole node (its ticks, clock, robots); the other rows are robot-level,
+    each with a per-robot form ``<robot>.<name>`` in a fleet (``robot_specs``)."""
 
     def descriptor(self) -> ParameterDescriptor:
         """Return the ParameterDescriptor advertised for this parameter."""
@@ -101,13 +106,15 @@ class ParamSpec:
         """
         if self.type_ == _DARRAY and not self.default:
             return Parameter.Type.DOUBLE_ARRAY
+        if self.type_ == _SARRAY and not self.default:
+            return Parameter.Type.STRING_ARRAY
         return self.default
 
     def declared_value(self, value: Any) -> Any:
         """Return the value in effect for a declared parameter's value (None -> default)."""
         if value is None:
             return list(self.default) if isinstance(self.default, list) else self.default
-        return list(value) if self.type_ in (_DARRAY,) else value
+        return list(value) if self.type_ in (_DARRAY, _SARRAY) else value
 
 
 def _limit(name: str, unit: str, what: str) -> ParamSpec:
@@ -123,7 +130,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               read_only=True, choices=(AUTO_INTEGRATOR, 'exact', 'rk4', 'midpoint', 'euler')),
     ParamSpec('publish_rate', _DOUBLE, _ROBOT.publish_rate,
               'Tick rate [Hz]: each tick steps the model by dt = 1/publish_rate and publishes.',
-              read_only=True, low=1.0, high=MAX_PUBLISH_RATE),
+              read_only=True, low=1.0, high=MAX_PUBLISH_RATE, node_level=True),
     # --- geometry ---
     ParamSpec('wheel_separation', _DOUBLE, 0.160,
               'Distance between the wheels [m] (diff_drive; joint_states of other models).',
@@ -194,29 +201,169 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Real-time (SCHED_FIFO) priority of the wall-clock tick thread, as '
               "ros2_control's thread_priority; 0 = normal scheduling. Refused by the system "
               '(no CAP_SYS_NICE / rtprio limit): one warning, normal scheduling.',
-              read_only=True, low=0, high=99),
+              read_only=True, low=0, high=99, node_level=True),
     ParamSpec('tick_spin', _DOUBLE, 0.0002,
               'Last part [s] of each wall-clock wait spent polling the clock instead of '
               'sleeping (a sleeping thread wakes ~0.1-0.3 ms late); at most a tenth of the '
-              'period; 0 = sleep only.', read_only=True, low=0.0, high=0.01),
+              'period; 0 = sleep only.', read_only=True, low=0.0, high=0.01, node_level=True),
     # --- simulated time (issue 5, implemented in robodyn_ros/node/timing.py) ---
     ParamSpec('publish_clock', _BOOL, False,
               'Own the clock: advance simulated time by dt per tick and publish /clock.',
-              read_only=True),
+              read_only=True, node_level=True),
     ParamSpec('real_time_factor', _DOUBLE, 1.0,
               'Pace of simulated time with publish_clock: 1 = wall clock, 0 = as fast as '
               'possible. Live: a change re-anchors the pace (no catch-up).', low=0.0,
-              high=1e6),
+              high=1e6, node_level=True),
     # (simulated time, rows added by the sim-time engineer; see doc/NOTES-simtime.md)
     ParamSpec('step_mode', _BOOL, False,
               'Freeze the simulated clock; each ~/step call advances it step_count ticks '
               '(the node owns the clock, as with publish_clock). Live: false resumes the '
-              'free run at real_time_factor.'),
+              'free run at real_time_factor.', node_level=True),
     ParamSpec('step_count', _INT, 1, 'Ticks one ~/step call advances in step_mode.',
-              low=1, high=1_000_000),
+              low=1, high=1_000_000, node_level=True),
+    # --- a fleet in one node (doc/fleet.md) ---
+    ParamSpec('robots', _SARRAY, [],
+              'Names of the robots of a fleet, each with its own relative namespace '
+              '(<name>/cmd_vel, <name>/odom, frames <name>/odom -> <name>/base_link) and '
+              'per-robot parameters <name>.<parameter>; empty = one robot, as without it. '
+              'Live: added robots start at their initial pose at rest, removed ones stop.',
+              node_level=True),
 )
 
 SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETERS}
+
+# --- a fleet: the robot-level rows' per-robot forms ------------------------------------------
+
+ROBOTS = 'robots'
+#: The robot-level rows: each has a per-robot form ``<robot>.<name>`` in a fleet.
+ROBOT_PARAMETERS: tuple[ParamSpec, ...] = tuple(s for s in PARAMETERS if not s.node_level)
+ROBOT_NAME_RULE = "a letter, then letters, digits or '_' (one ROS name token)"
+_ROBOT_NAME_RE = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+_FIRST_PARTS = {spec.name.split('.')[0] for spec in PARAMETERS}
+
+
+def robot_param(robot: str, name: str) -> str:
+    """Return the per-robot form of parameter ``name`` for ``robot``: ``<robot>.<name>``."""
+    return f'{robot}.{name}'
+
+
+def robot_specs(robot: str) -> tuple[ParamSpec, ...]:
+    """
+    Return the rows of ``robot``'s per-robot parameters: the robot-level rows, renamed.
+
+    Same type, descriptor (range, choices, read-only), validation and documentation; declared
+    without a value, a per-robot parameter that is not set follows the node's own value.
+    """
+    return tuple(replace(spec, name=robot_param(robot, spec.name),
+                         description=f'Robot {robot!r}: {spec.description} Not set = the '
+                                     f"node's {spec.name}.")
+                 for spec in ROBOT_PARAMETERS)
+
+
+def split_robot_param(name: str, robots: Any) -> tuple[str, str] | None:
+    """Return (robot, parameter) if ``name`` is a per-robot parameter of one of ``robots``."""
+    robot, sep, rest = name.partition('.')
+    if sep and robot in robots and rest in SPECS and not SPECS[rest].node_level:
+        return robot, rest
+    return None
+
+
+def robot_seed(seed: int, robot: str) -> int:
+    """
+    Return the noise seed of a robot that sets none: the node's seed plus CRC-32 of its name.
+
+    So every robot has its own noise stream, whatever the order of ``robots``.
+    """
+    return (int(seed) + zlib.crc32(robot.encode())) % 2**62
+
+
+def check_robot_names(names: Any) -> list[str]:
+    """
+    Check the ``robots`` parameter: valid, distinct names that cannot be mistaken for others.
+
+    :returns: the names, as a list.
+    :raises ParamError: naming the first invalid or repeated name and the rule.
+    """
+    seen: set[str] = set()
+    for robot in names:
+        if not isinstance(robot, str) or not _ROBOT_NAME_RE.fullmatch(robot) or \
+                len(robot) > MAX_NAME_LENGTH:
+            raise ParamError(f"parameter 'robots': {robot!r} is not a valid robot name; "
+                             f'allowed: {ROBOT_NAME_RULE}, at most {MAX_NAME_LENGTH} characters')
+        if robot in _FIRST_PARTS:
+            raise ParamError(f"parameter 'robots': {robot!r} is not allowed as a robot name; "
+                             f'it would read as the parameter {robot!r} (allowed: a name that '
+                             'is not the first part of a parameter name)')
+        if robot in seen:
+            raise ParamError(f"parameter 'robots': {robot!r} is given twice; allowed: distinct "
+                             'names')
+        seen.add(robot)
+    return list(names)
+
+
+def robot_config(values: Mapping[str, Any], own: Mapping[str, Any], robot: str,
+                 namespace: str = '/') -> SimConfig:
+    """
+    Validate one robot of a fleet and derive its configuration.
+
+    :param values: the node's complete parameter values (the robot's defaults).
+    :param own: the robot's per-robot values that are set, by plain parameter name.
+    :param robot: its name: its frames are prefixed with ``<prefix>/<robot>`` (the prefix is
+        ``tf_frame_prefix``, else the node's namespace, as for one robot) unless it sets its
+        own ``<robot>.tf_frame_prefix``; its noise seed is ``robot_seed`` unless it sets its own
+        ``<robot>.noise_seed``.
+    :raises ParamError: naming ``<robot>.<parameter>`` for a per-robot value, else the robot.
+    """
+    for name, value in own.items():
+        try:
+            check_value(SPECS[name], value)
+        except ParamError as exc:  # named as the user sets it
+            raise ParamError(str(exc).replace(f'parameter {name!r}',
+                                              f'parameter {robot_param(robot, name)!r}', 1)) \
+                from None
+    merged = {**values, **own}
+    if 'noise_seed' not in own:
+        merged['noise_seed'] = robot_seed(values['noise_seed'], robot)
+    if 'tf_frame_prefix' not in own:
+        merged['tf_frame_prefix'] = compose_frame(values['tf_frame_prefix'], robot) \
+            if values['tf_frame_prefix'] else ''
+    try:
+        return build_config(merged, compose_frame(namespace, robot) or robot)
+    except ParamError as exc:
+        raise ParamError(f'robot {robot!r}: {exc}') from None
+
+
+def fleet_configs(values: Mapping[str, Any], robot_values: Mapping[str, Any],
+                  namespace: str = '/') -> dict[str, SimConfig]:
+    """
+    Validate every robot of a fleet: robot name -> its SimConfig, in the order of ``robots``.
+
+    :param values: the node's complete parameter values, ``robots`` among them.
+    :param robot_values: per-robot values that are set, by full name (``r1.wheel_radius``);
+        others (robots not in the fleet, unknown names) are ignored.
+    :raises ParamError: an invalid name or value, or two robots with the same body frame.
+    """
+    robots = check_robot_names(values[ROBOTS])
+    own: dict[str, dict[str, Any]] = {robot: {} for robot in robots}
+    for name, value in robot_values.items():
+        split = split_robot_param(name, own)
+        if split is not None and value is not None:
+            own[split[0]][split[1]] = value
+    configs = {robot: robot_config(values, own[robot], robot, namespace) for robot in robots}
+    owners: dict[str, str] = {}
+    for robot, cfg in configs.items():
+        frame = cfg.robot.base_frame_id
+        if frame in owners:
+            raise ParamError(f'robots {owners[frame]!r} and {robot!r} both have the body frame '
+                             f'{frame!r}; allowed: one body frame per robot (keep '
+                             'tf_frame_prefix_enable, or give each its own base_frame_id)')
+        owners[frame] = robot
+    for robot, cfg in configs.items():
+        if cfg.robot.odom_frame_id in owners:
+            raise ParamError(f'robot {robot!r}: odometry frame {cfg.robot.odom_frame_id!r} is '
+                             f'the body frame of robot {owners[cfg.robot.odom_frame_id]!r}; '
+                             'allowed: a frame that is not the body frame of a robot')
+    return configs
 
 
 @dataclass(frozen=True)
@@ -310,7 +457,7 @@ def limits_for_model(model: str, values: Mapping[str, Any]) -> tuple[InputLimits
 
 
 _TYPE_NAMES = {_DOUBLE: 'a number', _INT: 'an integer', _BOOL: 'true or false',
-               _STR: 'a string', _DARRAY: 'a list of numbers'}
+               _STR: 'a string', _DARRAY: 'a list of numbers', _SARRAY: 'a list of strings'}
 
 
 def wrong_type(name: str, type_: int, value: Any) -> ParamError:
@@ -359,6 +506,7 @@ def check_type(spec: ParamSpec, value: Any) -> None:
         _BOOL: isinstance(value, bool),
         _STR: isinstance(value, str),
         _DARRAY: isinstance(value, (list, tuple)) and all(_is_number(v) for v in value),
+        _SARRAY: isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value),
     }.get(spec.type_, True)
     if not ok:
         raise wrong_type(spec.name, spec.type_, value)
@@ -391,6 +539,8 @@ def check_value(spec: ParamSpec, value: Any) -> None:
                          f'{", ".join(spec.choices)}')
     if name in NAME_PARAMETERS:
         check_name(name, value)
+    if name == ROBOTS:
+        check_robot_names(value)
     if spec.type_ in (_DOUBLE, _INT):
         number = float(value)  # compared as a float, printed as given (an integer as such)
         if spec.limit:
