@@ -1,0 +1,3 @@
+# A drive command with a time stamp and frame.
+std_msgs/Header header
+AckermannDrive drive
