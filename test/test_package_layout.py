@@ -86,6 +86,11 @@ def test_ci_runs_exactly_the_readme_test_command():
 
 
 def test_colcon_install_layout(workspace):
+    # Only this package: interfaces/ (COLCON_IGNORE) must never shadow a ROS install's own
+    # tf2_msgs / ackermann_msgs.
+    assert (workspace / 'src' / 'robodyn_ros' / 'interfaces' / 'tf2_msgs').is_dir()
+    assert sorted(p.name for p in (workspace / 'install').iterdir() if p.is_dir()) == [
+        'robodyn_ros']
     prefix = workspace / 'install' / 'robodyn_ros'
     for exe in EXECUTABLES:
         path = prefix / 'lib' / 'robodyn_ros' / exe

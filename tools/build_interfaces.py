@@ -28,6 +28,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 
 REPO = Path(__file__).resolve().parent.parent
 DIGEST_FILE = 'robodyn-interface.sha256'
@@ -145,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
               'Ackermann input are off, everything else works.', file=sys.stderr)
         return NOT_BUILT
     print(f'robodyn: building {names} into {prefix} (rosidl, CMake) ...', file=sys.stderr)
+    start = time.monotonic()
     point_exports_at_this_python(prefix)
     logs = prefix / 'interfaces-build'
     logs.mkdir(exist_ok=True)
@@ -159,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'robodyn: building {", ".join(failed)} failed: /tf and Ackermann input are off '
               'where they need it, everything else works.', file=sys.stderr)
         return NOT_BUILT
+    print(f'robodyn: built {names} in {time.monotonic() - start:.0f} s.', file=sys.stderr)
     return 0
 
 
