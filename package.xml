@@ -28,6 +28,12 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-scipy</test_depend>
+  <test_depend>ament_index_python</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>rcl_interfaces</test_depend>
+  <test_depend>python3-colcon-common-extensions</test_depend>
+  <!-- pip only (rosdep has no key): mcap==1.6.0, mcap-ros2-support==0.6.0 (README, native
+       route); the tests that need them skip naming them where they are missing. -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -8,7 +8,11 @@ Stable API (the node, bag and sim-time tests import it; extend, do not break):
   (several engineers and pytest runs share this machine).
 - ``ros_env(domain_id, extra=None)``: an environment dict for a child process, isolated to the
   domain and to localhost discovery.
-- ``exe_path(name)``: the installed executable ``<repo>/.venv/lib/robodyn_ros/<name>``.
+- ``package_prefix()`` / ``exe_path(name)``: the installed executable
+  ``<prefix>/lib/robodyn_ros/<name>``, the prefix found through the ament index
+  (``AMENT_PREFIX_PATH``) as ``ros2 run`` finds it: ``.venv`` under ``./robodyn test``, the
+  workspace's ``install/robodyn_ros`` under ``colcon test`` or a sourced workspace.
+- ``import_optional(module, package)``: import an optional test dependency or skip naming it.
 - ``RosProcess``: starts an executable with ``--ros-args`` parameters, output captured to a file
   (no pipe can fill up); a context manager that always ends it (SIGINT, then SIGKILL after a
   deadline). ``stop()`` returns the exit code, ``output()`` the captured text.
@@ -41,7 +45,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
-VENV = REPO / '.venv'
 LOCK_DIR = pathlib.Path('/tmp/robodyn_domains')
 DOMAIN_RANGE = range(1, 101)
 NODE_NAME = 'robodyn_sim'
@@ -105,19 +108,39 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
     env.pop('ROS_LOCALHOST_ONLY', None)
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_COLORIZED_OUTPUT'] = '0'
-    ament = str(VENV)
-    if ament not in env.get('AMENT_PREFIX_PATH', '').split(':'):
-        env['AMENT_PREFIX_PATH'] = ament + (':' + env['AMENT_PREFIX_PATH']
-                                            if env.get('AMENT_PREFIX_PATH') else '')
-    env['PATH'] = str(VENV / 'bin') + ':' + env.get('PATH', '')
     if extra:
         env.update(extra)
     return env
 
 
+def package_prefix(package: str = 'robodyn_ros') -> pathlib.Path:
+    """
+    Return the install prefix of ``package`` from the ament index, as ``ros2 run`` finds it.
+
+    :raises RuntimeError: the package is not on ``AMENT_PREFIX_PATH`` (run the tests through
+        ``./robodyn test``, ``colcon test`` or after sourcing the workspace's setup file).
+    """
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    try:
+        return pathlib.Path(get_package_prefix(package))
+    except PackageNotFoundError:
+        raise RuntimeError(
+            f'{package} is not in the ament index (AMENT_PREFIX_PATH='
+            f'{os.environ.get("AMENT_PREFIX_PATH", "")!r}): run the tests with ./robodyn test, '
+            'colcon test, or after sourcing install/setup.bash') from None
+
+
 def exe_path(name: str = 'sim_node') -> str:
-    """Return the installed executable ``.venv/lib/robodyn_ros/<name>``."""
-    return str(VENV / 'lib' / 'robodyn_ros' / name)
+    """Return the installed executable ``<prefix>/lib/robodyn_ros/<name>`` (ament index)."""
+    return str(package_prefix() / 'lib' / 'robodyn_ros' / name)
+
+
+def import_optional(module: str, package: str) -> Any:
+    """Import ``module`` of an optional test dependency, or skip the test naming ``package``."""
+    import pytest
+    return pytest.importorskip(
+        module, reason=f'{package} is not installed (pip install {package}; the README names '
+        'the test dependencies of each route)')
 
 
 def _param_arg(value: Any) -> str:

@@ -10,13 +10,13 @@ quantisation bound. An independent reader (mcap + mcap-ros2-support) decodes the
 
 from pathlib import Path
 
-from mcap_ros2.reader import read_ros2_messages
 import pytest
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.compare import compare, path_length
 from robodyn_ros.bag.replay import load_recording, replay
 from robodyn_ros.bag.typestore import type_hash
 from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, load_spec
+from rosproc import import_optional
 
 DATA = Path(__file__).resolve().parent / 'data'
 GOLDEN = {
@@ -85,7 +85,8 @@ def test_bag_contents(name):
         assert odom.qos[0].durability == 'volatile'
         ours = [reader.decode(odom.msgtype, d) for _, _, d in reader.messages(['/odom'])]
     mcap_file = next((DATA / name).glob('*.mcap'))
-    theirs = [m.ros_msg for m in read_ros2_messages(str(mcap_file), topics=['/odom'])]
+    reader2 = import_optional('mcap_ros2.reader', 'mcap-ros2-support')
+    theirs = [m.ros_msg for m in reader2.read_ros2_messages(str(mcap_file), topics=['/odom'])]
     assert len(theirs) == len(ours) == odom.message_count
     for a, b in zip(ours, theirs):
         assert (a.header.stamp.sec, a.header.stamp.nanosec) == \

@@ -13,7 +13,6 @@ import subprocess
 import sys
 
 from closed_forms import arc
-from mcap_ros2.reader import read_ros2_messages
 import numpy as np
 import pytest
 from robodyn_ros.bag import BagReader, TopicNotFoundError
@@ -24,6 +23,7 @@ from robodyn_ros.bag.synthetic import write_bag
 from robodyn_ros.cli.common import CliError, EXIT_ERROR, load_spec
 from robodyn_ros.core import InputLimits, Simulator
 from robodyn_ros.node.params import ParamError
+from rosproc import import_optional
 import yaml
 
 REPO = Path(__file__).resolve().parent.parent
@@ -374,7 +374,8 @@ def test_replay_cli_writes_odom_and_pose(tmp_path):
             assert reader.topic('/pose').message_count == n - 1
         assert [t for t, _ in rows] == [r[0] for r in odom[1:]]
         if storage == 'mcap':  # an independent reader decodes the patched CDR the same way
-            theirs = [m.ros_msg for m in read_ros2_messages(str(out / 'out.mcap'))]
+            reader2 = import_optional('mcap_ros2.reader', 'mcap-ros2-support')
+            theirs = [m.ros_msg for m in reader2.read_ros2_messages(str(out / 'out.mcap'))]
             assert [m.pose.position.x for m in theirs if hasattr(m, 'child_frame_id') is False] \
                 == [msg.pose.pose.position.x for _, msg in rows]
             assert {m.header.frame_id for m in theirs} == {'odom'}

@@ -16,7 +16,6 @@ import sqlite3
 import struct
 
 from geometry_msgs.msg import Twist, TwistStamped
-from mcap_ros2.reader import read_ros2_messages
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.serialization import serialize_message
@@ -25,6 +24,7 @@ from robodyn_ros.bag import (
     detect_storage, QosSpec, STORAGES, TopicNotFoundError, TopicTypeError,
     UnsupportedSerializationError)
 from robodyn_ros.bag.typestore import type_hash
+from rosproc import import_optional
 import yaml
 
 BEST_EFFORT = QosSpec(history='keep_last', depth=5, reliability='best_effort',
@@ -99,7 +99,8 @@ def test_round_trip(tmp_path, storage):
 def test_independent_mcap_reader(tmp_path):
     bag = tmp_path / 'bag'
     _write(bag, 'mcap')
-    decoded = list(read_ros2_messages(str(bag / 'bag.mcap'), topics=['/odom']))
+    reader2 = import_optional('mcap_ros2.reader', 'mcap-ros2-support')
+    decoded = list(reader2.read_ros2_messages(str(bag / 'bag.mcap'), topics=['/odom']))
     assert len(decoded) == 20
     for i, item in enumerate(decoded):
         assert item.schema.name == 'nav_msgs/msg/Odometry'
@@ -483,7 +484,7 @@ def test_sqlite_header_detection(tmp_path):
 
 def test_lone_mcap_without_definitions(tmp_path):
     """An mcap written by another tool, empty schemas, no metadata.yaml, odd file name."""
-    from mcap.writer import Writer as McapWriter
+    McapWriter = import_optional('mcap.writer', 'mcap').Writer  # noqa: N806
     path = tmp_path / 'foreign.bin'
     with path.open('wb') as stream:
         writer = McapWriter(stream)

@@ -8,6 +8,7 @@ find the package prefix through `ament_index_python` and start
 on Ctrl-C.
 """
 
+import ast
 import os
 import pathlib
 import re
@@ -60,8 +61,61 @@ def test_package_xml_is_format_3_ament_python():
         assert dep in exec_deps, dep
     test_deps = {e.text for e in root.findall('test_depend')}
     assert {'ament_flake8', 'ament_pep257', 'python3-pytest'} <= test_deps
-    for linter in (dep for dep in test_deps if dep.startswith('ament_')):  # each one runs
+    linters = (dep for dep in test_deps if dep.startswith('ament_') and dep != 'ament_index_python')
+    for linter in linters:  # each one runs
         assert (REPO / 'test' / f'test_{linter[len("ament_"):]}.py').is_file(), linter
+
+
+#: Every third-party module the tests import, and how each route gets it: the package.xml key
+#: (a ROS package or a rosdep key), or None for a pip-only package the README's native-route
+#: section names with its pip command (rosdep has no key for it).
+TEST_IMPORTS = {
+    'ament_flake8': 'ament_flake8', 'ament_pep257': 'ament_pep257',
+    'ament_index_python': 'ament_index_python', 'builtin_interfaces': 'builtin_interfaces',
+    'diagnostic_msgs': 'diagnostic_msgs', 'geometry_msgs': 'geometry_msgs', 'launch': 'launch',
+    'nav_msgs': 'nav_msgs', 'rcl_interfaces': 'rcl_interfaces', 'rclpy': 'rclpy',
+    'rosgraph_msgs': 'rosgraph_msgs', 'sensor_msgs': 'sensor_msgs', 'std_msgs': 'std_msgs',
+    'std_srvs': 'std_srvs', 'tf2_msgs': 'tf2_msgs', 'ackermann_msgs': 'ackermann_msgs',
+    'tf2_ros': 'tf2_ros',
+    'matplotlib': 'python3-matplotlib', 'numpy': 'python3-numpy', 'pytest': 'python3-pytest',
+    'rosbags': 'python3-rosbags', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
+    'mcap': None, 'mcap_ros2': None,
+}
+PIP_NAMES = {'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support'}
+
+
+def _test_imports() -> set[str]:
+    """Return the top-level modules the test files import (statements and import_optional)."""
+    local = {p.stem for p in (REPO / 'test').glob('*.py')} | {'robodyn_ros'}
+    found = set()
+    for path in (REPO / 'test').glob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {alias.name.split('.')[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                found.add(node.module.split('.')[0])
+            elif (isinstance(node, ast.Call) and getattr(node.func, 'id', getattr(
+                    node.func, 'attr', None)) in ('import_optional', 'importorskip')
+                  and node.args and isinstance(node.args[0], ast.Constant)):
+                found.add(node.args[0].value.split('.')[0])
+    return found - local - set(sys.stdlib_module_names)
+
+
+def test_every_test_dependency_is_declared():
+    """package.xml names each test import (test_depend unless exec_depend has it already)."""
+    imports = _test_imports()
+    assert imports <= set(TEST_IMPORTS), f'undeclared test imports: {imports - set(TEST_IMPORTS)}'
+    root = ET.parse(REPO / 'package.xml').getroot()
+    declared = {e.text for tag in ('exec_depend', 'depend', 'test_depend')
+                for e in root.findall(tag)}
+    keys = {TEST_IMPORTS[m] for m in imports if TEST_IMPORTS[m]}
+    assert keys <= declared, f'missing from package.xml: {sorted(keys - declared)}'
+    readme = (REPO / 'README.md').read_text()
+    native = readme[readme.index('## On a machine with ROS 2 Jazzy installed'):]
+    native = native[:native.index('\n## ', 1)]
+    for module in sorted(m for m in imports if TEST_IMPORTS[m] is None):
+        assert re.search(rf'pip install [^`\n]*\b{re.escape(PIP_NAMES[module])}==', native), \
+            f'the README native-route section does not say how to install {PIP_NAMES[module]}'
 
 
 def _readme_test_command() -> list[str]:
@@ -133,15 +187,29 @@ def test_ros2_run_equivalent_starts_the_node(workspace):
 
 
 def test_colcon_test_runs_the_package_tests(workspace):
-    """`colcon test` finds and runs the package's pytest suite (here its lint tests)."""
+    """
+    `colcon test` runs the package's pytest suite against the colcon-installed package.
+
+    Its lint tests and a DDS module (test_node_installed) run; the DDS test records which
+    executable it started, which must be the workspace's, not the PyPI route's `.venv` one.
+    """
     colcon = pathlib.Path(sys.executable).parent / 'colcon'
+    # As the README's native route does it: in the workspace, with install/setup.bash sourced.
     result = subprocess.run(
-        [str(colcon), 'test', '--event-handlers', 'console_direct-', '--pytest-args',
-         '-m', 'linter'], cwd=workspace, capture_output=True, text=True, timeout=600)
+        ['bash', '-c', f'source install/setup.bash && exec {colcon} test --event-handlers '
+         'console_direct- --pytest-args test/test_flake8.py test/test_pep257.py '
+         'test/test_node_installed.py -o junit_family=xunit1'],
+        cwd=workspace, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = subprocess.run([str(colcon), 'test-result', '--all'], cwd=workspace,
                              capture_output=True, text=True, timeout=60)
     assert summary.returncode == 0, summary.stdout + summary.stderr
-    counts = re.search(r'Summary: (\d+) tests, (\d+) errors, (\d+) failures', summary.stdout)
+    counts = re.search(r'Summary: (\d+) tests, (\d+) errors, (\d+) failures, (\d+) skipped',
+                       summary.stdout)
     assert counts, summary.stdout
-    assert int(counts[1]) >= 2 and counts[2] == counts[3] == '0', summary.stdout
+    assert counts.groups() == ('3', '0', '0', '0'), summary.stdout
+    report = ET.parse(workspace / 'build' / 'robodyn_ros' / 'pytest.xml').getroot()
+    started = [prop.get('value') for case in report.iter('testcase')
+               for prop in case.iter('property') if prop.get('name') == 'started_executable']
+    assert started == [str(workspace / 'install' / 'robodyn_ros' / 'lib' / 'robodyn_ros'
+                           / 'sim_node')], ET.tostring(report, encoding='unicode')
