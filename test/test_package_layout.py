@@ -61,7 +61,7 @@ def test_package_xml_is_format_3_ament_python():
         assert dep in exec_deps, dep
     test_deps = {e.text for e in root.findall('test_depend')}
     assert {'ament_flake8', 'ament_pep257', 'python3-pytest'} <= test_deps
-    linters = (dep for dep in test_deps if dep.startswith('ament_') and dep != 'ament_index_python')
+    linters = (d for d in test_deps if d.startswith('ament_') and d != 'ament_index_python')
     for linter in linters:  # each one runs
         assert (REPO / 'test' / f'test_{linter[len("ament_"):]}.py').is_file(), linter
 
