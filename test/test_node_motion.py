@@ -269,9 +269,11 @@ def test_frames_covariance_diagnostics(sim, probe):
         assert key in values
     assert int(values['steps']) > 0
     try:
-        import tf2_ros  # noqa: F401
+        import tf2_msgs  # noqa: F401
     except ImportError:
-        assert proc.output().count('tf2_ros is not importable') == 1
+        assert proc.output().count('tf2_msgs is not importable') == 1
+    else:
+        assert 'not importable' not in proc.output()
 
 
 def test_live_parameters_take_effect_or_are_refused(probe):

@@ -57,8 +57,10 @@ def test_package_xml_is_format_3_ament_python():
     assert root.find('export').findtext('build_type') == 'ament_python'
     exec_deps = {e.text for e in root.findall('exec_depend')}
     for dep in ('rclpy', 'geometry_msgs', 'nav_msgs', 'std_msgs', 'std_srvs', 'sensor_msgs',
-                'rosgraph_msgs', 'diagnostic_msgs', 'python3-numpy', 'python3-rosbags'):
+                'rosgraph_msgs', 'diagnostic_msgs', 'python3-numpy', 'python3-rosbags',
+                'tf2_msgs'):
         assert dep in exec_deps, dep
+    assert 'tf2_ros' not in exec_deps  # the node publishes /tf itself (tf2_msgs only)
     test_deps = {e.text for e in root.findall('test_depend')}
     assert {'ament_flake8', 'ament_pep257', 'python3-pytest'} <= test_deps
     linters = (d for d in test_deps if d.startswith('ament_') and d != 'ament_index_python')
@@ -76,7 +78,6 @@ TEST_IMPORTS = {
     'nav_msgs': 'nav_msgs', 'rcl_interfaces': 'rcl_interfaces', 'rclpy': 'rclpy',
     'rosgraph_msgs': 'rosgraph_msgs', 'sensor_msgs': 'sensor_msgs', 'std_msgs': 'std_msgs',
     'std_srvs': 'std_srvs', 'tf2_msgs': 'tf2_msgs', 'ackermann_msgs': 'ackermann_msgs',
-    'tf2_ros': 'tf2_ros',
     'matplotlib': 'python3-matplotlib', 'numpy': 'python3-numpy', 'pytest': 'python3-pytest',
     'rosbags': 'python3-rosbags', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
     'mcap': None, 'mcap_ros2': None,

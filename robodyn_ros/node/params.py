@@ -165,7 +165,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('tf_frame_prefix', _STR, '',
               "Frame id prefix, joined with '/'; empty = the node's namespace."),
     ParamSpec('enable_odom_tf', _BOOL, True,
-              'Broadcast odom -> base TF (needs tf2_ros).', read_only=True),
+              'Publish the odom -> base transform on /tf (needs tf2_msgs).', read_only=True),
     ParamSpec('publish_pose', _BOOL, True, 'Publish geometry_msgs/PoseStamped on pose.'),
     ParamSpec('publish_joint_states', _BOOL, True,
               'Publish sensor_msgs/JointState for the two wheels on joint_states.'),

@@ -51,7 +51,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -70,6 +70,9 @@ from ..core.simulator import CommandHold, Simulator, tick_period_ns
 
 NODE_NAME = 'robodyn_sim'
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: tf2_ros's TransformBroadcaster QoS (DynamicBroadcasterQoS): reliable, keep-last 100, volatile.
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 # Held-command layout: [kind, c0, c1]; kind TWIST holds (linear.x, angular.z) and is mapped
 # every tick (the mapping may depend on the state), kind INPUT holds a model input as is.
@@ -237,17 +240,23 @@ class SimNode(Node):
     # --- configuration ---------------------------------------------------------------------
 
     def _setup_tf(self) -> None:
+        """Publish the odom -> base transform on /tf ourselves, as tf2_ros's broadcaster does."""
         try:
-            from tf2_ros import TransformBroadcaster
+            from tf2_msgs.msg import TFMessage
         except ImportError:
-            self.get_logger().info('tf2_ros is not importable here: the odom -> base TF is not '
-                                   'broadcast (enable_odom_tf has no effect); odom, pose and '
-                                   'joint_states are published as usual')
+            self.get_logger().info('tf2_msgs is not importable here: the odom -> base TF is not '
+                                   'published (enable_odom_tf has no effect; ./robodyn setup '
+                                   'builds tf2_msgs where cmake and a C++ compiler are '
+                                   'installed); odom, pose and joint_states are published as '
+                                   'usual')
             return
         from geometry_msgs.msg import TransformStamped
-        self._tf = TransformBroadcaster(self)
         self._tf_msg = TransformStamped()
         self._tf_msg.header.stamp = self._stamp
+        self._tf_msg.transform.rotation.w = 1.0
+        # The message holds a reference to the reused transform: a tick writes the transform.
+        self._tf_batch = TFMessage(transforms=[self._tf_msg])
+        self._tf = self.create_publisher(TFMessage, '/tf', TF_QOS)
         self._set_tf_frames(self.config)
 
     def _apply_output_config(self, cfg: SimConfig) -> None:
@@ -545,7 +554,7 @@ class SimNode(Node):
             tf.transform.translation.y = py
             tf.transform.rotation.z = qz
             tf.transform.rotation.w = qw
-            self._tf.sendTransform(tf)
+            self._tf.publish(self._tf_batch)
 
     # --- diagnostics -------------------------------------------------------------------------
 
