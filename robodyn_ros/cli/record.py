@@ -4,8 +4,10 @@
     record [-o BAG] [TOPIC ...] [--storage sqlite3] [--duration S] [--max-messages N]
            [--type TOPIC:=pkg/msg/Type] [--params-file config/x.yaml] [--overwrite]
 
-Default topics: cmd_vel, cmd_vel_applied, wheel_speeds, odom, pose, joint_states. Messages are
-taken raw (``raw=True``, serialised CDR bytes straight into the bag) with the rmw receive
+Default topics: cmd_vel, cmd_vel_applied, wheel_speeds, odom, pose, joint_states, /tf and
+/tf_static (so a recording opens in tools that expect TF; /tf_static only when some node
+publishes it, recorded transient local so a static transform sent before the start is kept,
+and never warned about). Messages are taken raw (``raw=True``, serialised CDR bytes straight into the bag) with the rmw receive
 timestamp; each topic's offered QoS profiles (of the publishers present at its first message)
 and its Jazzy message definition and RIHS01 type hash go into the bag.
 
@@ -50,7 +52,10 @@ from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, EXIT_ERROR, EXIT_FAIL, E
 from robodyn_ros.node.cmdline import init_rclpy, split_ros_args, stop_on_signals, StopRequest
 
 PROG = 'record'
-DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'wheel_speeds', 'odom', 'pose', 'joint_states')
+DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'wheel_speeds', 'odom', 'pose', 'joint_states',
+                  '/tf', '/tf_static')
+#: Topics recorded when present without a warning when absent (most graphs have no static TF).
+QUIET_WHEN_ABSENT = frozenset({'/tf_static'})
 GRAPH_POLL = 0.1  # [s]
 DRAIN_LIMIT = 2.0  # [s] at most spent taking already delivered messages after a stop
 QUEUE_DEPTH = 1000  # deep subscriber queues: a burst is buffered, not dropped
@@ -288,7 +293,7 @@ def _record_until_stopped(opts: argparse.Namespace, recorder: 'Recorder',
             if not warned and now - start >= opts.discovery_timeout:
                 warned = True
                 missing = [t.name for t in recorder.topics.values()
-                           if t.subscription is None]
+                           if t.subscription is None and t.name not in QUIET_WHEN_ABSENT]
                 if missing:
                     print(f'{PROG}: warning: no publisher yet for {", ".join(missing)} '
                           f'after {opts.discovery_timeout:g} s; still watching',
