@@ -104,8 +104,8 @@ def test_without_tf2_msgs_one_line_and_everything_else_runs(tmp_path):
     hidden = tmp_path / 'tf2_msgs'  # shadows the real package: its import fails
     hidden.mkdir()
     (hidden / '__init__.py').write_text("raise ImportError('hidden by the test')\n")
-    env = {'PYTHONPATH': os.pathsep.join(filter(None, (str(tmp_path),
-                                                        os.environ.get('PYTHONPATH'))))}
+    paths = (str(tmp_path), os.environ.get('PYTHONPATH'))
+    env = {'PYTHONPATH': os.pathsep.join(p for p in paths if p)}
     with sim_session({'model': 'unicycle'}, env=env) as (proc, probe):
         probe.wait_for('odom', Odometry, count=5)
         assert probe.node.get_publishers_info_by_topic('/tf') == []
