@@ -8,8 +8,9 @@ Default topics: cmd_vel, cmd_vel_applied, wheel_speeds, odom, pose, joint_states
 /tf_static (so a recording opens in tools that expect TF; /tf_static only when some node
 publishes it, recorded transient local so a static transform sent before the start is kept,
 and never warned about). Messages are taken raw (``raw=True``, serialised CDR bytes straight
-into the bag) with the rmw receive timestamp; each topic's offered QoS profiles (of the publishers present at its first message)
-and its Jazzy message definition and RIHS01 type hash go into the bag.
+into the bag) with the rmw receive timestamp; each topic's offered QoS profiles (of the
+publishers present at its first message) and its Jazzy message definition and RIHS01 type
+hash go into the bag.
 
 Types: a topic given ``--type`` is subscribed at once (reliable, volatile), even before any
 publisher exists, so nothing published after start-up is missed; the others are learned from
