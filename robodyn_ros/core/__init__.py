@@ -3,7 +3,9 @@ robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a not
 
 Models ``x' = f(x, u, p)`` (or time-varying ``f(t, x, u, p)``) with the batch axis first,
 integrators (fixed-step, exact, and scipy's adaptive solvers on demand), input limits, seeded
-process noise, rollouts, the command mapping and the per-tick Simulator. See
+process noise, rollouts, the command mapping, the per-tick Simulator, the per-robot tick
+engine the node and the offline replay share, and the world geometry (occupancy grid,
+ray-cast scans, footprint collisions). See
 doc/ARCHITECTURE.md ("Core API").
 
 For example::
@@ -18,6 +20,7 @@ For example::
 from .adaptive import ADAPTIVE_METHODS
 from .commands import (
     limited_twist_to_input, STEERING_INPUTS, twist_to_input, wheel_rates, wheel_speeds_to_input)
+from .engine import EngineCounts, Refusal, RobotSpec, stamp_is_stale, TickEngine, TickResult
 from .errors import CoreError, MissingDependency
 from .frames import quaternion_to_yaw, yaw_to_quaternion
 from .integrators import (
@@ -30,6 +33,9 @@ from .models import (
 from .noise import ProcessNoise, validate_noise_std
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
+from .world import (
+    cast_rays, compose_pose, disc_penetration, gate_steps, grid_penetration, LaserSpec,
+    NO_RETURN_MODES, OccupancyGrid, scan)
 
 __all__ = [
     'CoreError', 'MissingDependency', 'ADAPTIVE_METHODS',
@@ -44,4 +50,7 @@ __all__ = [
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
+    'RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'stamp_is_stale',
+    'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan', 'compose_pose',
+    'grid_penetration', 'disc_penetration', 'gate_steps',
 ]
