@@ -78,7 +78,8 @@ TEST_IMPORTS = {
     'nav_msgs': 'nav_msgs', 'rcl_interfaces': 'rcl_interfaces', 'rclpy': 'rclpy',
     'rosgraph_msgs': 'rosgraph_msgs', 'sensor_msgs': 'sensor_msgs', 'std_msgs': 'std_msgs',
     'std_srvs': 'std_srvs', 'tf2_msgs': 'tf2_msgs', 'ackermann_msgs': 'ackermann_msgs',
-    'PIL': 'python3-pil', 'matplotlib': 'python3-matplotlib', 'numpy': 'python3-numpy', 'pytest': 'python3-pytest',
+    'PIL': 'python3-pil', 'matplotlib': 'python3-matplotlib', 'numpy': 'python3-numpy',
+    'pytest': 'python3-pytest',
     'rosbags': 'python3-rosbags', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
     'mcap': None, 'mcap_ros2': None,
 }
