@@ -37,6 +37,8 @@ NODE_MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic')
 #: ``integrator`` value that picks the model's default (exact where it exists, else rk4).
 AUTO_INTEGRATOR = 'auto'
 MAX_PUBLISH_RATE = 1000.0  # [Hz]
+#: ``command_type`` values: cmd_vel (Twist / TwistStamped) or ackermann_cmd (bicycle).
+COMMAND_TYPES = ('twist', 'ackermann')
 #: The core's defaults of what a robot's engine reads (rate, timeout, steering input, frames).
 _ROBOT = RobotSpec(model='diff_drive')
 
@@ -142,6 +144,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('cmd_vel_stamped', _BOOL, False,
               'Subscribe to cmd_vel as geometry_msgs/TwistStamped instead of Twist.',
               read_only=True),
+    ParamSpec('command_type', _STR, 'twist',
+              "The command input: 'twist' subscribes to cmd_vel, 'ackermann' to ackermann_cmd "
+              '(ackermann_msgs/AckermannDriveStamped: drive.speed is v, drive.steering_angle is '
+              'phi; bicycle only).', read_only=True, choices=COMMAND_TYPES),
     ParamSpec('steering_input', _STR, _ROBOT.steering_input,
               'Bicycle: angular.z is a yaw rate (phi = atan(w L / v)) or the steering angle.',
               choices=STEERING_INPUTS),
@@ -220,6 +226,7 @@ class SimConfig:
     robot: RobotSpec
     # --- intake ---
     cmd_vel_stamped: bool
+    command_type: str  # COMMAND_TYPES: 'twist' (cmd_vel) or 'ackermann' (ackermann_cmd)
     # --- outputs ---
     pose_covariance: tuple  # 36 row-major
     twist_covariance: tuple
@@ -414,6 +421,9 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
             ) from None
     x0 = [float(values['initial_pose.x']), float(values['initial_pose.y']),
           float(values['initial_pose.yaw'])] + [0.0] * (model.n_states - 3)
+    if values['command_type'] == 'ackermann' and model_name != 'bicycle':
+        raise ParamError(f"parameter 'command_type': 'ackermann' needs model 'bicycle', not "
+                         f'{model_name!r}; allowed for {model_name}: twist')
     prefix = ''
     if values['tf_frame_prefix_enable']:
         prefix = values['tf_frame_prefix'] or namespace
@@ -433,6 +443,7 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
         odom_frame_id=odom_frame, base_frame_id=base_frame, twist_limits=twist_limits)
     return SimConfig(
         values=dict(values), robot=robot, cmd_vel_stamped=bool(values['cmd_vel_stamped']),
+        command_type=values['command_type'],
         pose_covariance=_diag36(values['pose_covariance_diagonal']),
         twist_covariance=_diag36(values['twist_covariance_diagonal']),
         joint_names=(values['left_wheel_joint_name'], values['right_wheel_joint_name']),

@@ -97,6 +97,22 @@ class Driver(Protocol):
         """Stop ticking and release resources; idempotent."""
 
 
+def _ackermann_type() -> Any:
+    """
+    Return ackermann_msgs/AckermannDriveStamped.
+
+    :raises ParamError: ackermann_msgs does not import (command_type: ackermann needs it).
+    """
+    try:
+        from ackermann_msgs.msg import AckermannDriveStamped
+    except ImportError:
+        raise ParamError("parameter 'command_type': 'ackermann' needs ackermann_msgs, which is "
+                         'not importable here (./robodyn setup builds it where cmake and a C++ '
+                         'compiler are installed; on a ROS install: the ackermann_msgs package); '
+                         'allowed here: twist') from None
+    return AckermannDriveStamped
+
+
 def _as_declared_type(spec: Any, param: Parameter) -> Parameter:
     """Return ``param``, with an integer (array) given for a double (array) row made double."""
     if spec.type_ == Parameter.Type.DOUBLE.value and param.type_ == Parameter.Type.INTEGER:
@@ -189,7 +205,9 @@ class SimNode(Node):
                               context=self.context, use_global_arguments=False,
                               enable_rosout=False, start_parameter_services=False)
         self._polled = []
-        if cfg.cmd_vel_stamped:
+        if cfg.command_type == 'ackermann':
+            self._poll(_ackermann_type(), 'ackermann_cmd', self._on_ackermann)
+        elif cfg.cmd_vel_stamped:
             self._poll(TwistStamped, 'cmd_vel', self._on_twist_stamped)
         else:
             self._poll(Twist, 'cmd_vel', self._on_twist)
@@ -211,8 +229,9 @@ class SimNode(Node):
         robot = cfg.robot
         self.get_logger().info(
             f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
-            f'{robot.odom_frame_id} -> {robot.base_frame_id}, cmd_vel as '
-            f'{"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}')
+            f'{robot.odom_frame_id} -> {robot.base_frame_id}, ' + (
+                'ackermann_cmd as AckermannDriveStamped' if cfg.command_type == 'ackermann'
+                else f'cmd_vel as {"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}'))
 
     # --- configuration ---------------------------------------------------------------------
 
@@ -370,6 +389,25 @@ class SimNode(Node):
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self._offer('cmd_vel', self.engine.offer_twist, msg.twist.linear.x,
                     msg.twist.angular.z, now_ns, stamp_ns)
+
+    def _on_ackermann(self, msg: Any, now_ns: int) -> None:
+        """
+        Take an AckermannDriveStamped as the bicycle input (v, phi) = (speed, steering_angle).
+
+        Held and limited like any model input (linear.x bounds and acceleration for v,
+        max_steering_angle / max_steering_rate for phi), timed out and judged stale by its
+        stamp as a TwistStamped; steering_angle_velocity, acceleration and jerk are ignored
+        (the node's own rate limits apply), but a NaN or Inf in any field rejects the command.
+        """
+        drive = msg.drive
+        fields = [drive.steering_angle, drive.steering_angle_velocity, drive.speed,
+                  drive.acceleration, drive.jerk]
+        if not all_finite(fields):
+            self._reject('nan', f'ackermann_cmd with a NaN or Inf field: {fields}')
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._offer('ackermann_cmd', self.engine.offer_input,
+                    (drive.speed, drive.steering_angle), now_ns, stamp_ns)
 
     def _on_wheels(self, msg: Float64MultiArray, now_ns: int) -> None:
         data = list(msg.data)
