@@ -9,12 +9,14 @@ quantisation bound. An independent reader (mcap + mcap-ros2-support) decodes the
 """
 
 from pathlib import Path
+import subprocess
+import sys
 
 import pytest
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.compare import compare, path_length
-from robodyn_ros.bag.replay import load_recording, replay
-from robodyn_ros.bag.typestore import type_hash
+from robodyn_ros.bag.replay import ACKERMANN, load_recording, replay
+from robodyn_ros.bag.typestore import knows_type, type_hash
 from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, load_spec
 from rosproc import import_optional
 
@@ -26,10 +28,14 @@ GOLDEN = {
     'bicycle_slalom': ('bicycle', '/cmd_vel'),
     'unicycle_limits': ('unicycle', '/cmd_vel'),
     'diff_drive_wheel_speeds': ('diff_drive', '/wheel_speeds'),
+    'bicycle_ackermann': ('bicycle', '/ackermann_cmd'),  # command_type: ackermann
 }
 
 
 def _replay(name: str, command: str):
+    if command == '/ackermann_cmd' and not knows_type(ACKERMANN):
+        pytest.skip('ackermann_msgs is not installed, so its messages cannot be decoded '
+                    '(./robodyn setup builds it where cmake and a C++ compiler are installed)')
     with BagReader(DATA / name) as reader:
         spec, _ = load_spec(None, (), reader.custom_data[EMBEDDED_PARAMS_KEY])
         rec = load_recording(reader, command_topic=command, timeout=spec.cmd_vel_timeout,
@@ -71,6 +77,17 @@ def test_raw_command_replay_within_quantisation(name):
     comparison = compare(result)
     assert comparison.tolerance_source == 'one-tick quantisation bound'
     assert comparison.passed, comparison.lines()
+
+
+def test_regress_cli_on_the_ackermann_run():
+    """The Ackermann golden run regresses through the CLI on its raw commands too."""
+    _replay('bicycle_ackermann', '/ackermann_cmd')  # skips without ackermann_msgs
+    run = subprocess.run([sys.executable, '-m', 'robodyn_ros.cli.regress',
+                          str(DATA / 'bicycle_ackermann'), '--command', 'ackermann_cmd'],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert '/ackermann_cmd through bicycle' in run.stdout
+    assert 'result: PASS' in run.stdout and 'one-tick quantisation bound' in run.stdout
 
 
 @pytest.mark.parametrize('name', sorted(GOLDEN))

@@ -102,3 +102,13 @@ def test_missing_tools_give_one_line_and_build_nothing(tmp_path):
     assert 'a C++ compiler' in lines[0]
     assert '/tf and Ackermann input are off' in lines[0]
     assert list(prefix.iterdir()) == []
+
+
+@pytest.mark.parametrize(('package', 'name'), sorted(JAZZY_TYPE_HASHES))
+def test_bag_typestore_hash_is_the_jazzy_one(package, name):
+    """The bag layer writes these types with Jazzy's hash (ackermann_msgs: from its share)."""
+    _message_type(package, name)
+    from robodyn_ros.bag.typestore import knows_type, type_hash
+    msgtype = f'{package}/msg/{name}'
+    assert knows_type(msgtype)
+    assert type_hash(msgtype) == JAZZY_TYPE_HASHES[package, name]

@@ -34,7 +34,7 @@ PARAMS = {'model': 'bicycle', 'command_type': 'ackermann', 'publish_rate': RATE,
 
 
 def bicycle_arc(start, v, phi, t):
-    """The closed form above: pose after t [s] at constant (v, phi) from ``start``."""
+    """Return the closed form above: the pose after t [s] at constant (v, phi) from ``start``."""
     x, y, th = start
     w = v * math.tan(phi) / L
     if w == 0.0:
@@ -61,7 +61,7 @@ def ackermann(msgs, speed, steering, stamp=None):
 
 
 def assert_on_bicycle_arc(odoms, v, phi, min_ticks=15):
-    """The ticks that applied (v, phi) lie on the arc from the pose of the tick before them."""
+    """Check that the ticks applying (v, phi) lie on the arc from the pose of the tick before."""
     w = v * math.tan(phi) / L
     index = [i for i, m in enumerate(odoms) if m.twist.twist.linear.x == v
              and m.twist.twist.angular.z == pytest.approx(w, abs=1e-12)]
@@ -79,7 +79,7 @@ def assert_on_bicycle_arc(odoms, v, phi, min_ticks=15):
 
 
 def rejected(probe):
-    """The node's 'commands rejected' count, from a diagnostics message sent after now."""
+    """Return the node's 'commands rejected' count from a diagnostics message sent after now."""
     probe.subscribe('diagnostics', DiagnosticArray)
     probe.clear('diagnostics')
     diag = probe.wait_for('diagnostics', DiagnosticArray, timeout=3.0)[-1]

@@ -31,6 +31,9 @@ rosproc = importlib.import_module('rosproc')  # the shared DDS helper lives besi
 DATA = REPO / 'test' / 'data'
 TWIST = 'geometry_msgs/msg/Twist'
 WHEELS = 'std_msgs/msg/Float64MultiArray'
+ACKERMANN = 'ackermann_msgs/msg/AckermannDriveStamped'
+#: The command topic of each command type (the node's intake and drive's default topic).
+COMMAND_TOPICS = {TWIST: 'cmd_vel', WHEELS: 'wheel_speeds', ACKERMANN: 'ackermann_cmd'}
 
 # name: (config, parameter overrides, command topic type, drive arguments)
 CASES: dict[str, tuple[str, dict, str, list[str]]] = {
@@ -55,6 +58,10 @@ CASES: dict[str, tuple[str, dict, str, list[str]]] = {
     'diff_drive_wheel_speeds': (
         'diff_drive.yaml', {}, WHEELS,
         ['--type', 'wheels', '--file', str(DATA / 'wheel_speeds.txt'), '--rate', '20']),
+    'bicycle_ackermann': (
+        'bicycle.yaml', {'command_type': 'ackermann'}, ACKERMANN,
+        ['--type', 'ackermann', '--profile', 'slalom', '--linear', '1.2', '--angular', '0.35',
+         '--period', '2.0', '--rate', '20', '--duration', '5.0']),
 }
 
 
@@ -75,7 +82,7 @@ def record_case(name: str, tmp: Path) -> None:
     header = (f'# Parameters of golden bag {name}: config/{config}'
               + (f' with {overrides}' if overrides else '') + '\n')
     params.write_text(header + yaml.safe_dump(document, sort_keys=False))
-    command_topic = 'wheel_speeds' if cmd_type == WHEELS else 'cmd_vel'
+    command_topic = COMMAND_TOPICS[cmd_type]
     topics = [command_topic, 'cmd_vel_applied', 'odom']
     types = {command_topic: cmd_type, 'cmd_vel_applied': 'geometry_msgs/msg/TwistStamped',
              'odom': 'nav_msgs/msg/Odometry'}

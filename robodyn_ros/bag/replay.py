@@ -19,6 +19,9 @@ Command topics:
   reproduces the recorded odometry to rounding.
 - ``wheel_speeds`` (Float64MultiArray ``[left, right]`` rad/s, diff_drive only), mapped on
   arrival.
+- ``ackermann_cmd`` (ackermann_msgs/AckermannDriveStamped, bicycle with ``command_type:
+  ackermann``): the input (v, phi) = (drive.speed, drive.steering_angle), judged by its stamp
+  like a TwistStamped; a NaN or Inf in any field is rejected, as the node does.
 """
 
 from __future__ import annotations
@@ -41,11 +44,12 @@ from robodyn_ros.core.frames import quaternion_to_yaw
 TWIST = 'geometry_msgs/msg/Twist'
 TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
 WHEELS = 'std_msgs/msg/Float64MultiArray'
+ACKERMANN = 'ackermann_msgs/msg/AckermannDriveStamped'
 ODOMETRY = 'nav_msgs/msg/Odometry'
 POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 POSE_COV_STAMPED = 'geometry_msgs/msg/PoseWithCovarianceStamped'
 
-COMMAND_TOPICS = ('cmd_vel_applied', 'cmd_vel', 'wheel_speeds')
+COMMAND_TOPICS = ('cmd_vel_applied', 'cmd_vel', 'wheel_speeds', 'ackermann_cmd')
 """Command topics in the order ``regress`` picks the first one present."""
 
 AT_TICK = np.iinfo(np.int64).max
@@ -69,7 +73,7 @@ class Recording:
     """
 
     command_topic: str
-    command_kind: str  # 'twist', 'applied' or 'wheels'
+    command_kind: str  # 'twist', 'applied', 'wheels' or 'ackermann'
     command_ns: np.ndarray  # (K,) int64 receive times: the order commands reach the hold
     command: np.ndarray  # (K, 2): (linear.x, angular.z), or the model input
     accept_ns: np.ndarray  # (K,) int64 stamps (AT_TICK: none, accepted at the tick's stamp)
@@ -141,6 +145,8 @@ def pick_command_topic(reader: BagReader) -> str:
 def _command_kind(topic: str, msgtype: str) -> str:
     if msgtype == WHEELS:
         return 'wheels'
+    if msgtype == ACKERMANN:
+        return 'ackermann'
     if topic.rstrip('/').endswith('cmd_vel_applied'):
         if msgtype != TWIST_STAMPED:
             raise TopicTypeError(f'{topic} holds {msgtype}, expected {TWIST_STAMPED}')
@@ -168,7 +174,7 @@ def load_recording(reader: BagReader, *, command_topic: str | None = None,
     :raises BagFormatError: the bag holds no odometry or undecodable messages.
     """
     cmd_name = command_topic or pick_command_topic(reader)
-    cmd_info = reader.topic(cmd_name, (TWIST, TWIST_STAMPED, WHEELS))
+    cmd_info = reader.topic(cmd_name, (TWIST, TWIST_STAMPED, WHEELS, ACKERMANN))
     try:
         odom_info: Any = reader.topic(odom_topic, (ODOMETRY,))
     except TopicNotFoundError:
@@ -237,6 +243,20 @@ def load_recording(reader: BagReader, *, command_topic: str | None = None,
             cmd_ns.append(t_receive)
             accept_ns.append(AT_TICK)
             cmd.append((float(u[0]), float(u[1])))
+            continue
+        if kind == 'ackermann':
+            msg = decode(ACKERMANN, data)
+            drive = msg.drive
+            values = [drive.steering_angle, drive.steering_angle_velocity, drive.speed,
+                      drive.acceleration, drive.jerk]
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if not all(math.isfinite(v) for v in values) \
+                    or stamp_is_stale(stamp, t_receive, timeout):
+                rejected += 1  # as the node: a NaN / Inf field, or stale on arrival
+                continue
+            cmd_ns.append(t_receive)
+            accept_ns.append(stamp if stamp != 0 else AT_TICK)
+            cmd.append((float(drive.speed), float(drive.steering_angle)))
             continue
         if cmd_info.msgtype == TWIST_STAMPED:
             stamp, fields = _twist_stamped(reader, data)
@@ -352,6 +372,9 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
     if rec.command_kind == 'wheels' and model.name != 'diff_drive':
         raise ReplayError(f'{rec.command_topic} holds wheel speeds, which drive only model '
                           f'diff_drive, not {model.name}')
+    if rec.command_kind == 'ackermann' and model.name != 'bicycle':
+        raise ReplayError(f'{rec.command_topic} holds Ackermann commands, which drive only '
+                          f'model bicycle, not {model.name}')
     if not spec.publish_rate > 0.0:
         raise ReplayError(f'publish_rate must be > 0 Hz, got {spec.publish_rate}')
     dt = 1.0 / float(spec.publish_rate)

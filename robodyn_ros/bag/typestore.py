@@ -7,12 +7,37 @@ message definition and RIHS01 type hash from it, and tools build messages from i
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
-from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 """Message definitions, type hashes and CDR (de)serialisers of ROS 2 Jazzy."""
+
+#: Interface packages the node uses that rosbags' Jazzy store lacks: their messages are
+#: registered from the package's own installed definitions (``share/<pkg>/msg/*.msg``, found
+#: through the ament index), where the package is installed.
+EXTRA_PACKAGES = ('ackermann_msgs',)
+
+
+def _register_installed(packages: tuple[str, ...]) -> None:
+    try:
+        from ament_index_python.packages import get_package_share_directory
+    except ImportError:  # no ament index here: only rosbags' own types
+        return
+    for package in packages:
+        try:
+            share = Path(get_package_share_directory(package))
+        except (LookupError, OSError, ValueError):
+            continue
+        types = {}
+        for path in sorted((share / 'msg').glob('*.msg')):
+            types.update(get_types_from_msg(path.read_text(), f'{package}/msg/{path.stem}'))
+        TYPESTORE.register(types)
+
+
+_register_installed(EXTRA_PACKAGES)
 
 
 def serialize(msg: Any, msgtype: str) -> bytes:

@@ -22,7 +22,9 @@ line holds until the next, the last until --duration (default: its own time + 1/
 
 ``--type`` picks geometry_msgs/Twist (default), TwistStamped (stamped now) or wheel speeds
 (std_msgs/Float64MultiArray [left, right] rad/s on ``wheel_speeds``; profiles go through the
-core's inverse wheel kinematics with --wheel-radius / --wheel-separation). At the end a zero
+core's inverse wheel kinematics with --wheel-radius / --wheel-separation) or
+ackermann_msgs/AckermannDriveStamped (stamped now, on ``ackermann_cmd``: the profile's two
+values are drive.speed [m/s] and drive.steering_angle [rad]). At the end a zero
 command is sent. It first waits (up to --wait-subscribers, default 5 s) for
 --min-subscribers subscribers, then --start-delay (0.5 s) for their side of discovery, so
 the first commands are neither lost nor delayed.
@@ -50,13 +52,25 @@ from ..core.errors import CoreError
 from ..core.models import resolve_params
 
 PROFILES = ('constant', 'circle', 'figure-eight', 'square', 'step', 'ramp', 'slalom')
-TYPES = ('twist', 'stamped', 'wheels')
+TYPES = ('twist', 'stamped', 'wheels', 'ackermann')
+DEFAULT_TOPICS = {'wheels': 'wheel_speeds', 'ackermann': 'ackermann_cmd'}  # else cmd_vel
 
 Profile = Callable[[float], tuple[float, float]]
 
 
 class DriveError(ValueError):
     """A bad option or command file; printed as one line, exit code 2."""
+
+
+def _ackermann_type() -> type:
+    """Return AckermannDriveStamped; DriveError where ackermann_msgs does not import."""
+    try:
+        from ackermann_msgs.msg import AckermannDriveStamped
+    except ImportError:
+        raise DriveError('--type ackermann needs ackermann_msgs, which is not importable here '
+                         '(./robodyn setup builds it where cmake and a C++ compiler are '
+                         'installed)') from None
+    return AckermannDriveStamped
 
 
 def make_profile(name: str, *, linear: float, angular: float, radius: float, side: float,
@@ -166,7 +180,8 @@ class Driver(Node):
         self.min_subscribers = min_subscribers
         self.start_delay = start_delay
         self.matched_at: float | None = None
-        msg_type = {'twist': Twist, 'stamped': TwistStamped, 'wheels': Float64MultiArray}[kind]
+        msg_type = _ackermann_type() if kind == 'ackermann' else \
+            {'twist': Twist, 'stamped': TwistStamped, 'wheels': Float64MultiArray}[kind]
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.publisher = self.create_publisher(msg_type, topic, qos)
         self.t_start: float | None = None
@@ -183,6 +198,11 @@ class Driver(Node):
                 right, left = (float(c) for c in twist_to_input(
                     'diff_drive', a, b, self.wheel_params, None, None))
             return Float64MultiArray(data=[left, right])
+        if self.kind == 'ackermann':
+            cmd = _ackermann_type()()
+            cmd.header.stamp = self.get_clock().now().to_msg()
+            cmd.drive.speed, cmd.drive.steering_angle = float(a), float(b)
+            return cmd
         twist = Twist()
         twist.linear.x = float(a)
         twist.angular.z = float(b)
@@ -275,10 +295,12 @@ def main(args: list[str] | None = None) -> int:
                 'wheel_radius': opts.wheel_radius, 'wheel_separation': opts.wheel_separation})
         except CoreError as err:
             raise DriveError(f'--wheel-radius / --wheel-separation: {err}') from None
+        if opts.kind == 'ackermann':
+            _ackermann_type()
     except DriveError as err:
         print(f'drive: error: {err}', file=sys.stderr)
         return 2
-    topic = opts.topic or ('wheel_speeds' if opts.kind == 'wheels' else 'cmd_vel')
+    topic = opts.topic or DEFAULT_TOPICS.get(opts.kind, 'cmd_vel')
     stop = stop_on_signals()
     reason = init_rclpy(['drive'] + ros_args)
     if reason is not None:

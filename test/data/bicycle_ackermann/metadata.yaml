@@ -1,0 +1,99 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data:
+    robodyn_ros.parameters: "# Parameters of golden bag bicycle_ackermann: config/bicycle.yaml
+      with {'command_type': 'ackermann'}\nrobodyn_sim:\n  ros__parameters:\n    model:
+      bicycle\n    integrator: auto\n    publish_rate: 100.0\n    wheelbase: 0.33\n\
+      \    steering_input: yaw_rate\n    linear.x.max_velocity: 3.0\n    linear.x.min_velocity:
+      -1.0\n    linear.x.max_acceleration: 3.0\n    max_steering_angle: 0.4189\n \
+      \   max_steering_rate: 3.2\n    cmd_vel_timeout: 0.5\n    odom_frame_id: odom\n\
+      \    base_frame_id: base_link\n    publish_joint_states: false\n    command_type:
+      ackermann\n"
+  duration:
+    nanoseconds: 8652846424
+  files:
+  - duration:
+      nanoseconds: 8652846424
+    message_count: 1500
+    path: bicycle_ackermann.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1797294529733364749
+  message_count: 1500
+  relative_file_paths:
+  - bicycle_ackermann.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 1797294529733364749
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 99
+    topic_metadata:
+      name: /ackermann_cmd
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: ackermann_msgs/msg/AckermannDriveStamped
+      type_description_hash: 
+        RIHS01_48ca7612a08d3bb72744fd98b71b7cf2ea24c6ad50fa4e1aa0bbad963c90d8cf
+  - message_count: 701
+    topic_metadata:
+      name: /cmd_vel_applied
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: geometry_msgs/msg/TwistStamped
+      type_description_hash: 
+        RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64
+  - message_count: 700
+    topic_metadata:
+      name: /odom
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
+  version: 9
