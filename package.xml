@@ -21,7 +21,8 @@
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pil</exec_depend>
-  <exec_depend>tf2_ros</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>ackermann_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 
@@ -29,6 +30,12 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-scipy</test_depend>
+  <test_depend>ament_index_python</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>rcl_interfaces</test_depend>
+  <test_depend>python3-colcon-common-extensions</test_depend>
+  <!-- pip only (rosdep has no key): mcap==1.6.0, mcap-ros2-support==0.6.0 (README, native
+       route); the tests that need them skip naming them where they are missing. -->
 
   <export>
     <build_type>ament_python</build_type>
