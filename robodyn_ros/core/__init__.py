@@ -22,7 +22,7 @@ from .commands import (
     limited_twist_to_input, STEERING_INPUTS, twist_to_input, wheel_rates, wheel_speeds_to_input)
 from .engine import EngineCounts, Refusal, RobotSpec, stamp_is_stale, TickEngine, TickResult
 from .errors import CoreError, MissingDependency
-from .frames import quaternion_to_yaw, yaw_to_quaternion
+from .frames import compose_pose, invert_pose, quaternion_to_yaw, yaw_to_quaternion
 from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
     step, wrap_angle)
@@ -31,27 +31,28 @@ from .models import (
     arc_displacement, body_velocity, body_velocity_scalar, get_model, Model, model_names, MODELS,
     resolve_params, validate_params)
 from .noise import ProcessNoise, validate_noise_std
-from .odometry import EncoderNoise, validate_encoder_noise
+from .odometry import EncoderNoise, validate_encoder_noise, WheelOdometry
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
 from .world import (
-    cast_rays, compose_pose, disc_penetration, gate_steps, grid_penetration, LaserSpec,
-    NO_RETURN_MODES, OccupancyGrid, scan)
+    cast_rays, disc_penetration, gate_steps, grid_penetration, LaserSpec, NO_RETURN_MODES,
+    OccupancyGrid, scan)
 
 __all__ = [
     'CoreError', 'MissingDependency', 'ADAPTIVE_METHODS',
-    'quaternion_to_yaw', 'yaw_to_quaternion',
+    'quaternion_to_yaw', 'yaw_to_quaternion', 'compose_pose', 'invert_pose',
     'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
     'resolve_params', 'validate_params', 'arc_displacement',
     'euler', 'midpoint', 'rk4', 'INTEGRATORS', 'integrator_names', 'default_integrator',
     'resolve_method', 'step', 'wrap_angle',
     'InputLimits', 'TwistLimits', 'apply_limits', 'validate_limits',
     'ProcessNoise', 'validate_noise_std', 'EncoderNoise', 'validate_encoder_noise',
+    'WheelOdometry',
     'rollout',
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
     'RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'stamp_is_stale',
-    'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan', 'compose_pose',
+    'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan',
     'grid_penetration', 'disc_penetration', 'gate_steps',
 ]

@@ -42,7 +42,9 @@ from .errors import CoreError
 from .limits import InputLimits, TwistLimits, validate_limits
 from .models import body_velocity_scalar, resolve_params
 from .noise import validate_noise_std
+from .odometry import validate_encoder_noise, WheelOdometry
 from .simulator import CommandHold, Simulator, tick_period_ns
+from .world import gate_steps, OccupancyGrid
 
 __all__ = ['RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal',
            'stamp_is_stale']
@@ -83,6 +85,14 @@ class RobotSpec:
     """The body frame (prefix applied); for outputs."""
     twist_limits: TwistLimits | None = None
     """Limits on a twist before the mapping (None: none)."""
+    footprint_radius: float = 0.0
+    """[m] radius of the disc that collides with the map's occupied cells; 0: no collisions."""
+    encoder_std: Sequence[float] | None = None
+    """Odometry measurement noise per input [input unit * sqrt(s)] (core.odometry); None: 0."""
+    encoder_scale: Sequence[float] | None = None
+    """Odometry scale error per input (a fraction); None: 0."""
+    encoder_seed: int | None = None
+    """Seed of the odometry measurement noise."""
 
     @property
     def dt(self) -> float:
@@ -93,6 +103,15 @@ class RobotSpec:
     def noisy(self) -> bool:
         """Whether process noise is on."""
         return self.noise_std is not None and any(float(s) > 0.0 for s in self.noise_std)
+
+    def encoder_noise(self):
+        """
+        Return the odometry's EncoderNoise (``core.odometry``).
+
+        :raises CoreError: invalid encoder errors for the model.
+        """
+        return validate_encoder_noise(self.model, self.encoder_std, self.encoder_scale,
+                                      self.encoder_seed)
 
     def simulator(self, x0: Sequence[float] | None = None) -> Simulator:
         """
@@ -115,6 +134,7 @@ class EngineCounts:
     limited_ticks: int = 0  # ticks whose command the limits changed
     timeouts: int = 0  # times the hold timed out
     steps: int = 0
+    collisions: int = 0  # steps not taken because the footprint would have hit the map
 
 
 class Refusal(NamedTuple):
@@ -145,6 +165,12 @@ class TickResult(NamedTuple):
     """Whether this was the first tick to apply a newly accepted command."""
     epoch: int
     """Resets and teleports so far."""
+    odom: list[float] | None = None
+    """The wheel odometry's state in the odom frame (``state`` is the truth, map frame)."""
+    odom_twist: tuple[float, float, float] | None = None
+    """Body twist the odometry reports (from the measured input)."""
+    blocked: bool = False
+    """Whether the step was not taken because the footprint would have hit the map."""
 
 
 def stamp_is_stale(stamp_ns: int, now_ns: int, timeout: float) -> bool:
@@ -172,6 +198,10 @@ class TickEngine:
             raise CoreError(str(exc)) from None
         self._sim = spec.simulator(x0)
         self._model = self._sim.model
+        self._odometry = WheelOdometry(spec.model, self._sim.method, self._sim.params,
+                                       spec.encoder_noise())
+        self._odometry.start(self._sim.state.tolist())
+        self._grid: OccupancyGrid | None = None
         self._hold = CommandHold(spec.cmd_vel_timeout, m=2)
         self._dt = spec.dt
         self._kind: str | None = None  # of the held command; None: nothing held
@@ -187,6 +217,10 @@ class TickEngine:
         self._twist_limits = spec.twist_limits
         self._steering = spec.steering_input
         self._hold.timeout = float(spec.cmd_vel_timeout)
+        radius = float(spec.footprint_radius)
+        if not (math.isfinite(radius) and radius >= 0.0):
+            raise CoreError(f'footprint radius must be finite and >= 0 [m], got {radius}')
+        self._radius = radius
 
     # --- configuration ---------------------------------------------------------------------
 
@@ -200,7 +234,8 @@ class TickEngine:
         :raises CoreError: a fixed field changed or a value is invalid (nothing changed).
         """
         old = self.spec
-        for name in ('model', 'method', 'publish_rate', 'noise_seed'):
+        for name in ('model', 'method', 'publish_rate', 'noise_seed', 'encoder_std',
+                     'encoder_scale', 'encoder_seed'):
             if getattr(spec, name) != getattr(old, name):
                 raise CoreError(f'{name} cannot change on a running robot '
                                 f'({getattr(old, name)!r} -> {getattr(spec, name)!r})')
@@ -210,7 +245,11 @@ class TickEngine:
         resolve_params(self._model, {**self._sim.params, **dict(spec.params)})
         validate_limits(self._model, spec.limits)
         validate_noise_std(self._model, spec.noise_std)
+        radius = float(spec.footprint_radius)
+        if not (math.isfinite(radius) and radius >= 0.0):
+            raise CoreError(f'footprint radius must be finite and >= 0 [m], got {radius}')
         self._sim.set_params(dict(spec.params))
+        self._odometry.set_params(self._sim.params)
         self._sim.set_limits(spec.limits)
         self._sim.set_noise_std(spec.noise_std)
         self._use(spec)
@@ -293,7 +332,16 @@ class TickEngine:
                 self._model, float(values[0]), float(values[1]), self._params, sim.state,
                 sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
                 dt=self._dt)
+        before = sim.state
         step, refusal = sim.step_or_hold(u_cmd, self._dt)
+        blocked = False
+        if self._radius > 0.0 and self._grid is not None and not gate_steps(
+                self._grid, before[:2], step.state[:2], self._radius)[0]:
+            # The footprint would reach into an occupied cell: the step is not taken; the
+            # command and the applied input (rate limits) go on.
+            sim.set_state(before)
+            blocked = True
+            counts.collisions += 1
         clipped = step.clipped or twist_clipped
         fresh = self._fresh
         if clipped:
@@ -302,10 +350,17 @@ class TickEngine:
                 counts.clipped += 1
         self._fresh = False
         counts.steps += 1
-        x = step.state.tolist()
+        x = sim.state.tolist()
         u = step.u_applied.tolist()
-        twist = body_velocity_scalar(self._model, x, u, self._params)
-        return TickResult(x, u, twist, clipped, timed_out, refusal, fresh, self.epoch)
+        odom, u_measured = self._odometry.update(x, u, self._dt, moved=not blocked)
+        if blocked:
+            twist = odom_twist = (0.0, 0.0, 0.0)
+        else:
+            twist = body_velocity_scalar(self._model, x, u, self._params)
+            odom_twist = twist if u_measured == u else \
+                body_velocity_scalar(self._model, odom, u_measured, self._params)
+        return TickResult(x, u, twist, clipped, timed_out, refusal, fresh, self.epoch, odom,
+                          odom_twist, blocked)
 
     # --- state -------------------------------------------------------------------------------
 
@@ -326,8 +381,27 @@ class TickEngine:
 
     @property
     def state(self) -> list[float]:
-        """Return the current state."""
+        """Return the current (true, map-frame) state."""
         return self._sim.state.tolist()
+
+    @property
+    def odom_state(self) -> list[float]:
+        """Return the wheel odometry's state in the odom frame."""
+        return self._odometry.state(self._sim.state.tolist())
+
+    @property
+    def map_to_odom(self) -> tuple[float, float, float]:
+        """Return the map -> odom transform (x [m], y [m], yaw [rad])."""
+        return self._odometry.map_to_odom
+
+    @property
+    def odometry_drifts(self) -> bool:
+        """Whether the odometry integrates measured inputs (encoder errors on)."""
+        return self._odometry.drifts
+
+    def set_grid(self, grid: OccupancyGrid | None) -> None:
+        """Use this occupancy grid for the footprint's collisions (None: no map)."""
+        self._grid = grid
 
     @property
     def u_applied(self) -> list[float]:
@@ -344,22 +418,53 @@ class TickEngine:
         Put the robot at state ``x`` (default ``spec.x0``) at rest; count a reset epoch.
 
         The held command is dropped (the robot stays at rest until a new command), the applied
-        input is zero (the next rate limit starts from rest); the noise stream goes on.
+        input is zero (the next rate limit starts from rest); the noise stream goes on. The
+        odometry restarts there too, with map -> odom the identity.
 
         :returns: the state set.
         :raises CoreError: an invalid state (nothing changed).
         """
-        self._sim.reset(self.spec.x0 if x is None else x)
+        self._at_rest(self.spec.x0 if x is None else x)
+        self._odometry.start(self.state)
+        return self.state
+
+    def _at_rest(self, x: Sequence[float]) -> None:
+        self._sim.reset(x)
         self._hold.clear()
         self._kind = None
         self._fresh = False
         self._timed_out = False
         self.epoch += 1
-        return self.state
+
+    def _pose_state(self, x: float, y: float, yaw: float) -> list[float]:
+        return [float(x), float(y), float(yaw)] + [0.0] * (self._model.n_states - 3)
 
     def teleport(self, x: float, y: float, yaw: float) -> list[float]:
-        """Put the robot at pose (x [m], y [m], yaw [rad]) at rest, as ``reset`` does."""
-        return self.reset([x, y, yaw] + [0.0] * (self._model.n_states - 3))
+        """
+        Put the robot at pose (x [m], y [m], yaw [rad]) of the odom frame at rest, as ``reset``.
+
+        The odometry reads that pose; map -> odom is kept, so the true pose moves with it.
+
+        :returns: the true (map-frame) state set.
+        """
+        odom = self._pose_state(x, y, yaw)
+        self._at_rest(self._odometry.in_map(odom))
+        self._odometry.start(self.state, keep_map_to_odom=True)
+        return self.state
+
+    def place_in_map(self, x: float, y: float, yaw: float) -> list[float]:
+        """
+        Put the robot at pose (x [m], y [m], yaw [rad]) of the map frame at rest.
+
+        The odometry does not jump (REP-105): map -> odom takes the difference, as a
+        localizer's correction would (nav2_loopback_sim's initialpose in the map frame).
+
+        :returns: the true state set.
+        """
+        before = self.state
+        self._at_rest(self._pose_state(x, y, yaw))
+        self._odometry.place(self.state, before)
+        return self.state
 
     def shift_clock(self, delta_ns: int) -> None:
         """Move the held command's time by a clock jump of ``delta_ns``, keeping its age."""

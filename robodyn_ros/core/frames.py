@@ -7,6 +7,8 @@ so a heading read from a bag is computed exactly as the node computes it.
 
 import math
 
+from .integrators import wrap_angle
+
 
 def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     """Return the unit quaternion (x, y, z, w) of a rotation by ``yaw`` [rad] about z."""
@@ -25,3 +27,15 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
         raise ValueError(f'quaternion ({x}, {y}, {z}, {w}) is zero or not finite')
     # Scale-free form: a non-normalised quaternion gives the same heading.
     return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
+def compose_pose(a, b) -> tuple[float, float, float]:
+    """Return ``a ⊕ b``: the planar pose b (x, y, yaw) given in the frame of a, in a's frame."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
+
+
+def invert_pose(a) -> tuple[float, float, float]:
+    """Return the inverse of a planar pose (x, y, yaw): composed with the pose it gives 0."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))

@@ -26,9 +26,11 @@ from typing import Optional
 import numpy as np
 
 from .errors import CoreError
+from .frames import compose_pose, invert_pose
 from .models import get_model
+from .simulator import Simulator
 
-__all__ = ['EncoderNoise', 'validate_encoder_noise']
+__all__ = ['EncoderNoise', 'validate_encoder_noise', 'WheelOdometry']
 
 
 @dataclass(frozen=True)
@@ -100,3 +102,90 @@ def validate_encoder_noise(model, std=None, scale=None, seed=None) -> EncoderNoi
         raise CoreError(f'encoder noise seed must be a non-negative integer or None, got '
                         f'{seed!r}')
     return EncoderNoise(out[0], out[1], seed)
+
+
+class WheelOdometry:
+    """
+    A robot's wheel odometry beside its true state: the odom-frame pose and map -> odom.
+
+    The true state (``Simulator`` of the tick engine) is in the map frame. The odometry is
+    ``map_to_odom^-1 ⊕ truth`` while the encoder errors are off (so with map -> odom the
+    identity it is the true state, bit for bit), else its own integration of the measured
+    inputs with the same model and method, starting where the truth was. Only the pose (x, y,
+    yaw) is transformed; further state components (a speed) are copied.
+
+    :param model: registry name; :param method: integrator; :param params: model parameters.
+    :param noise: the EncoderNoise (``validate_encoder_noise``).
+    """
+
+    def __init__(self, model, method, params, noise: EncoderNoise):
+        self.noise = noise
+        self._rng = noise.generator()
+        self._sim = Simulator(model, method, params) if noise.active else None
+        self.map_to_odom = (0.0, 0.0, 0.0)
+
+    @property
+    def drifts(self) -> bool:
+        """Whether the odometry integrates measured inputs (encoder errors on)."""
+        return self._sim is not None
+
+    def set_params(self, params) -> None:
+        """Take new model parameters (the nominal geometry the odometry integrates with)."""
+        if self._sim is not None:
+            self._sim.set_params(params)
+
+    def in_odom(self, x_map) -> list:
+        """Return a map-frame state in the odom frame."""
+        x = list(x_map)
+        if self.map_to_odom == (0.0, 0.0, 0.0):
+            return x
+        return list(compose_pose(invert_pose(self.map_to_odom), x[:3])) + x[3:]
+
+    def in_map(self, x_odom) -> list:
+        """Return an odom-frame state in the map frame."""
+        x = list(x_odom)
+        if self.map_to_odom == (0.0, 0.0, 0.0):
+            return x
+        return list(compose_pose(self.map_to_odom, x[:3])) + x[3:]
+
+    def start(self, x_map, *, keep_map_to_odom: bool = False) -> list:
+        """
+        Start the odometry where the robot truly is (at rest); return the odom-frame state.
+
+        map -> odom becomes the identity unless kept (a teleport in the odom frame keeps it).
+        """
+        if not keep_map_to_odom:
+            self.map_to_odom = (0.0, 0.0, 0.0)
+        x = self.in_odom(x_map)
+        if self._sim is not None:
+            self._sim.reset(x)
+        return x
+
+    def place(self, x_map, x_map_before) -> None:
+        """
+        Move map -> odom only: the robot is (now) at ``x_map``, was at ``x_map_before``.
+
+        What a localizer's correction (or initialpose in the map frame) does: the odom-frame
+        pose stays what it was (REP-105: odom is continuous), map -> odom = truth ⊕ odom^-1.
+        """
+        odom = self.state(x_map_before)
+        self.map_to_odom = compose_pose(list(x_map)[:3], invert_pose(odom[:3]))
+
+    def update(self, x_map, u_applied, dt: float, moved: bool = True):
+        """
+        Advance one tick: return (odom-frame state, measured input).
+
+        ``moved`` False (a step the world refused): the wheels did not turn, the odometry
+        stays; the measurement noise is drawn all the same, so the stream does not depend on
+        collisions.
+        """
+        if self._sim is None:
+            return self.in_odom(x_map), list(u_applied)
+        u = self.noise.measure(u_applied, dt, self._rng)
+        if moved:
+            self._sim.step_or_hold(u, dt)
+        return self._sim.state.tolist(), u
+
+    def state(self, x_map) -> list:
+        """Return the odom-frame state for the current true state."""
+        return self.in_odom(x_map) if self._sim is None else self._sim.state.tolist()

@@ -30,9 +30,10 @@ from typing import Optional
 import numpy as np
 
 from .errors import CoreError
+from .frames import compose_pose
 
 __all__ = ['OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan',
-           'grid_penetration', 'disc_penetration', 'gate_steps', 'compose_pose',
+           'grid_penetration', 'disc_penetration', 'gate_steps',
            'OCCUPIED_VALUE', 'FREE_VALUE', 'UNKNOWN_VALUE']
 
 OCCUPIED_VALUE = 100  # nav_msgs/OccupancyGrid value of an occupied cell (map_server's)
@@ -370,14 +371,6 @@ def cast_rays(grid: Optional[OccupancyGrid], origins, angles, max_range: float,
         out = np.minimum(out, _disc_ranges(origins, angles, discs))
     out[out > max_range] = np.inf
     return out
-
-
-def compose_pose(pose, offset) -> tuple[float, float, float]:
-    """``pose ⊕ offset``: a frame at ``offset`` (x, y, yaw) in the frame of ``pose``."""
-    x, y, yaw = pose
-    ox, oy, oyaw = offset
-    c, s = math.cos(yaw), math.sin(yaw)
-    return x + c * ox - s * oy, y + s * ox + c * oy, yaw + oyaw
 
 
 @dataclass(frozen=True)
