@@ -154,3 +154,35 @@ def test_initialpose_beyond_the_bound_is_rejected_in_a_short_line(node):
     # Every odom from before the rejection to well after it is where the robot was.
     after = _odom_after(probe, stamp_nanoseconds(last.header.stamp), 10)
     assert all(m.pose.pose.position.x == last.pose.pose.position.x for m in after)
+
+
+def test_overflowing_command_is_rejected_and_the_robot_stops_at_the_timeout():
+    # diff_drive, linear.x = 1e308: once held and never timing out (the inverse kinematics
+    # overflowed at every tick); now refused on arrival, counted, and the last valid command
+    # times out cmd_vel_timeout after it was accepted although 1e308 keeps arriving.
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import Twist
+    from rosproc import diagnostic_values
+    timeout = 0.5
+    with sim_session({'model': 'diff_drive', 'cmd_vel_timeout': timeout,
+                      'enable_odom_tf': False}) as (_, probe):
+        probe.wait_for_subscriber('cmd_vel', Twist)
+        probe.sync_readers()
+        counts = diagnostic_values(probe.wait_for('diagnostics', DiagnosticArray)[-1])
+        good, bad = Twist(), Twist()
+        good.linear.x, bad.linear.x = 0.3, 1e308
+        probe.publish_for('cmd_vel', good, duration=0.3)
+        probe.wait_for('odom', Odometry, lambda m: m.twist.twist.linear.x == 0.3)
+        probe.publish_for('cmd_vel', bad, duration=2.0)
+        odoms = probe.messages['odom']
+        last_moving = max(stamp_nanoseconds(m.header.stamp) for m in odoms
+                          if m.twist.twist.linear.x == 0.3)
+        stopped = [m for m in odoms if stamp_nanoseconds(m.header.stamp) > last_moving]
+        # Stopped for the rest of the flood: at least a second of ticks at zero speed.
+        assert len(stopped) >= 50 and all(m.twist.twist.linear.x == 0.0 for m in stopped)
+        assert all(math.isfinite(m.pose.pose.position.x) for m in odoms)
+        diag = probe.wait_for('diagnostics', DiagnosticArray, lambda d: int(
+            diagnostic_values(d)['commands rejected']) >= int(counts['commands rejected']) + 30,
+            timeout=3.0)[-1]
+        accepted = int(diagnostic_values(diag)['commands accepted'])
+        assert accepted - int(counts['commands accepted']) <= 8  # the 0.3 s of good ones

@@ -13,10 +13,18 @@ from .errors import CoreError
 from .models import body_velocity_scalar, get_model, MODELS
 
 __all__ = ['twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
-           'STEERING_INPUTS']
+           'STEERING_INPUTS', 'COMMAND_BOUND']
 
 STEERING_INPUTS = ('yaw_rate', 'angle')
 """How a Twist's angular.z drives the bicycle: as a yaw rate, or directly as the angle phi."""
+
+COMMAND_BOUND = 1e6
+"""
+Sanity bound on the magnitude of every commanded value (linear.x [m/s], angular.z [rad/s],
+wheel speeds [rad/s]): a command beyond it is refused, like a NaN one (``core.engine``). It is
+far beyond any robot, and keeps every mapped input and state finite: 1e6 m/s over the
+smallest wheel radius (1e-6 m) is 1e12 rad/s, over the shortest tick (1 ms) 1e9 m/s^2.
+"""
 
 _MAX_STEER = math.nextafter(0.5 * math.pi, 0.0)  # [rad], largest float below pi/2
 

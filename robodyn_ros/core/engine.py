@@ -8,7 +8,11 @@ replay from the same table through ``cli.common.load_spec``, a test or a noteboo
 - Commands in: ``offer_twist`` (linear.x [m/s], angular.z [rad/s]), ``offer_input`` (a model
   input, e.g. a recorded applied input) and ``offer_wheel_speeds`` ([left, right] rad/s,
   mapped on arrival for diff_drive), each with ``now_ns``, the stamp of the tick that takes it,
-  and optionally the command's own stamp. A command with a non-finite value is refused.
+  and optionally the command's own stamp. A command with a non-finite value is refused; so is
+  a twist or wheel-speed command with a value beyond ``commands.COMMAND_BOUND`` (1e6 in SI
+  units), and a twist whose mapped input is not finite (the inverse kinematics of a huge but
+  finite value overflow): not accepted, counted rejected, the held command and its timeout
+  run on as if it had not come.
 - The stale-stamp rule (``stamp_is_stale``): a stamped command older than
   ``cmd_vel_timeout`` at ``now_ns`` is refused; otherwise it is accepted at ``min(stamp,
   now)``. No stamp (or a zero stamp) means "now".
@@ -37,7 +41,8 @@ from dataclasses import dataclass, field
 import math
 from typing import NamedTuple
 
-from .commands import limited_twist_to_input, wheel_speeds_to_input
+from .commands import COMMAND_BOUND, limited_twist_to_input, twist_to_input, \
+    wheel_speeds_to_input
 from .errors import CoreError
 from .limits import InputLimits, TwistLimits, validate_limits
 from .models import body_velocity_scalar, resolve_params
@@ -121,7 +126,7 @@ class Refusal(NamedTuple):
     """Why a command was not accepted."""
 
     kind: str
-    """'non_finite' or 'stale'."""
+    """'non_finite', 'out_of_range' or 'stale'."""
     text: str
     """One line for a log, without the topic name."""
 
@@ -230,7 +235,28 @@ class TickEngine:
         :param stamp_ns: the command's own stamp [ns]; 0: unstamped, accepted at ``now_ns``.
         :returns: None if accepted, else the Refusal.
         """
-        return self._offer(_TWIST, (float(linear_x), float(angular_z)), now_ns, stamp_ns)
+        values = (float(linear_x), float(angular_z))
+        refusal = self._check_command(values)
+        if refusal is None:
+            try:
+                u = twist_to_input(self._model, values[0], values[1], self._params,
+                                   self._sim.state, self._sim.u_applied,
+                                   steering_input=self._steering, dt=self._dt)
+            except CoreError as exc:
+                return self._refuse('non_finite', f'not mappable ({exc}): {list(values)}')
+            if not all(math.isfinite(c) for c in u.tolist()):
+                return self._refuse('non_finite', f'maps to a non-finite input '
+                                    f'{u.tolist()}: {list(values)}')
+        return refusal or self._offer(_TWIST, values, now_ns, stamp_ns)
+
+    def _check_command(self, values: tuple[float, ...]) -> Refusal | None:
+        """Refuse a command with a NaN / Inf value or one beyond ``COMMAND_BOUND``."""
+        if not all(math.isfinite(v) for v in values):
+            return self._refuse('non_finite', f'a NaN or Inf value: {list(values)}')
+        if not all(abs(v) <= COMMAND_BOUND for v in values):
+            return self._refuse('out_of_range', f'a value beyond the sanity bound '
+                                f'{COMMAND_BOUND:g} (SI units): {list(values)}')
+        return None
 
     def offer_input(self, u: Sequence[float], now_ns: int, stamp_ns: int = 0) -> Refusal | None:
         """Offer a model input (held as it is, limited by the input limits at each tick)."""
@@ -243,8 +269,9 @@ class TickEngine:
         :raises CoreError: the model is not diff_drive.
         """
         left, right = float(left), float(right)
-        if not (math.isfinite(left) and math.isfinite(right)):
-            return self._refuse('non_finite', f'a NaN or Inf value: {[left, right]}')
+        refusal = self._check_command((left, right))
+        if refusal is not None:
+            return refusal
         u = wheel_speeds_to_input(self._model, left, right, self._params)
         return self._offer(_INPUT, (float(u[0]), float(u[1])), now_ns, 0)
 
