@@ -2,14 +2,14 @@
 How the node holds and filters commands, without DDS: CommandHold and the ~/reset filter.
 
 The hold is the core's ``CommandHold`` (the node and the offline replay share it); the filter
-is ``SimNode._take_commands`` run on stand-in subscriptions that hand out (message, info)
+is ``CommandIntake.take`` run on stand-in subscriptions that hand out (message, info)
 pairs as rclpy's ``take_message`` does.
 """
 
 import types
 
 from robodyn_ros.core import CommandHold
-from robodyn_ros.node.sim_node import SimNode
+from robodyn_ros.node.intake import CommandIntake
 
 NS_PER_S = 1_000_000_000
 
@@ -78,8 +78,8 @@ def test_reset_filter_uses_the_local_receive_time_not_the_senders_clock():
     ]
     handled = []
     node = types.SimpleNamespace(
-        MAX_TAKE=SimNode.MAX_TAKE, _reset_wall_ns=reset_ns, _received_ns=0,
+        MAX_TAKE=CommandIntake.MAX_TAKE, _reset_wall_ns=reset_ns, _received_ns=0,
         _polled=[(_Subscription(taken), lambda msg, now_ns: handled.append((msg, now_ns)))])
-    SimNode._take_commands(node, 42)
+    CommandIntake.take(node, 42)
     assert handled == [('behind', 42), ('in sync', 42)]
     assert node._received_ns == reset_ns + 2_000_000  # the last taken command's receive time

@@ -17,7 +17,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-from robodyn_ros.node import sim_node
+from robodyn_ros.node.outputs import APPLIED_FIELDS, ODOM_FIELDS, POSE_FIELDS
 from robodyn_ros.node.patched import _sentinel, PatchedMessage
 
 SPECIAL = [0.0, -0.0, 1e-310, -1.5, math.pi, 1e300, math.inf, -math.inf]
@@ -58,14 +58,6 @@ def _applied(frame='base_link'):
     msg = TwistStamped()
     msg.header.frame_id = frame
     return msg
-
-
-ODOM_FIELDS = sim_node._STAMP_FIELDS + sim_node._pose_fields('pose.pose.') + (
-    ('twist.twist.linear.x', 'd'), ('twist.twist.linear.y', 'd'), ('twist.twist.angular.z', 'd'))
-POSE_FIELDS = sim_node._STAMP_FIELDS + sim_node._pose_fields('pose.')
-APPLIED_FIELDS = sim_node._STAMP_FIELDS + tuple(
-    (f'twist.{n}', 'd') for n in ('linear.x', 'linear.y', 'linear.z', 'angular.x', 'angular.y',
-                                  'angular.z'))
 
 
 @pytest.mark.parametrize('make, fields', [

@@ -5,9 +5,10 @@ Every parameter is one ``ParamSpec`` row in ``PARAMETERS``: name, type, default,
 (with units), an optional numeric range, the allowed strings, and whether a live change makes
 sense (``read_only``). ``declare_all`` turns the table into ``declare_parameter`` calls with
 ``ParameterDescriptor``; ``build_config`` validates a complete set of values (per-parameter and
-cross-field rules) and derives what the node needs per tick (limits, model parameters, noise,
-covariances, frame ids). A refusal is a ``ParamError`` whose message names the parameter and
-what is allowed; nothing is half-applied because the node swaps whole configs.
+cross-field rules) into the typed ``SimConfig`` every part of the node reads (its ``robot``,
+a ``core.engine.RobotSpec``, is what the tick engine and the offline replay read). A refusal
+is a ``ParamError`` whose message names the parameter and what is allowed; nothing is
+half-applied because the node swaps whole configs.
 
 Limit parameters follow diff_drive_controller's names and its "NaN = off" convention. How they
 map onto each model's inputs is in ``limits_for_model`` and in doc/node.md.
@@ -20,6 +21,7 @@ import math
 from typing import Any, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 from ..core.commands import STEERING_INPUTS
@@ -185,7 +187,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Last part [s] of each wall-clock wait spent polling the clock instead of '
               'sleeping (a sleeping thread wakes ~0.1-0.3 ms late); at most a tenth of the '
               'period; 0 = sleep only.', read_only=True, low=0.0, high=0.01),
-    # --- simulated time (issue 5, implemented in robodyn_ros/node/timing.py) ---
+    # --- simulated time (robodyn_ros/node/drivers.py) ---
     ParamSpec('publish_clock', _BOOL, False,
               'Own the clock: advance simulated time by dt per tick and publish /clock.',
               read_only=True),
@@ -451,3 +453,56 @@ def defaults() -> dict[str, Any]:
     """Return the table's default values (lists copied)."""
     return {s.name: (list(s.default) if isinstance(s.default, list) else s.default)
             for s in PARAMETERS}
+
+
+def as_declared_type(spec: ParamSpec, param: Parameter) -> Parameter:
+    """Return ``param``, with an integer (array) given for a double (array) row made double."""
+    if spec.type_ == Parameter.Type.DOUBLE.value and param.type_ == Parameter.Type.INTEGER:
+        return Parameter(spec.name, Parameter.Type.DOUBLE, float(param.value))
+    if spec.type_ == Parameter.Type.DOUBLE_ARRAY.value and \
+            param.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
+    return param
+
+
+def declare_all(node: Any) -> dict[str, Any]:
+    """
+    Declare every row of the table once on an rclpy ``node``; return the values in effect.
+
+    An integer given for a double parameter (``publish_rate: 100``) is taken as that double.
+    Raises ParamError with a one-line reason for a value of the wrong type or out of range.
+    """
+    overrides = getattr(node, '_parameter_overrides', {})
+    for spec in PARAMETERS:
+        override = overrides.get(spec.name)
+        if override is None:
+            continue
+        value = override.value
+        overrides[spec.name] = as_declared_type(spec, override)
+        if overrides[spec.name].type_.value != spec.type_:
+            kind = Parameter.Type(spec.type_).name.lower().replace('_', ' ')
+            raise ParamError(f'parameter {spec.name!r}: {value!r} has the wrong type; allowed: '
+                             f'a {kind}')
+        check_value(spec, overrides[spec.name].value)
+    values = {}
+    for spec in PARAMETERS:
+        try:
+            param = node.declare_parameter(spec.name, spec.default_value(), spec.descriptor())
+        except ParameterException as exc:
+            raise ParamError(f'parameter {spec.name!r}: {exc}') from None
+        values[spec.name] = spec.declared_value(param.value)
+    known = set(SPECS) | {'use_sim_time', 'start_type_description_service'}
+    unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_'))
+    if unknown:
+        node.get_logger().warning(f'ignoring unknown parameter(s): {", ".join(unknown)}')
+    return values
+
+
+def coerce_to_declared_types(params: list[Parameter]) -> list[Parameter]:
+    """
+    Return a live change with integers given for double rows made doubles (a pre-set callback).
+
+    ``ros2 param set ... wheel_radius 1`` sends an integer: rclpy's type check runs before the
+    on-set callbacks, so the conversion happens before that.
+    """
+    return [as_declared_type(SPECS[p.name], p) if p.name in SPECS else p for p in params]

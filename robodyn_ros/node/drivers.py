@@ -1,38 +1,57 @@
 """
-When the simulator ticks: the drivers that call ``SimNode.tick(stamp)``.
+When a node ticks: the drivers that call ``node.tick(stamp)``, behind one protocol.
 
-``SimNode.tick(stamp)`` says WHAT a tick does (step the core by exactly dt = 1 / publish_rate
-with the latest accepted command, evaluate the command timeout at ``stamp``, publish everything
-stamped ``stamp``). The drivers here decide WHEN, and which clock ``stamp`` comes from:
+``SimNode.tick(stamp)`` says WHAT a tick does (take the waiting commands, step the robot's
+``core.engine.TickEngine`` by exactly dt = 1 / publish_rate with the command timeout evaluated
+at ``stamp``, publish everything stamped ``stamp``; thread-safe, never blocks on the executor).
+A ``TickDriver`` decides WHEN, and which clock ``stamp`` comes from; ``make_driver(node)`` is
+the one place that chooses one, from the node's typed ``SimConfig``:
 
-- ``OwnedClockDriver`` (``publish_clock: true``): the node owns simulated time. Each tick
-  advances it by exactly dt (integer nanoseconds, from 0), publishes rosgraph_msgs/Clock on
-  ``/clock`` and then calls ``tick``. The node's own ROS clock is overridden with the simulated
-  time, so everything the node stamps or times out (``get_clock().now()``) is simulated time.
-  ``real_time_factor`` paces the ticks against the steady wall clock (1.0 = wall pace, 10 = ten
-  times faster, 0 = as fast as the machine allows); with ``step_mode: true`` the clock is
-  frozen and only the ``~/step`` service advances it, ``step_count`` ticks per call.
+- ``WallRateDriver`` (the default): a dedicated thread sleeping to absolute deadlines
+  ``m0 + k dt`` on the monotonic clock (a late wake-up does not shift later ticks: no drift,
+  no dropped ticks); stamps are ``t0 + k * dt`` in the node's clock (t0 = start), so
+  consecutive stamps differ by exactly dt. More than ``MAX_LAG_TICKS`` behind (a suspended
+  process), it skips ahead instead of bursting and counts the skip (``node.count_skipped``).
+  ``tick_thread_priority`` gives the thread SCHED_FIFO priority, ``tick_spin`` polls the clock
+  for the last part of each wait.
+- ``TimerDriver`` (``ROBODYN_TICK_DRIVER=timer``): the same deadlines and stamps from a
+  steady-clock timer in the executor, kept for bench_node.py's comparison (the thread costs
+  less CPU per tick because no wait set is rebuilt per tick).
+- ``OwnedClockDriver`` (``publish_clock: true`` or ``step_mode: true``): the node owns
+  simulated time. Each tick advances it by exactly dt (integer nanoseconds, from 0),
+  publishes rosgraph_msgs/Clock on ``/clock`` and then calls ``tick``. The node's own ROS
+  clock is overridden with the simulated time, so everything the node stamps or times out
+  (``get_clock().now()``) is simulated time. ``real_time_factor`` paces the ticks against the
+  steady wall clock (1.0 = wall pace, 10 = ten times faster, 0 = as fast as the machine
+  allows); with ``step_mode: true`` the clock is frozen and only the ``~/step`` service
+  advances it, ``step_count`` ticks per call.
 - ``ExternalClockDriver`` (``use_sim_time: true``, someone else publishes ``/clock``): one tick
   per dt of simulated time elapsed, stamped on the dt grid (multiples of dt since the epoch).
   A paused clock gives no ticks; a backward jump restarts the grid at the new time (state
   kept, no catch-up, one log line); a forward jump of up to ``MAX_CATCH_UP_S`` is caught up
   tick by tick, a longer one is treated as a seek (the grid restarts there, one log line).
+  Both jumps call ``node.clock_jumped(delta_ns)`` so a held command keeps its age.
 
-Everything runs in the node's executor thread (timers, a guard condition and the clock's jump
-callback), so a tick never races a command or a parameter callback.
+What a driver needs from the node (``DrivenNode``): ``tick(stamp)``, ``config`` (the typed
+``SimConfig``), ``record_lateness(ns)``, ``count_skipped(n)``, ``clock_jumped(ns)``,
+``warn(kind, text)``, ``use_sim_time`` and the rclpy Node API (clock, timers, publishers,
+services, parameter callbacks). The simulated-time drivers run in the node's executor thread
+(timers, a guard condition and the clock's jump callback), so such a tick never races a
+command or a parameter callback; the wall-clock thread relies on the tick's lock.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import threading
 import time
-from typing import Callable
+from typing import Any, Callable, Protocol
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockChange, JumpThreshold, TimeJump
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -43,8 +62,9 @@ from .patched import PatchedMessage
 from ..core.simulator import NS_PER_S, tick_period_ns
 
 __all__ = [
-    'CLOCK_QOS', 'CLOCK_TOPIC', 'MAX_CATCH_UP_S', 'STEP_SERVICE', 'ExternalClockDriver',
-    'OwnedClockDriver', 'grid_after', 'make_sim_time_driver',
+    'CLOCK_QOS', 'CLOCK_TOPIC', 'MAX_CATCH_UP_S', 'STEP_SERVICE', 'TickDriver', 'DrivenNode',
+    'WallRateDriver', 'TimerDriver', 'ExternalClockDriver', 'OwnedClockDriver', 'grid_after',
+    'make_driver',
 ]
 
 CLOCK_TOPIC = '/clock'
@@ -83,12 +103,36 @@ def grid_after(t_ns: int, dt_ns: int) -> int:
     return (t_ns // dt_ns + 1) * dt_ns
 
 
-def _param(node: Node, name: str, default):
-    """Return a declared parameter's value, or ``default`` if it is not declared."""
-    if node.has_parameter(name):
-        value = node.get_parameter(name).value
-        return default if value is None else value
-    return default
+class TickDriver(Protocol):
+    """Decides when a node ticks (see the module docstring)."""
+
+    def start(self) -> None:
+        """Begin calling ``node.tick(stamp)``."""
+
+    def stop(self) -> None:
+        """Stop ticking and release resources; idempotent."""
+
+
+class DrivenNode(Protocol):
+    """What a driver calls on the node it drives, besides the rclpy Node API."""
+
+    config: Any  # the node's typed SimConfig (params.SimConfig), swapped whole on a change
+    use_sim_time: bool  # rclpy's own parameter, read once at start-up
+
+    def tick(self, stamp: Time) -> None:
+        """Run one tick stamped ``stamp``."""
+
+    def record_lateness(self, late_ns: int) -> None:
+        """Record how late [ns] a tick started after its deadline (diagnostics)."""
+
+    def count_skipped(self, ticks: int) -> None:
+        """Record ticks skipped to catch up (diagnostics)."""
+
+    def clock_jumped(self, delta_ns: int) -> None:
+        """Shift remembered command times by a clock jump (no ticks between)."""
+
+    def warn(self, kind: str, text: str) -> None:
+        """Log a throttled warning."""
 
 
 def _seconds(t_ns: int) -> str:
@@ -110,23 +154,24 @@ class OwnedClockDriver:
     """
     The node owns simulated time: publish ``/clock`` and tick at ``real_time_factor`` pace.
 
-    :param node: the rclpy node that owns the tick (the clock, timers, publisher and service
-        are created on it); its ``publish_rate``, ``real_time_factor``, ``step_mode`` and
-        ``step_count`` parameters are read here.
+    :param node: the node that owns the tick (the clock, timers, publisher and service are
+        created on it); its config's ``publish_rate``, ``real_time_factor``, ``step_mode`` and
+        ``step_count`` are read here (and again after every accepted live change).
     :param tick: the per-tick callable, ``node.tick`` by default.
     :param start_ns: simulated time [ns] before the first tick (the first tick is stamped
         ``start_ns + dt``).
     """
 
-    def __init__(self, node: Node, tick: Callable[[Time], None] | None = None, *,
+    def __init__(self, node: DrivenNode, tick: Callable[[Time], None] | None = None, *,
                  start_ns: int = 0) -> None:
         self._node = node
         self._tick = tick if tick is not None else node.tick
         self._log = node.get_logger()
-        self._dt_ns = tick_period_ns(_param(node, 'publish_rate', 50.0))
-        self._rtf = float(_param(node, 'real_time_factor', 1.0))
-        self._step_mode = bool(_param(node, 'step_mode', False))
-        self._step_count = int(_param(node, 'step_count', 1))
+        cfg = node.config
+        self._dt_ns = tick_period_ns(cfg.robot.publish_rate)
+        self._rtf = cfg.real_time_factor
+        self._step_mode = cfg.step_mode
+        self._step_count = cfg.step_count
         self._sim_ns = int(start_ns)
         self.ticks = 0
         self._running = False
@@ -136,7 +181,7 @@ class OwnedClockDriver:
         # Paced ticks report how late they start after their wall deadline (diagnostics).
         self._record_lateness = node.record_lateness
 
-        if _param(node, 'use_sim_time', False):
+        if node.use_sim_time:
             # One clock per node: following /clock while publishing it would feed the node
             # its own, already older, time. The node's clock is the simulated time anyway.
             self._log.warning('publish_clock is true: the node publishes /clock itself and '
@@ -291,17 +336,12 @@ class OwnedClockDriver:
         'publish_clock is true: the node owns /clock and cannot follow it'))
 
     def _apply_parameters(self, params: list[Parameter]) -> None:
-        # publish_rate is read-only, so dt never changes under a running driver.
-        changed = False
-        for p in params:
-            if p.name == 'real_time_factor':
-                self._rtf = float(p.value)
-                changed = True
-            elif p.name == 'step_mode':
-                self._step_mode = bool(p.value)
-                changed = True
-            elif p.name == 'step_count':
-                self._step_count = int(p.value)
+        """Take the node's new config after a live change (publish_rate is read-only)."""
+        cfg = self._node.config
+        changed = any(p.name in ('real_time_factor', 'step_mode') for p in params)
+        self._rtf = cfg.real_time_factor
+        self._step_mode = cfg.step_mode
+        self._step_count = cfg.step_count
         if changed:
             self._resume()
 
@@ -314,11 +354,11 @@ class ExternalClockDriver:
     :param tick: the per-tick callable, ``node.tick`` by default.
     """
 
-    def __init__(self, node: Node, tick: Callable[[Time], None] | None = None) -> None:
+    def __init__(self, node: DrivenNode, tick: Callable[[Time], None] | None = None) -> None:
         self._node = node
         self._tick = tick if tick is not None else node.tick
         self._log = node.get_logger()
-        self._dt_ns = tick_period_ns(_param(node, 'publish_rate', 50.0))
+        self._dt_ns = tick_period_ns(node.config.robot.publish_rate)
         self._clock = node.get_clock()
         self._next_ns: int | None = None  # stamp of the next tick; None until a clock arrives
         self._last_ns: int | None = None
@@ -412,21 +452,146 @@ class ExternalClockDriver:
         'use_sim_time is read at start-up; restart the node to change it'))
 
 
-def make_sim_time_driver(node: Node, tick: Callable[[Time], None] | None = None):
+class WallRateDriver:
     """
-    Return the simulated-time driver the node's parameters ask for, or None for wall time.
+    Tick at 1/dt on the wall clock from a dedicated thread with absolute deadlines.
+
+    Stamps are ``t0 + k * dt`` in the node's clock; the thread sleeps on the monotonic clock
+    to the k-th deadline, so a late wake-up does not shift later ticks (no drift).
+    """
+
+    MAX_LAG_TICKS = 50  # fall further behind than this and the driver skips ahead
+
+    def __init__(self, node: DrivenNode) -> None:
+        """Prepare (but do not start) the thread."""
+        self.node = node
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='robodyn_tick', daemon=True)
+
+    def start(self) -> None:
+        """Start ticking."""
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop ticking and wait for the thread."""
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+
+    def _set_priority(self) -> None:
+        """Give this thread SCHED_FIFO priority ``tick_thread_priority`` if asked and allowed."""
+        node = self.node
+        priority = node.config.tick_thread_priority
+        if priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (AttributeError, OSError) as exc:
+            node.get_logger().warning(
+                f'could not give the tick thread real-time priority {priority} ({exc}); it '
+                'runs at normal priority (needs CAP_SYS_NICE or an rtprio limit)')
+            return
+        node.get_logger().info(f'tick thread at real-time priority {priority} (SCHED_FIFO)')
+
+    def _run(self) -> None:
+        node = self.node
+        self._set_priority()
+        context = node.context
+        clock = node.get_clock()
+        dt_ns = tick_period_ns(node.config.robot.publish_rate)
+        spin_ns = min(int(node.config.tick_spin * 1e9), dt_ns // 10)
+        t0_ns = clock.now().nanoseconds
+        m0_ns = time.monotonic_ns()
+        k = 0
+        while not self._stop.is_set() and context.ok():
+            k += 1
+            deadline = m0_ns + k * dt_ns
+            remaining = deadline - time.monotonic_ns()
+            if remaining > 0:
+                if remaining > spin_ns and self._stop.wait((remaining - spin_ns) * 1e-9):
+                    break
+                while time.monotonic_ns() < deadline:
+                    time.sleep(0)  # poll the clock, the GIL free for the executor meanwhile
+            elif -remaining > self.MAX_LAG_TICKS * dt_ns:
+                behind = -remaining // dt_ns
+                node.count_skipped(int(behind))
+                k += int(behind)
+                deadline = m0_ns + k * dt_ns
+            node.record_lateness(time.monotonic_ns() - deadline)
+            try:
+                node.tick(Time(nanoseconds=t0_ns + k * dt_ns, clock_type=clock.clock_type))
+            except Exception as exc:  # noqa: B902 - keep the simulator alive, say why
+                if not context.ok() or self._stop.is_set():
+                    break  # a publish racing shutdown
+                node.warn('tick', f'tick at {t0_ns + k * dt_ns} ns failed: {exc!r}')
+
+
+class TimerDriver:
+    """
+    Tick at 1/dt from a steady-clock timer in the node's executor (no second thread).
+
+    Same stamps and deadlines as ``WallRateDriver``: each timer call runs every tick whose
+    deadline ``m0 + k dt`` has passed, so a late call catches up instead of dropping ticks.
+    """
+
+    MAX_LAG_TICKS = WallRateDriver.MAX_LAG_TICKS
+
+    def __init__(self, node: DrivenNode) -> None:
+        """Prepare (but do not start) the timer."""
+        self.node = node
+        self._timer = None
+
+    def start(self) -> None:
+        """Start ticking."""
+        node = self.node
+        self._clock = node.get_clock()
+        self._dt_ns = tick_period_ns(node.config.robot.publish_rate)
+        self._t0_ns = self._clock.now().nanoseconds
+        self._m0_ns = time.monotonic_ns()
+        self._k = 0
+        self._timer = node.create_timer(self._dt_ns * 1e-9, self._on_timer,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_timer(self) -> None:
+        node = self.node
+        now = time.monotonic_ns()
+        due = (now - self._m0_ns) // self._dt_ns
+        if due - self._k > self.MAX_LAG_TICKS:
+            node.count_skipped(int(due - self._k - 1))
+            self._k = due - 1
+        while self._k < due:
+            self._k += 1
+            node.record_lateness(now - (self._m0_ns + self._k * self._dt_ns))
+            node.tick(Time(nanoseconds=self._t0_ns + self._k * self._dt_ns,
+                           clock_type=self._clock.clock_type))
+
+    def stop(self) -> None:
+        """Stop ticking."""
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+
+def make_driver(node: DrivenNode) -> TickDriver:
+    """
+    Return the driver that decides when ``node`` ticks, from its config.
 
     ``publish_clock`` (or ``step_mode``) -> OwnedClockDriver; else ``use_sim_time`` ->
-    ExternalClockDriver; else None (the caller's wall-clock driver, which then refuses a live
-    ``use_sim_time: true`` as the external-clock driver refuses the opposite switch).
+    ExternalClockDriver; else the wall clock: WallRateDriver (TimerDriver with
+    ROBODYN_TICK_DRIVER=timer). A node not owning its clock refuses a live ``step_mode:
+    true``; one on the wall clock refuses a live ``use_sim_time: true`` (as the external-clock
+    driver refuses the opposite switch).
     """
-    if _param(node, 'publish_clock', False) or _param(node, 'step_mode', False):
-        return OwnedClockDriver(node, tick)
+    cfg = node.config
+    if cfg.publish_clock or cfg.step_mode:
+        return OwnedClockDriver(node)
     node.add_on_set_parameters_callback(_refuse_step_mode)
-    if _param(node, 'use_sim_time', False):
-        return ExternalClockDriver(node, tick)
+    if node.use_sim_time:
+        return ExternalClockDriver(node)
     node.add_on_set_parameters_callback(_refuse_use_sim_time)
-    return None
+    if os.environ.get('ROBODYN_TICK_DRIVER') == 'timer':
+        return TimerDriver(node)
+    return WallRateDriver(node)
 
 
 #: A live step_mode on a node that does not own its clock would step nothing.

@@ -1,0 +1,99 @@
+"""
+The node's 1 Hz diagnostics: what the tick engine decided, how the ticks kept time.
+
+``Diagnostics`` publishes one ``diagnostic_msgs/DiagnosticArray`` per second (steady clock) on
+``diagnostics``: the engine's counts (commands accepted / rejected / stale / clipped, ticks
+limited, timeouts, steps), the ticks drivers skipped, the achieved rate and real-time factor,
+and percentiles of tick lateness and period jitter (wall-clock drivers) and of the latency
+from a command's arrival to the first tick applying it (every driver). Drivers and the tick
+report into it (``record_lateness``, ``record_latency``); it reads the node's ``lock``,
+``engine``, ``skipped_ticks`` and ``config``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+
+from .outputs import QOS
+
+__all__ = ['Diagnostics', 'PERIOD_S']
+
+PERIOD_S = 1.0  # [s, steady clock] between two diagnostics messages
+
+
+def _percentiles(data: list[int]) -> str:
+    """Return 'p50/p99/max' of sorted nanoseconds, in milliseconds."""
+    return '/'.join(f'{data[min(len(data) - 1, int(q * len(data)))] * 1e-6:.3f}'
+                    for q in (0.5, 0.99, 1.0))
+
+
+class Diagnostics:
+    """
+    Collects per-tick timings and publishes the node's status every ``PERIOD_S``.
+
+    :param node: the SimNode (publisher and timer are created on it).
+    """
+
+    def __init__(self, node: Any) -> None:
+        self._node = node
+        self._pub = node.create_publisher(DiagnosticArray, 'diagnostics', QOS)
+        self._lateness: list[int] = []  # [ns] per tick since the last message
+        self._latency: list[int] = []  # [ns] arrival -> first tick applying it
+        self._last = (time.monotonic(), 0)  # (when, steps) of the last message
+        node.create_timer(PERIOD_S, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def record_lateness(self, late_ns: int) -> None:
+        """Record how late [ns] a driver started a tick after its deadline."""
+        self._lateness.append(late_ns)
+
+    def record_latency(self, latency_ns: int) -> None:
+        """Record the time [ns] from a command's arrival to the first tick applying it."""
+        self._latency.append(latency_ns)
+
+    def publish(self) -> None:
+        """Publish the status now (the timer's callback)."""
+        node = self._node
+        now = time.monotonic()
+        with node.lock:
+            c = node.engine.counts
+            steps = c.steps
+            values = {
+                'commands accepted': c.accepted, 'commands rejected': c.rejected,
+                'stale stamped commands': c.stale, 'commands clipped': c.clipped,
+                'ticks limited': c.limited_ticks, 'timeouts': c.timeouts, 'steps': steps,
+                'skipped ticks': node.skipped_ticks,
+            }
+            robot = node.config.robot
+            timed_out = node.engine.timed_out
+        lateness, self._lateness = self._lateness, []
+        latency, self._latency = self._latency, []
+        series = []
+        if len(lateness) > 1:  # wall-clock drivers only
+            jitter = sorted(abs(b - a) for a, b in zip(lateness, lateness[1:]))
+            series += [('tick lateness', sorted(lateness)), ('tick period jitter', jitter)]
+        if latency:  # every driver, simulated time included
+            series.append(('command to tick latency', sorted(latency)))
+        for label, data in series:
+            values[f'{label} p50/p99/max [ms]'] = _percentiles(data)
+        t_last, steps_last = self._last
+        self._last = (now, steps)
+        rate = (steps - steps_last) / (now - t_last) if now > t_last else 0.0
+        status = DiagnosticStatus()
+        status.name = f'{node.get_name()}: simulator'
+        status.hardware_id = f'{robot.model} ({robot.method})'
+        status.level = DiagnosticStatus.OK
+        status.message = 'running'
+        if timed_out:
+            status.message = 'running; command timed out, robot stopped'
+        values['achieved rate [Hz]'] = f'{rate:.2f}'
+        values['target rate [Hz]'] = f'{robot.publish_rate:g}'
+        values['real-time factor'] = f'{rate * robot.dt:.3f}'
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray()
+        array.header.stamp = node.get_clock().now().to_msg()
+        array.status = [status]
+        node.middleware_call(self._pub.publish, array)

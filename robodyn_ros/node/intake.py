@@ -1,0 +1,170 @@
+"""
+One robot's commands in: cmd_vel (Twist or TwistStamped), wheel_speeds and initialpose.
+
+``CommandIntake`` checks each message (every field finite, a wheel array of two values, a
+valid quaternion) and hands what it carries to the robot's ``core.engine.TickEngine``, which
+applies the rules (stale stamps, the hold and its timeout). A refusal is counted and logged as
+a throttled warning naming the topic.
+
+Commands (cmd_vel, wheel_speeds) are not executor callbacks: the tick takes them itself
+(``take(now_ns)``) from subscriptions on a helper node that no executor spins, at most
+``MAX_TAKE`` per topic, so a flood costs a bounded amount per tick and never competes with the
+tick for the executor or the GIL. ``initialpose`` (rare) is an executor callback: a teleport.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from .convert import all_finite, pose_fields, twist_fields
+from .outputs import QOS
+from ..core.engine import Refusal, TickEngine
+from ..core.frames import quaternion_to_yaw
+
+__all__ = ['CommandIntake']
+
+
+class CommandIntake:
+    """
+    The command subscriptions of one robot, taken at each tick.
+
+    :param node: the SimNode (its ``lock``, ``warn`` and config; topics relative to it).
+    :param engine: the robot's tick engine the commands go to.
+    """
+
+    MAX_TAKE = 50  # commands taken per topic and tick (the DDS queue holds the last 10)
+
+    def __init__(self, node: Any, engine: TickEngine) -> None:
+        self._node = node
+        self._engine = engine
+        self._reset_wall_ns = 0  # [ns, system clock] of the last ~/reset or initialpose
+        self._received_ns = 0  # [ns, system clock] middleware receive time of the command
+        self.arrival_ns = 0  # [ns, system clock] arrival of the oldest unused command
+        self._cmd_node = Node(f'{node.get_name()}_commands', namespace=node.get_namespace(),
+                              context=node.context, use_global_arguments=False,
+                              enable_rosout=False, start_parameter_services=False)
+        self._polled: list[tuple[Any, Any]] = []
+        cfg = node.config
+        if cfg.cmd_vel_stamped:
+            self._poll(TwistStamped, 'cmd_vel', self._on_twist_stamped)
+        else:
+            self._poll(Twist, 'cmd_vel', self._on_twist)
+        if cfg.robot.model == 'diff_drive':
+            self._poll(Float64MultiArray, 'wheel_speeds', self._on_wheels)
+        node.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
+                                 QOS)
+
+    def destroy(self) -> None:
+        """Destroy the helper node."""
+        self._cmd_node.destroy_node()
+
+    def _poll(self, msg_type: Any, name: str, handler: Any) -> None:
+        """Subscribe on the helper node to the node's resolved (remapped) topic name."""
+        topic = self._node.resolve_topic_name(name)
+        sub = self._cmd_node.create_subscription(msg_type, topic, lambda _msg: None, QOS)
+        self._polled.append((sub, handler))
+
+    def mark_reset(self) -> None:
+        """Discard from now on the commands received before now (call under the lock)."""
+        self._reset_wall_ns = time.time_ns()
+
+    def take(self, now_ns: int) -> None:
+        """
+        Take every command waiting (at most MAX_TAKE per topic) and handle it in order.
+
+        ``now_ns`` is the stamp of the tick taking them: an unstamped command counts as
+        accepted at that stamp (so the timeout and the staleness of stamped commands are
+        measured in tick stamps, whichever clock drives the ticks).
+
+        Commands received before the last ~/reset or initialpose but not yet taken are
+        discarded: the reset leaves the robot at rest. "Received" is the middleware's receive
+        timestamp, taken on this machine's system clock like the reset time, so a sender's
+        clock skew cannot drop (or keep) commands; a command still in flight at the reset is
+        taken as sent after it.
+        """
+        for sub, handler in self._polled:
+            for _ in range(self.MAX_TAKE):
+                taken = sub.handle.take_message(sub.msg_type, False)
+                if taken is None:
+                    break
+                msg, info = taken
+                received = info.get('received_timestamp', 0) or time.time_ns()
+                if received < self._reset_wall_ns:
+                    continue
+                self._received_ns = received
+                handler(msg, now_ns)
+
+    # --- refusals ----------------------------------------------------------------------------
+
+    def _reject(self, kind: str, text: str) -> None:
+        """Count a message refused here (the engine counts its own refusals) and warn."""
+        with self._node.lock:
+            self._engine.counts.rejected += 1
+        self._refused(kind, text)
+
+    def _refused(self, kind: str, text: str) -> None:
+        self._node.warn(kind, f'{text} (rejected; {self._engine.counts.rejected} so far)')
+
+    def _offer(self, topic: str, offer: Any, *args: Any) -> None:
+        """Hand a command to the engine (``offer(*args)``); warn about a refusal."""
+        with self._node.lock:
+            fresh = self._engine.fresh
+            refusal: Refusal | None = offer(*args)
+            if refusal is None and not fresh:
+                self.arrival_ns = self._received_ns
+        if refusal is not None:
+            self._refused('nan' if refusal.kind == 'non_finite' else refusal.kind,
+                          f'{topic} {refusal.text}')
+
+    # --- messages ----------------------------------------------------------------------------
+
+    def _on_twist(self, msg: Twist, now_ns: int) -> None:
+        if not all_finite(twist_fields(msg)):
+            self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_fields(msg)}')
+            return
+        self._offer('cmd_vel', self._engine.offer_twist, msg.linear.x, msg.angular.z, now_ns)
+
+    def _on_twist_stamped(self, msg: TwistStamped, now_ns: int) -> None:
+        if not all_finite(twist_fields(msg.twist)):
+            self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_fields(msg.twist)}')
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._offer('cmd_vel', self._engine.offer_twist, msg.twist.linear.x,
+                    msg.twist.angular.z, now_ns, stamp_ns)
+
+    def _on_wheels(self, msg: Float64MultiArray, now_ns: int) -> None:
+        data = list(msg.data)
+        if len(data) != 2:
+            self._reject('wheels', f'wheel_speeds needs 2 values [left, right] rad/s, got '
+                         f'{len(data)}')
+            return
+        if not all_finite(data):
+            self._reject('nan', f'wheel_speeds with a NaN or Inf value: {data}')
+            return
+        self._offer('wheel_speeds', self._engine.offer_wheel_speeds, data[0], data[1], now_ns)
+
+    def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+        """Teleport to the pose at rest (RViz "2D Pose Estimate")."""
+        fields = pose_fields(msg.pose.pose)
+        try:
+            if not (all_finite(fields) and all_finite(msg.pose.covariance)):
+                raise ValueError('a NaN or Inf field')
+            yaw = quaternion_to_yaw(*fields[3:])
+        except ValueError as exc:
+            self._reject('pose', f'initialpose with {exc}: {fields}')
+            return
+        frame = msg.header.frame_id.lstrip('/')
+        odom_frame = self._engine.spec.odom_frame_id
+        if frame and frame != odom_frame:
+            self._node.warn('pose_frame', f'initialpose in frame {frame!r} is applied as a pose '
+                            f'in {odom_frame!r} (no TF lookup)')
+        with self._node.lock:
+            self._engine.teleport(fields[0], fields[1], yaw)
+            self.mark_reset()
+        self._node.get_logger().info(f'teleported to x={fields[0]:.3f} y={fields[1]:.3f} '
+                                     f'yaw={yaw:.3f} at rest')

@@ -1,0 +1,176 @@
+"""
+What one robot publishes per tick: odom, pose, joint_states, cmd_vel_applied and the TF.
+
+``RobotOutputs`` owns the publishers and the reused messages of one robot. ``configure(cfg)``
+writes a configuration's constant fields (frame ids, covariances, joint names) into message
+templates: Odometry, PoseStamped and cmd_vel_applied are serialised once per configuration
+(``patched.PatchedMessage``), so a tick only writes its stamp, pose and twist into those
+bytes. New templates each time, swapped in whole, so a tick in progress publishes the old
+configuration or the new one, never a mix. ``joint_state(result)`` integrates the wheel
+angles (call it under the node's lock, as ``reset_wheels``); ``publish(stamp_ns, result,
+wheel)`` sends everything stamped ``stamp_ns`` (outside the lock: it never blocks on the
+executor).
+
+Message layouts (doc/node.md): odom's twist is the body twist in the body frame (REP-105);
+cmd_vel_applied (TwistStamped, body frame) is the applied body twist in ``linear.x`` /
+``linear.y`` / ``angular.z``, the raw model input u in ``angular.x`` / ``angular.y`` and the
+reset epoch in ``linear.z``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from .params import SimConfig
+from .patched import PatchedMessage
+from ..core.commands import wheel_rates
+from ..core.engine import TickResult
+from ..core.frames import yaw_to_quaternion
+
+__all__ = ['QOS', 'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
+           'APPLIED_FIELDS', 'RobotOutputs']
+
+#: QoS of every per-tick output and of the command inputs: reliable, keep-last 10.
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+#: Per-tick fields of the serialised messages (PatchedMessage): the header stamp, ...
+STAMP_FIELDS = (('header.stamp.sec', 'i'), ('header.stamp.nanosec', 'I'))
+
+
+def pose_fields(prefix: str) -> tuple[tuple[str, str], ...]:
+    """Return the position x, y and orientation x, y, z, w fields of a Pose at ``prefix``."""
+    return tuple((prefix + name, 'd') for name in ('position.x', 'position.y', 'orientation.x',
+                                                   'orientation.y', 'orientation.z',
+                                                   'orientation.w'))
+
+
+#: ... and, in this order, what a tick writes into Odometry, PoseStamped and cmd_vel_applied.
+ODOM_FIELDS = STAMP_FIELDS + pose_fields('pose.pose.') + (
+    ('twist.twist.linear.x', 'd'), ('twist.twist.linear.y', 'd'), ('twist.twist.angular.z', 'd'))
+POSE_FIELDS = STAMP_FIELDS + pose_fields('pose.')
+APPLIED_FIELDS = STAMP_FIELDS + tuple(
+    (f'twist.{name}', 'd') for name in ('linear.x', 'linear.y', 'linear.z', 'angular.x',
+                                        'angular.y', 'angular.z'))
+
+
+class RobotOutputs:
+    """
+    The publishers and reused messages of one robot.
+
+    :param node: the rclpy node the publishers are created on (topic names relative to it).
+    :param cfg: the node's configuration (frames, covariances, joints, which outputs).
+    """
+
+    def __init__(self, node: Any, cfg: SimConfig) -> None:
+        self._node = node
+        self._odom_pub = node.create_publisher(Odometry, 'odom', QOS)
+        self._pose_pub = node.create_publisher(PoseStamped, 'pose', QOS)
+        self._joint_pub = node.create_publisher(JointState, 'joint_states', QOS)
+        self._applied_pub = node.create_publisher(TwistStamped, 'cmd_vel_applied', QOS)
+        self._joints = JointState()
+        # One stamp object shared by joint_states and TF (a message field holds a reference).
+        self._stamp = self._joints.header.stamp
+        self._wheel_angle = [0.0, 0.0]  # [rad] left, right
+        self._tf = None
+        self._tf_msg = None
+        self.configure(cfg)
+        if cfg.enable_odom_tf:
+            self._setup_tf(cfg)
+
+    def _setup_tf(self, cfg: SimConfig) -> None:
+        try:
+            from tf2_ros import TransformBroadcaster
+        except ImportError:
+            self._node.get_logger().info(
+                'tf2_ros is not importable here: the odom -> base TF is not broadcast '
+                '(enable_odom_tf has no effect); odom, pose and joint_states are published as '
+                'usual')
+            return
+        from geometry_msgs.msg import TransformStamped
+        self._tf = TransformBroadcaster(self._node)
+        self._tf_msg = TransformStamped()
+        self._tf_msg.header.stamp = self._stamp
+        self._set_tf_frames(cfg)
+
+    def configure(self, cfg: SimConfig) -> None:
+        """Write a configuration's constant fields into new message templates."""
+        robot = cfg.robot
+        odom = Odometry()
+        odom.header.frame_id = robot.odom_frame_id
+        odom.child_frame_id = robot.base_frame_id
+        odom.pose.covariance = list(cfg.pose_covariance)
+        odom.twist.covariance = list(cfg.twist_covariance)
+        pose = PoseStamped()
+        pose.header.frame_id = robot.odom_frame_id
+        applied = TwistStamped()
+        applied.header.frame_id = robot.base_frame_id
+        self._odom = PatchedMessage(odom, ODOM_FIELDS)
+        self._pose = PatchedMessage(pose, POSE_FIELDS)
+        self._applied = PatchedMessage(applied, APPLIED_FIELDS)
+        self._joints.name = list(cfg.joint_names)
+        self._set_tf_frames(cfg)
+        self._model = robot.model
+        self._dt = robot.dt
+        self._joint_params = cfg.joint_params
+        self._publish_pose = cfg.publish_pose
+        self._publish_joints = cfg.publish_joint_states
+
+    def _set_tf_frames(self, cfg: SimConfig) -> None:
+        """Write the frame ids into the reused transform (once per configuration)."""
+        if self._tf_msg is not None:
+            self._tf_msg.header.frame_id = cfg.robot.odom_frame_id
+            self._tf_msg.child_frame_id = cfg.robot.base_frame_id
+
+    def reset_wheels(self) -> None:
+        """Zero the wheel angles (``~/reset``); call under the node's lock."""
+        self._wheel_angle = [0.0, 0.0]
+
+    def joint_state(self, result: TickResult) -> tuple[list[float], list[float]] | None:
+        """
+        Advance the wheel angles by one tick; return (positions, velocities), or None.
+
+        None when joint_states are not published. Call under the node's lock.
+        """
+        if not self._publish_joints:
+            return None
+        rate_l, rate_r = wheel_rates(self._model, result.state, result.u_applied,
+                                     self._joint_params)
+        angle = self._wheel_angle
+        angle[0] += rate_l * self._dt
+        angle[1] += rate_r * self._dt
+        return list(angle), [rate_l, rate_r]
+
+    def publish(self, stamp_ns: int, result: TickResult,
+                wheel: tuple[list[float], list[float]] | None) -> None:
+        """Publish one tick's outputs stamped ``stamp_ns`` (joint_states if ``wheel``)."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
+        x, u = result.state, result.u_applied
+        px, py = x[0], x[1]
+        vx, vy, wz = result.twist
+        qx, qy, qz, qw = yaw_to_quaternion(x[2])
+        # Same field order as ODOM_FIELDS, POSE_FIELDS and APPLIED_FIELDS.
+        self._odom_pub.publish(self._odom.with_values(sec, nanosec, px, py, qx, qy, qz, qw,
+                                                      vx, vy, wz))
+        if self._publish_pose:
+            self._pose_pub.publish(self._pose.with_values(sec, nanosec, px, py, qx, qy, qz, qw))
+        self._applied_pub.publish(self._applied.with_values(
+            sec, nanosec, vx, vy, float(result.epoch), u[0], u[1], wz))
+        stamp = self._stamp  # of joint_states and TF
+        stamp.sec = sec
+        stamp.nanosec = nanosec
+        if wheel is not None:
+            self._joints.position = wheel[0]
+            self._joints.velocity = wheel[1]
+            self._joint_pub.publish(self._joints)
+        if self._tf is not None:
+            tf = self._tf_msg
+            tf.transform.translation.x = px
+            tf.transform.translation.y = py
+            tf.transform.rotation.z = qz
+            tf.transform.rotation.w = qw
+            self._tf.sendTransform(tf)
