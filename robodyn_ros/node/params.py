@@ -195,7 +195,6 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Pace of simulated time with publish_clock: 1 = wall clock, 0 = as fast as '
               'possible. Live: a change re-anchors the pace (no catch-up).', low=0.0,
               high=1e6),
-    # (simulated time, rows added by the sim-time engineer; see doc/NOTES-simtime.md)
     ParamSpec('step_mode', _BOOL, False,
               'Freeze the simulated clock; each ~/step call advances it step_count ticks '
               '(the node owns the clock, as with publish_clock). Live: false resumes the '
