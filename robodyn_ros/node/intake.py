@@ -23,6 +23,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .convert import all_finite, pose_fields, twist_fields
 from .outputs import QOS
+from .params import MAX_POSITION
 from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
 
@@ -155,8 +156,11 @@ class CommandIntake:
             if not (all_finite(fields) and all_finite(msg.pose.covariance)):
                 raise ValueError('a NaN or Inf field')
             yaw = quaternion_to_yaw(*fields[3:])
+            if abs(fields[0]) > MAX_POSITION or abs(fields[1]) > MAX_POSITION:
+                raise ValueError(f'a position beyond {MAX_POSITION:g} m')
         except ValueError as exc:
-            self._reject('pose', f'initialpose with {exc}: {fields}')
+            self._reject('pose', f'initialpose with {exc}: '
+                         f'({", ".join(f"{v:.6g}" for v in fields)})')
             return
         frame = msg.header.frame_id.lstrip('/')
         odom_frame = self._engine.spec.odom_frame_id
@@ -166,5 +170,5 @@ class CommandIntake:
         with self._node.lock:
             self._engine.teleport(fields[0], fields[1], yaw)
             self.mark_reset()
-        self._node.get_logger().info(f'teleported to x={fields[0]:.3f} y={fields[1]:.3f} '
-                                     f'yaw={yaw:.3f} at rest')
+        self._node.get_logger().info(f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
+                                     f'yaw={yaw:.6g} at rest')

@@ -30,6 +30,7 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,8 +42,8 @@ from .diagnostics import Diagnostics
 from .drivers import make_driver
 from .intake import CommandIntake
 from .outputs import RobotOutputs
-from .params import (build_config, coerce_to_declared_types, declare_all, ParamError, SimConfig,
-                     SPECS)
+from .params import (build_config, coerce_to_declared_types, declare_all, ParamError,
+                     rclpy_refusal, SimConfig, SPECS)
 from ..core.engine import TickEngine
 from ..core.errors import CoreError
 
@@ -59,7 +60,10 @@ class SimNode(Node):
 
         :raises ParamError: an invalid parameter (the message names it and what is allowed).
         """
-        super().__init__(NODE_NAME, **kwargs)
+        try:
+            super().__init__(NODE_NAME, **kwargs)
+        except ParameterException as exc:  # rclpy's own parameters (use_sim_time ...)
+            raise rclpy_refusal(exc) from None
         self.lock = threading.Lock()
         self.skipped_ticks = 0  # ticks a driver skipped (diagnostics)
         self._last_warn: dict[str, float] = {}
@@ -88,6 +92,22 @@ class SimNode(Node):
         super().destroy_node()
 
     # --- configuration ---------------------------------------------------------------------
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]
+                                  ) -> SetParametersResult:
+        """
+        Refuse a set of an undeclared parameter naming it (the parameter services call this).
+
+        rclpy's own refusal reads "undeclared parameter(s): []" (it lists an exhausted
+        generator); this one names the parameters and points at the declared ones.
+        """
+        unknown = [p.name for p in parameter_list if not self.has_parameter(p.name)]
+        if unknown:
+            return SetParametersResult(
+                successful=False,
+                reason=f'undeclared parameter(s): {", ".join(unknown)}; allowed: the '
+                       f'parameters this node declares (ros2 param list)')
+        return super().set_parameters_atomically(parameter_list)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a live change as a whole; apply it at the next tick or refuse it all."""
