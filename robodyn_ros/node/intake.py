@@ -1,5 +1,5 @@
 """
-One robot's commands in: cmd_vel (Twist or TwistStamped), wheel_speeds and initialpose.
+One robot's commands in: cmd_vel (Twist or TwistStamped), wheel_speeds, ackermann_cmd, initialpose.
 
 ``CommandIntake`` checks each message (every field finite, a wheel array of two values, a
 valid quaternion) and hands what it carries to the robot's ``core.engine.TickEngine``, which
@@ -23,11 +23,27 @@ from std_msgs.msg import Float64MultiArray
 
 from .convert import all_finite, pose_fields, twist_fields
 from .outputs import QOS
-from .params import MAX_POSITION
+from .params import MAX_POSITION, ParamError
 from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
 
 __all__ = ['CommandIntake']
+
+
+def _ackermann_type() -> Any:
+    """
+    Return ackermann_msgs/AckermannDriveStamped.
+
+    :raises ParamError: ackermann_msgs does not import (command_type: ackermann needs it).
+    """
+    try:
+        from ackermann_msgs.msg import AckermannDriveStamped
+    except ImportError:
+        raise ParamError("parameter 'command_type': 'ackermann' needs ackermann_msgs, which is "
+                         'not importable here (./robodyn setup builds it where cmake and a C++ '
+                         'compiler are installed; on a ROS install: the ackermann_msgs package); '
+                         'allowed here: twist') from None
+    return AckermannDriveStamped
 
 
 class CommandIntake:
@@ -51,7 +67,9 @@ class CommandIntake:
                               enable_rosout=False, start_parameter_services=False)
         self._polled: list[tuple[Any, Any]] = []
         cfg = node.config
-        if cfg.cmd_vel_stamped:
+        if cfg.command_type == 'ackermann':
+            self._poll(_ackermann_type(), 'ackermann_cmd', self._on_ackermann)
+        elif cfg.cmd_vel_stamped:
             self._poll(TwistStamped, 'cmd_vel', self._on_twist_stamped)
         else:
             self._poll(Twist, 'cmd_vel', self._on_twist)
@@ -137,6 +155,25 @@ class CommandIntake:
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self._offer('cmd_vel', self._engine.offer_twist, msg.twist.linear.x,
                     msg.twist.angular.z, now_ns, stamp_ns)
+
+    def _on_ackermann(self, msg: Any, now_ns: int) -> None:
+        """
+        Take an AckermannDriveStamped as the bicycle input (v, phi) = (speed, steering_angle).
+
+        Held and limited like any model input (linear.x bounds and acceleration for v,
+        max_steering_angle / max_steering_rate for phi), timed out and judged stale by its
+        stamp as a TwistStamped; steering_angle_velocity, acceleration and jerk are ignored
+        (the node's own rate limits apply), but a NaN or Inf in any field rejects the command.
+        """
+        drive = msg.drive
+        fields = [drive.steering_angle, drive.steering_angle_velocity, drive.speed,
+                  drive.acceleration, drive.jerk]
+        if not all_finite(fields):
+            self._reject('nan', f'ackermann_cmd with a NaN or Inf field: {fields}')
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._offer('ackermann_cmd', self._engine.offer_input,
+                    (drive.speed, drive.steering_angle), now_ns, stamp_ns)
 
     def _on_wheels(self, msg: Float64MultiArray, now_ns: int) -> None:
         data = list(msg.data)

@@ -23,7 +23,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from .params import SimConfig
@@ -37,6 +37,10 @@ __all__ = ['QOS', 'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
 
 #: QoS of every per-tick output and of the command inputs: reliable, keep-last 10.
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+#: tf2_ros's TransformBroadcaster QoS (DynamicBroadcasterQoS): reliable, keep-last 100, volatile.
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: Per-tick fields of the serialised messages (PatchedMessage): the header stamp, ...
 STAMP_FIELDS = (('header.stamp.sec', 'i'), ('header.stamp.nanosec', 'I'))
@@ -83,18 +87,23 @@ class RobotOutputs:
             self._setup_tf(cfg)
 
     def _setup_tf(self, cfg: SimConfig) -> None:
+        """Publish the odom -> base transform on /tf ourselves, as tf2_ros's broadcaster does."""
         try:
-            from tf2_ros import TransformBroadcaster
+            from tf2_msgs.msg import TFMessage
         except ImportError:
             self._node.get_logger().info(
-                'tf2_ros is not importable here: the odom -> base TF is not broadcast '
-                '(enable_odom_tf has no effect); odom, pose and joint_states are published as '
+                'tf2_msgs is not importable here: the odom -> base TF is not published '
+                '(enable_odom_tf has no effect; ./robodyn setup builds tf2_msgs where cmake and '
+                'a C++ compiler are installed); odom, pose and joint_states are published as '
                 'usual')
             return
         from geometry_msgs.msg import TransformStamped
-        self._tf = TransformBroadcaster(self._node)
         self._tf_msg = TransformStamped()
         self._tf_msg.header.stamp = self._stamp
+        self._tf_msg.transform.rotation.w = 1.0
+        # The message holds a reference to the reused transform: a tick writes the transform.
+        self._tf_batch = TFMessage(transforms=[self._tf_msg])
+        self._tf = self._node.create_publisher(TFMessage, '/tf', TF_QOS)
         self._set_tf_frames(cfg)
 
     def configure(self, cfg: SimConfig) -> None:
@@ -173,4 +182,4 @@ class RobotOutputs:
             tf.transform.translation.y = py
             tf.transform.rotation.z = qz
             tf.transform.rotation.w = qw
-            self._tf.sendTransform(tf)
+            self._tf.publish(self._tf_batch)

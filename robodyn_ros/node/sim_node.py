@@ -83,8 +83,9 @@ class SimNode(Node):
         robot = cfg.robot
         self.get_logger().info(
             f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
-            f'{robot.odom_frame_id} -> {robot.base_frame_id}, cmd_vel as '
-            f'{"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}')
+            f'{robot.odom_frame_id} -> {robot.base_frame_id}, ' + (
+                'ackermann_cmd as AckermannDriveStamped' if cfg.command_type == 'ackermann'
+                else f'cmd_vel as {"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}'))
 
     def destroy_node(self) -> None:
         """Destroy the intake's helper node too."""
