@@ -20,7 +20,7 @@ from rclpy.clock import Clock, ClockType
 
 from .outputs import QOS
 
-__all__ = ['Diagnostics', 'PERIOD_S']
+__all__ = ['Diagnostics', 'PERIOD_S', 'robot_status']
 
 PERIOD_S = 1.0  # [s, steady clock] between two diagnostics messages
 
@@ -58,17 +58,18 @@ class Diagnostics:
         """Publish the status now (the timer's callback)."""
         node = self._node
         now = time.monotonic()
+        fleet = getattr(node, 'fleet', None)
         with node.lock:
-            c = node.engine.counts
-            steps = c.steps
-            values = {
-                'commands accepted': c.accepted, 'commands rejected': c.rejected,
-                'stale stamped commands': c.stale, 'commands clipped': c.clipped,
-                'ticks limited': c.limited_ticks, 'timeouts': c.timeouts, 'steps': steps,
-                'skipped ticks': node.skipped_ticks,
-            }
+            if fleet is None:
+                values = _engine_values(node.engine)
+                steps = node.engine.counts.steps
+                timed_out = node.engine.timed_out
+            else:  # the node's status counts its ticks; one status per robot follows
+                steps = fleet.ticks
+                values = {'robots': len(fleet.robots), 'ticks': steps}
+                robots = fleet.robot_statuses(node.get_name())
+            values['skipped ticks'] = node.skipped_ticks
             robot = node.config.robot
-            timed_out = node.engine.timed_out
         lateness, self._lateness = self._lateness, []
         latency, self._latency = self._latency, []
         series = []
@@ -77,6 +78,8 @@ class Diagnostics:
             series += [('tick lateness', sorted(lateness)), ('tick period jitter', jitter)]
         if latency:  # every driver, simulated time included
             series.append(('command to tick latency', sorted(latency)))
+        if fleet is not None:
+            series += [(label, sorted(data)) for label, data in fleet.take_timings() if data]
         for label, data in series:
             values[f'{label} p50/p99/max [ms]'] = _percentiles(data)
         t_last, steps_last = self._last
@@ -84,16 +87,44 @@ class Diagnostics:
         rate = (steps - steps_last) / (now - t_last) if now > t_last else 0.0
         status = DiagnosticStatus()
         status.name = f'{node.get_name()}: simulator'
-        status.hardware_id = f'{robot.model} ({robot.method})'
         status.level = DiagnosticStatus.OK
         status.message = 'running'
-        if timed_out:
-            status.message = 'running; command timed out, robot stopped'
+        if fleet is None:
+            status.hardware_id = f'{robot.model} ({robot.method})'
+            if timed_out:
+                status.message = 'running; command timed out, robot stopped'
+        else:
+            status.hardware_id = 'fleet'
         values['achieved rate [Hz]'] = f'{rate:.2f}'
         values['target rate [Hz]'] = f'{robot.publish_rate:g}'
         values['real-time factor'] = f'{rate * robot.dt:.3f}'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray()
         array.header.stamp = node.get_clock().now().to_msg()
-        array.status = [status]
+        array.status = [status] if fleet is None else [status] + robots
         node.middleware_call(self._pub.publish, array)
+
+
+def _engine_values(engine: Any) -> dict[str, Any]:
+    """Return what a robot's engine counted, as diagnostic values (call under the lock)."""
+    c = engine.counts
+    return {
+        'commands accepted': c.accepted, 'commands rejected': c.rejected,
+        'stale stamped commands': c.stale, 'commands clipped': c.clipped,
+        'ticks limited': c.limited_ticks, 'timeouts': c.timeouts, 'steps': c.steps,
+    }
+
+
+def robot_status(node_name: str, robot: str, engine: Any) -> DiagnosticStatus:
+    """Return the status of one robot of a fleet (call under the node's lock)."""
+    spec = engine.spec
+    status = DiagnosticStatus()
+    status.name = f'{node_name}: {robot}'
+    status.hardware_id = f'{spec.model} ({engine.simulator.method})'
+    status.level = DiagnosticStatus.OK
+    status.message = 'running; command timed out, robot stopped' if engine.timed_out \
+        else 'running'
+    values = _engine_values(engine)
+    values['frames'] = f'{spec.odom_frame_id} -> {spec.base_frame_id}'
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    return status

@@ -27,7 +27,7 @@ from .params import MAX_POSITION, ParamError
 from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
 
-__all__ = ['CommandIntake']
+__all__ = ['CommandIntake', 'make_command_node']
 
 
 def _ackermann_type() -> Any:
@@ -46,41 +46,60 @@ def _ackermann_type() -> Any:
     return AckermannDriveStamped
 
 
+def make_command_node(node: Node) -> Node:
+    """Return a helper node that no executor spins, for commands the tick takes itself."""
+    return Node(f'{node.get_name()}_commands', namespace=node.get_namespace(),
+                context=node.context, use_global_arguments=False, enable_rosout=False,
+                start_parameter_services=False)
+
+
 class CommandIntake:
     """
     The command subscriptions of one robot, taken at each tick.
 
     :param node: the SimNode (its ``lock``, ``warn`` and config; topics relative to it).
     :param engine: the robot's tick engine the commands go to.
+    :param cfg: the robot's configuration (default: the node's, one robot).
+    :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
+    :param cmd_node: the helper node to take commands on, shared by a fleet's robots (default:
+        one of its own).
     """
 
     MAX_TAKE = 50  # commands taken per topic and tick (the DDS queue holds the last 10)
 
-    def __init__(self, node: Any, engine: TickEngine) -> None:
+    def __init__(self, node: Any, engine: TickEngine, *, cfg: Any = None, prefix: str = '',
+                 cmd_node: Node | None = None) -> None:
         self._node = node
         self._engine = engine
         self._reset_wall_ns = 0  # [ns, system clock] of the last ~/reset or initialpose
         self._received_ns = 0  # [ns, system clock] middleware receive time of the command
         self.arrival_ns = 0  # [ns, system clock] arrival of the oldest unused command
-        self._cmd_node = Node(f'{node.get_name()}_commands', namespace=node.get_namespace(),
-                              context=node.context, use_global_arguments=False,
-                              enable_rosout=False, start_parameter_services=False)
+        self._own_cmd_node = cmd_node is None
+        self._cmd_node = make_command_node(node) if cmd_node is None else cmd_node
         self._polled: list[tuple[Any, Any]] = []
-        cfg = node.config
+        cfg = node.config if cfg is None else cfg
         if cfg.command_type == 'ackermann':
-            self._poll(_ackermann_type(), 'ackermann_cmd', self._on_ackermann)
+            self._poll(_ackermann_type(), prefix + 'ackermann_cmd', self._on_ackermann)
         elif cfg.cmd_vel_stamped:
-            self._poll(TwistStamped, 'cmd_vel', self._on_twist_stamped)
+            self._poll(TwistStamped, prefix + 'cmd_vel', self._on_twist_stamped)
         else:
-            self._poll(Twist, 'cmd_vel', self._on_twist)
+            self._poll(Twist, prefix + 'cmd_vel', self._on_twist)
         if cfg.robot.model == 'diff_drive':
-            self._poll(Float64MultiArray, 'wheel_speeds', self._on_wheels)
-        node.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
-                                 QOS)
+            self._poll(Float64MultiArray, prefix + 'wheel_speeds', self._on_wheels)
+        self._pose_sub = node.create_subscription(
+            PoseWithCovarianceStamped, prefix + 'initialpose', self._on_initialpose, QOS)
 
     def destroy(self) -> None:
-        """Destroy the helper node."""
-        self._cmd_node.destroy_node()
+        """Destroy the helper node (if it is this robot's own)."""
+        if self._own_cmd_node:
+            self._cmd_node.destroy_node()
+
+    def remove(self) -> None:
+        """Destroy this robot's subscriptions (a fleet's robot removed; the nodes stay)."""
+        for sub, _ in self._polled:
+            self._cmd_node.destroy_subscription(sub)
+        self._polled = []
+        self._node.destroy_subscription(self._pose_sub)
 
     def _poll(self, msg_type: Any, name: str, handler: Any) -> None:
         """Subscribe on the helper node to the node's resolved (remapped) topic name."""

@@ -62,49 +62,76 @@ APPLIED_FIELDS = STAMP_FIELDS + tuple(
                                         'angular.y', 'angular.z'))
 
 
+def tf_message_type(node: Any) -> Any:
+    """Return tf2_msgs/TFMessage, or None (logged once per call) where it does not import."""
+    try:
+        from tf2_msgs.msg import TFMessage
+    except ImportError:
+        node.get_logger().info(
+            'tf2_msgs is not importable here: the odom -> base TF is not published '
+            '(enable_odom_tf has no effect; ./robodyn setup builds tf2_msgs where cmake and '
+            'a C++ compiler are installed); odom, pose and joint_states are published as '
+            'usual')
+        return None
+    return TFMessage
+
+
 class RobotOutputs:
     """
     The publishers and reused messages of one robot.
 
     :param node: the rclpy node the publishers are created on (topic names relative to it).
     :param cfg: the node's configuration (frames, covariances, joints, which outputs).
+    :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
+    :param shared_tf: the node publishes this robot's transform (``transform``) in one
+        TFMessage with the other robots' (a fleet); else this robot publishes its own on /tf.
     """
 
-    def __init__(self, node: Any, cfg: SimConfig) -> None:
+    def __init__(self, node: Any, cfg: SimConfig, *, prefix: str = '',
+                 shared_tf: bool = False) -> None:
         self._node = node
-        self._odom_pub = node.create_publisher(Odometry, 'odom', QOS)
-        self._pose_pub = node.create_publisher(PoseStamped, 'pose', QOS)
-        self._joint_pub = node.create_publisher(JointState, 'joint_states', QOS)
-        self._applied_pub = node.create_publisher(TwistStamped, 'cmd_vel_applied', QOS)
+        self._odom_pub = node.create_publisher(Odometry, prefix + 'odom', QOS)
+        self._pose_pub = node.create_publisher(PoseStamped, prefix + 'pose', QOS)
+        self._joint_pub = node.create_publisher(JointState, prefix + 'joint_states', QOS)
+        self._applied_pub = node.create_publisher(TwistStamped, prefix + 'cmd_vel_applied', QOS)
         self._joints = JointState()
         # One stamp object shared by joint_states and TF (a message field holds a reference).
         self._stamp = self._joints.header.stamp
         self._wheel_angle = [0.0, 0.0]  # [rad] left, right
         self._tf = None
         self._tf_msg = None
+        self._shared_tf = shared_tf
         self.configure(cfg)
         if cfg.enable_odom_tf:
             self._setup_tf(cfg)
 
+    @property
+    def transform(self) -> Any:
+        """Return the reused TransformStamped a tick writes (None without TF)."""
+        return self._tf_msg
+
+    def remove(self) -> None:
+        """Destroy this robot's publishers (a fleet's robot removed)."""
+        for pub in (self._odom_pub, self._pose_pub, self._joint_pub, self._applied_pub):
+            self._node.destroy_publisher(pub)
+        if self._tf is not None:
+            self._node.destroy_publisher(self._tf)
+
     def _setup_tf(self, cfg: SimConfig) -> None:
         """Publish the odom -> base transform on /tf ourselves, as tf2_ros's broadcaster does."""
-        try:
-            from tf2_msgs.msg import TFMessage
-        except ImportError:
-            self._node.get_logger().info(
-                'tf2_msgs is not importable here: the odom -> base TF is not published '
-                '(enable_odom_tf has no effect; ./robodyn setup builds tf2_msgs where cmake and '
-                'a C++ compiler are installed); odom, pose and joint_states are published as '
-                'usual')
+        tf_message = tf_message_type(self._node)
+        if tf_message is None:
             return
         from geometry_msgs.msg import TransformStamped
         self._tf_msg = TransformStamped()
         self._tf_msg.header.stamp = self._stamp
         self._tf_msg.transform.rotation.w = 1.0
-        # The message holds a reference to the reused transform: a tick writes the transform.
-        self._tf_batch = TFMessage(transforms=[self._tf_msg])
-        self._tf = self._node.create_publisher(TFMessage, '/tf', TF_QOS)
         self._set_tf_frames(cfg)
+        if self._shared_tf:
+            return
+        # The message holds a reference to the reused transform: a tick writes the transform.
+        self._tf_batch = tf_message(transforms=[self._tf_msg])
+        self._tf = self._node.create_publisher(tf_message, '/tf', TF_QOS)
 
     def configure(self, cfg: SimConfig) -> None:
         """Write a configuration's constant fields into new message templates."""
@@ -176,10 +203,11 @@ class RobotOutputs:
             self._joints.position = wheel[0]
             self._joints.velocity = wheel[1]
             self._joint_pub.publish(self._joints)
-        if self._tf is not None:
-            tf = self._tf_msg
+        tf = self._tf_msg
+        if tf is not None:
             tf.transform.translation.x = px
             tf.transform.translation.y = py
             tf.transform.rotation.z = qz
             tf.transform.rotation.w = qw
-            self._tf.publish(self._tf_batch)
+            if self._tf is not None:
+                self._tf.publish(self._tf_batch)

@@ -23,7 +23,7 @@ from typing import Any, Mapping
 import zlib
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 
 from ..core.commands import STEERING_INPUTS
@@ -322,12 +322,7 @@ def robot_config(values: Mapping[str, Any], own: Mapping[str, Any], robot: str,
     :raises ParamError: naming ``<robot>.<parameter>`` for a per-robot value, else the robot.
     """
     for name, value in own.items():
-        try:
-            check_value(SPECS[name], value)
-        except ParamError as exc:  # named as the user sets it
-            raise ParamError(str(exc).replace(f'parameter {name!r}',
-                                              f'parameter {robot_param(robot, name)!r}', 1)) \
-                from None
+        check_value(robot_row(robot_param(robot, name)), value)
     merged = {**values, **own}
     if 'noise_seed' not in own:
         merged['noise_seed'] = robot_seed(values['noise_seed'], robot)
@@ -542,13 +537,17 @@ def _bound(spec: ParamSpec, bound: float) -> str:
 def check_value(spec: ParamSpec, value: Any) -> None:
     """Per-parameter rules (type-level checks are rclpy's, from the descriptor)."""
     name = spec.name
-    if spec.choices and value not in spec.choices:
+    # A per-robot form (r1.odom_frame_id) is checked by its row's rules, named as given.
+    row = SPECS.get(name) or robot_row(name) or spec
+    if row.choices and value not in row.choices:
         raise ParamError(f'parameter {name!r}: {value!r} is not allowed; allowed: '
-                         f'{", ".join(spec.choices)}')
-    if name in NAME_PARAMETERS:
+                         f'{", ".join(row.choices)}')
+    base = name.partition('.')[2] if name not in SPECS and robot_row(name) else name
+    if base in NAME_PARAMETERS:
         check_name(name, value)
-    if name == ROBOTS:
+    if base == ROBOTS:
         check_robot_names(value)
+    spec = row
     if spec.type_ in (_DOUBLE, _INT):
         number = float(value)  # compared as a float, printed as given (an integer as such)
         if spec.limit:
@@ -699,23 +698,30 @@ def as_declared_type(spec: ParamSpec, param: Parameter) -> Parameter:
     return param
 
 
+def _check_override(overrides: dict, spec: ParamSpec) -> None:
+    """Check a start-up value of ``spec``'s row the way rclpy would take it (type, then value)."""
+    override = overrides.get(spec.name)
+    if override is None:
+        return
+    value = override.value
+    overrides[spec.name] = as_declared_type(spec, override)
+    if overrides[spec.name].type_.value != spec.type_:
+        raise wrong_type(spec.name, spec.type_, value)
+    check_value(spec, overrides[spec.name].value)
+
+
 def declare_all(node: Any) -> dict[str, Any]:
     """
     Declare every row of the table once on an rclpy ``node``; return the values in effect.
 
     An integer given for a double parameter (``publish_rate: 100``) is taken as that double.
     Raises ParamError with a one-line reason for a value of the wrong type or out of range.
+    The per-robot forms of the robots listed in ``robots`` are not unknown: ``declare_robot``
+    declares them.
     """
     overrides = getattr(node, '_parameter_overrides', {})
     for spec in PARAMETERS:
-        override = overrides.get(spec.name)
-        if override is None:
-            continue
-        value = override.value
-        overrides[spec.name] = as_declared_type(spec, override)
-        if overrides[spec.name].type_.value != spec.type_:
-            raise wrong_type(spec.name, spec.type_, value)
-        check_value(spec, overrides[spec.name].value)
+        _check_override(overrides, spec)
     values = {}
     for spec in PARAMETERS:
         try:
@@ -729,9 +735,80 @@ def declare_all(node: Any) -> dict[str, Any]:
             node.set_parameters([param])
         values[spec.name] = spec.declared_value(param.value)
     known = set(SPECS) | {'use_sim_time', 'start_type_description_service'}
-    unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_'))
+    robots = values[ROBOTS]
+    unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_')
+                     and robot_row(n) is None)
     if unknown:
         node.get_logger().warning(f'ignoring unknown parameter(s): {", ".join(unknown)}')
+    later = sorted({n.partition('.')[0] for n in overrides
+                    if n not in known and robot_row(n) is not None} - set(robots))
+    if later:
+        node.get_logger().info(f'per-robot parameters of robots not in robots (taken if they '
+                               f'are added live): {", ".join(later)}')
+    return values
+
+
+def robot_row(name: str) -> ParamSpec | None:
+    """Return the row of a per-robot parameter name (``r1.wheel_radius``), else None."""
+    robot, sep, rest = name.partition('.')
+    spec = SPECS.get(rest) if sep and _ROBOT_NAME_RE.fullmatch(robot) else None
+    if spec is None or spec.node_level:
+        return None
+    return replace(spec, name=name)
+
+
+def start_up_robot_values(node: Any, robots: Any) -> dict[str, Any]:
+    """
+    Return the start-up values (parameter file, ``-p``) of the per-robot forms for ``robots``.
+
+    Checked as ``declare_robot`` would (type, then value) without declaring anything: what a
+    robot added live starts with. :raises ParamError: a value of the wrong type or invalid.
+    """
+    overrides = getattr(node, '_parameter_overrides', {})
+    values = {}
+    for name in list(overrides):
+        split = split_robot_param(name, robots)
+        if split is not None:
+            _check_override(overrides, robot_row(name))
+            values[name] = overrides[name].value
+    return values
+
+
+def declared_value(node: Any, name: str) -> Any:
+    """Return the value of a parameter of ``node``: None if undeclared or declared unset."""
+    if not node.has_parameter(name):
+        return None
+    try:
+        return node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return None
+
+
+def declare_robot(node: Any, robot: str) -> dict[str, Any]:
+    """
+    Declare the per-robot forms of the table's robot-level rows for ``robot`` (once).
+
+    Each is declared without a value (``robot_specs``): one that is not set follows the
+    node's own value; a start-up value (parameter file, ``-p``) is checked like the node's.
+    Parameters already declared (a robot removed and added again) keep their values.
+
+    :returns: the per-robot values that are set, by full name.
+    :raises ParamError: a start-up value of the wrong type or invalid.
+    """
+    overrides = getattr(node, '_parameter_overrides', {})
+    values = {}
+    for spec in robot_specs(robot):
+        if node.has_parameter(spec.name):
+            value = declared_value(node, spec.name)
+        else:
+            _check_override(overrides, spec)
+            try:
+                value = node.declare_parameter(spec.name, Parameter.Type(spec.type_),
+                                               spec.descriptor()).value
+            except ParameterException as exc:
+                raise ParamError(f'parameter {spec.name!r}: {exc}') from None
+        if value is not None:
+            values[spec.name] = spec.declared_value(value)
     return values
 
 
@@ -742,4 +819,8 @@ def coerce_to_declared_types(params: list[Parameter]) -> list[Parameter]:
     ``ros2 param set ... wheel_radius 1`` sends an integer: rclpy's type check runs before the
     on-set callbacks, so the conversion happens before that.
     """
-    return [as_declared_type(SPECS[p.name], p) if p.name in SPECS else p for p in params]
+    out = []
+    for p in params:
+        spec = SPECS.get(p.name) or robot_row(p.name)
+        out.append(as_declared_type(spec, p) if spec is not None else p)
+    return out

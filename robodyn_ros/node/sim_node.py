@@ -40,6 +40,7 @@ from std_srvs.srv import Trigger
 from .cmdline import init_rclpy, stop_on_signals
 from .diagnostics import Diagnostics
 from .drivers import make_driver
+from .fleet import NodeFleet
 from .intake import CommandIntake
 from .outputs import RobotOutputs
 from .params import (build_config, coerce_to_declared_types, declare_all, ParamError,
@@ -70,17 +71,28 @@ class SimNode(Node):
         self.config: SimConfig = build_config(declare_all(self), self.get_namespace())
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         cfg = self.config
-        try:
-            self.engine = TickEngine(cfg.robot)
-        except CoreError as exc:
-            raise ParamError(str(exc)) from None
-        self.outputs = RobotOutputs(self, cfg)
-        self.intake = CommandIntake(self, self.engine)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.fleet: NodeFleet | None = None
+        if cfg.values['robots']:  # a fleet (doc/fleet.md): N robots' parts around one engine
+            self.fleet = NodeFleet(self, dict(cfg.values))
+            self.engine = self.intake = self.outputs = None
+        else:
+            try:
+                self.engine = TickEngine(cfg.robot)
+            except CoreError as exc:
+                raise ParamError(str(exc)) from None
+            self.outputs = RobotOutputs(self, cfg)
+            self.intake = CommandIntake(self, self.engine)
+            self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_pre_set_parameters_callback(coerce_to_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self)
         robot = cfg.robot
+        if self.fleet is not None:
+            self.get_logger().info(
+                f'fleet of {len(self.fleet.robots)} at {robot.publish_rate:g} Hz: ' + ', '.join(
+                    f'{r.name} {r.cfg.robot.model} ({r.cfg.robot.method})'
+                    for r in self.fleet.robots.values()))
+            return
         self.get_logger().info(
             f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
             f'{robot.odom_frame_id} -> {robot.base_frame_id}, ' + (
@@ -88,8 +100,11 @@ class SimNode(Node):
                 else f'cmd_vel as {"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}'))
 
     def destroy_node(self) -> None:
-        """Destroy the intake's helper node too."""
-        self.intake.destroy()
+        """Destroy the intake's (or the fleet's) helper node too."""
+        if self.fleet is not None:
+            self.fleet.destroy()
+        else:
+            self.intake.destroy()
         super().destroy_node()
 
     # --- configuration ---------------------------------------------------------------------
@@ -116,10 +131,26 @@ class SimNode(Node):
         for param in params:
             if param.name in SPECS:
                 values[param.name] = param.value
+        if self.fleet is None and values['robots']:
+            return SetParametersResult(
+                successful=False,
+                reason="parameter 'robots': a node started with one robot (robots empty) "
+                       'does not become a fleet live; allowed: [] here (start the node with '
+                       'robots set for a fleet)')
         try:
             cfg = build_config(values, self.get_namespace())
+            if self.fleet is not None:
+                fleet_change = self.fleet.validate(values, params)
         except ParamError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        if self.fleet is not None:
+            with self.lock:
+                try:
+                    self.fleet.apply(*fleet_change)
+                except CoreError as exc:  # fleet_configs ran the same checks; defensive only
+                    return SetParametersResult(successful=False, reason=str(exc))
+                self.config = cfg
+            return SetParametersResult(successful=True)
         with self.lock:
             try:
                 self.engine.reconfigure(cfg.robot)
@@ -151,6 +182,9 @@ class SimNode(Node):
         it (doc/node.md gives the convention the offline replay uses).
         """
         stamp_ns = stamp.nanoseconds
+        if self.fleet is not None:
+            self.fleet.tick(stamp_ns)
+            return
         if not self.middleware_call(self.intake.take, stamp_ns):
             return
         with self.lock:
@@ -194,7 +228,10 @@ class SimNode(Node):
         its age: a fresh one stays fresh, a timed-out one stays timed out.
         """
         with self.lock:
-            self.engine.shift_clock(delta_ns)
+            if self.fleet is not None:
+                self.fleet.shift_clock(delta_ns)
+            else:
+                self.engine.shift_clock(delta_ns)
 
     def record_lateness(self, late_ns: int) -> None:
         """Record how late [ns] a driver started a tick after its deadline (diagnostics)."""

@@ -1,0 +1,277 @@
+"""
+A fleet in one node: N robots' intakes and outputs around one ``core.fleet.FleetEngine``.
+
+``NodeFleet`` is what ``SimNode`` owns instead of one robot's parts when ``robots`` is set
+(doc/fleet.md). Each robot is the single robot's three parts with a relative namespace
+``<name>/``: a ``CommandIntake`` (``<name>/cmd_vel`` ..., ``<name>/initialpose``; one helper
+node for every robot's commands), its engine in the fleet engine, and ``RobotOutputs``
+(``<name>/odom``, ``pose``, ``joint_states``, ``cmd_vel_applied``); plus a ``<name>/reset``
+service. What the fleet shares: one tick (the FleetEngine integrates the robots sharing a model
+and method in one batch), one TFMessage per tick with every robot's transform, ``~/reset`` for
+all, and the diagnostics (one status per robot, the node's with stepping and publishing times).
+
+Live changes: a change of an existing robot's parameters (or of the node's, which every robot
+not setting its own follows) is applied at once under the lock, as for one robot; robots added
+to or removed from ``robots`` are added (at their initial pose, at rest; their per-robot
+parameters declared, start-up values taken) and removed (publishers, subscriptions and service
+destroyed) at the start of the next tick, from the tick's thread.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import time
+from typing import Any
+
+from std_srvs.srv import Trigger
+
+from .diagnostics import robot_status
+from .intake import CommandIntake, make_command_node
+from .outputs import RobotOutputs, tf_message_type, TF_QOS
+from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
+                     SimConfig, split_robot_param, start_up_robot_values)
+from ..core.engine import TickEngine
+from ..core.errors import CoreError
+from ..core.fleet import FleetEngine
+
+__all__ = ['NodeFleet']
+
+
+@dataclass
+class FleetRobot:
+    """One robot of the fleet: its configuration and parts."""
+
+    name: str
+    cfg: SimConfig
+    engine: TickEngine
+    intake: CommandIntake
+    outputs: RobotOutputs
+    reset_service: Any
+
+
+class NodeFleet:
+    """
+    The robots of a fleet node (see the module docstring).
+
+    :param node: the SimNode (its ``lock``, ``warn``, ``config``, ``diagnostics``).
+    :param values: the node's parameter values (``robots`` among them).
+    :raises ParamError: an invalid robot name or per-robot value (the message names it).
+    """
+
+    def __init__(self, node: Any, values: dict[str, Any]) -> None:
+        self._node = node
+        self.robot_values: dict[str, Any] = {}  # per-robot values that are set, by full name
+        for robot in values['robots']:
+            self.robot_values.update(declare_robot(node, robot))
+        configs = fleet_configs(values, self.robot_values, node.get_namespace())
+        self.engine = FleetEngine()
+        self.robots: dict[str, FleetRobot] = {}
+        self.ticks = 0
+        self._pending: dict[str, SimConfig] | None = None
+        self._step_ns: list[int] = []
+        self._publish_ns: list[int] = []
+        self._cmd_node = make_command_node(node)
+        tf_message = tf_message_type(node) if any(
+            cfg.enable_odom_tf for cfg in configs.values()) else None
+        self._tf_message = tf_message
+        self._tf_pub = None if tf_message is None else node.create_publisher(
+            tf_message, '/tf', TF_QOS)
+        self._tf_batch = None
+        for name, cfg in configs.items():
+            self._add(name, cfg)
+        self._rebuild_tf()
+        node.create_service(Trigger, '~/reset', self._on_reset_all)
+
+    def destroy(self) -> None:
+        """Destroy the helper node of the commands."""
+        self._cmd_node.destroy_node()
+
+    # --- robots ------------------------------------------------------------------------------
+
+    def _add(self, name: str, cfg: SimConfig) -> None:
+        node = self._node
+        try:
+            engine = self.engine.add(name, cfg.robot)
+        except CoreError as exc:
+            raise ParamError(f'robot {name!r}: {exc}') from None
+        prefix = name + '/'
+        outputs = RobotOutputs(node, cfg, prefix=prefix, shared_tf=True)
+        intake = CommandIntake(node, engine, cfg=cfg, prefix=prefix, cmd_node=self._cmd_node)
+        service = node.create_service(
+            Trigger, prefix + 'reset',
+            lambda request, response, name=name: self._on_reset(name, response))
+        self.robots[name] = FleetRobot(name, cfg, engine, intake, outputs, service)
+
+    def _remove(self, name: str) -> None:
+        robot = self.robots.pop(name)
+        robot.intake.remove()
+        robot.outputs.remove()
+        self._node.destroy_service(robot.reset_service)
+        self.engine.remove(name)
+
+    def _rebuild_tf(self) -> None:
+        """One TFMessage holding every robot's reused transform (its references)."""
+        if self._tf_message is None:
+            return
+        transforms = [r.outputs.transform for r in self.robots.values()
+                      if r.cfg.enable_odom_tf and r.outputs.transform is not None]
+        self._tf_batch = self._tf_message(transforms=transforms) if transforms else None
+
+    # --- live changes ------------------------------------------------------------------------
+
+    def validate(self, values: dict[str, Any], params: list[Any]) -> tuple:
+        """
+        Validate a live change (the node's values merged, the changed parameters).
+
+        :returns: (configs, robot_values) to ``apply``.
+        :raises ParamError: the reason, naming the parameter or robot.
+        """
+        node = self._node
+        robots = values['robots']
+        robot_values = dict(self.robot_values)
+        for param in params:
+            if split_robot_param(param.name, self.robots) is not None:
+                if param.value is None:
+                    robot_values.pop(param.name, None)
+                else:
+                    robot_values[param.name] = param.value
+        for name in (r for r in robots if r not in self.robots):  # to be added
+            # Its start-up values (parameter file, -p), then what is declared and set (a
+            # robot removed and added again, or one being declared).
+            robot_values.update(start_up_robot_values(node, [name]))
+            for spec in robot_specs(name):
+                value = declared_value(node, spec.name)
+                if value is not None:
+                    robot_values[spec.name] = value
+        return fleet_configs(values, robot_values, node.get_namespace()), robot_values
+
+    def apply(self, configs: dict[str, SimConfig], robot_values: dict[str, Any]) -> None:
+        """
+        Apply a validated change: existing robots reconfigured now, adds and removes pending.
+
+        Call under the node's lock.
+
+        :raises CoreError: an engine refused the change (build_config ran the same checks).
+        """
+        for name, cfg in configs.items():
+            robot = self.robots.get(name)
+            if robot is not None and cfg != robot.cfg:
+                robot.engine.reconfigure(cfg.robot)
+        for name, cfg in configs.items():
+            robot = self.robots.get(name)
+            if robot is not None and cfg != robot.cfg:
+                robot.cfg = cfg
+                robot.outputs.configure(cfg)
+        self.robot_values = robot_values
+        if list(configs) != list(self.robots) or self._pending is not None:
+            self._pending = configs
+        self._rebuild_tf()
+
+    def _apply_pending(self) -> None:
+        """Add and remove robots (the tick's thread, before the tick takes commands)."""
+        node = self._node
+        with node.lock:
+            configs, self._pending = self._pending, None
+            if configs is None:
+                return
+            for name in [n for n in self.robots if n not in configs]:
+                self._remove(name)
+        for name in configs:
+            if name not in self.robots:
+                # Outside the lock: declaring runs the node's parameter callbacks.
+                self.robot_values.update(declare_robot(node, name))
+        with node.lock:
+            for name, cfg in configs.items():
+                if name not in self.robots:
+                    self._add(name, cfg)
+            # The fleet's order is the order of ``robots``.
+            order = list(configs)
+            self.robots = {name: self.robots[name] for name in order if name in self.robots}
+            self._rebuild_tf()
+        node.get_logger().info(f'fleet: {", ".join(self.robots) or "no robots"}')
+
+    # --- the tick ----------------------------------------------------------------------------
+
+    def tick(self, stamp_ns: int) -> None:
+        """Take every robot's commands, step the fleet by dt, publish, all stamped stamp_ns."""
+        node = self._node
+        if self._pending is not None:
+            self._apply_pending()
+        robots = list(self.robots.values())
+        for robot in robots:
+            if not node.middleware_call(robot.intake.take, stamp_ns):
+                return
+        t0 = time.perf_counter_ns()
+        with node.lock:
+            results = self.engine.tick(stamp_ns)
+            out = []
+            now_ns = time.time_ns()
+            for robot in robots:
+                result = results[robot.name]
+                if result.fresh:
+                    node.diagnostics.record_latency(now_ns - robot.intake.arrival_ns)
+                out.append((robot, result, robot.outputs.joint_state(result)))
+            self.ticks += 1
+            tf_batch = self._tf_batch
+        t1 = time.perf_counter_ns()
+        for robot, result, _ in out:
+            if result.refusal is not None:
+                node.warn(f'step {robot.name}',
+                          f'{robot.name}: command not applied: {result.refusal}')
+        node.middleware_call(self._publish, stamp_ns, out, tf_batch)
+        t2 = time.perf_counter_ns()
+        self._step_ns.append(t1 - t0)
+        self._publish_ns.append(t2 - t1)
+
+    def _publish(self, stamp_ns: int, out: list, tf_batch: Any) -> None:
+        for robot, result, wheel in out:
+            robot.outputs.publish(stamp_ns, result, wheel)
+        if tf_batch is not None:
+            self._tf_pub.publish(tf_batch)
+
+    def take_timings(self) -> list[tuple[str, list[int]]]:
+        """Return and clear the per-tick stepping and publishing times [ns] (diagnostics)."""
+        step, self._step_ns = self._step_ns, []
+        publish, self._publish_ns = self._publish_ns, []
+        return [('stepping', step), ('publishing', publish)]
+
+    def robot_statuses(self, node_name: str) -> list:
+        """Return one DiagnosticStatus per robot (call under the node's lock)."""
+        return [robot_status(node_name, r.name, r.engine) for r in self.robots.values()]
+
+    def shift_clock(self, delta_ns: int) -> None:
+        """Shift every robot's held command by a clock jump (call under the lock)."""
+        for robot in self.robots.values():
+            robot.engine.shift_clock(delta_ns)
+
+    # --- resets ------------------------------------------------------------------------------
+
+    def _reset(self, robot: FleetRobot) -> list[float]:
+        x0 = robot.engine.reset()
+        robot.intake.mark_reset()
+        robot.outputs.reset_wheels()
+        return x0
+
+    def _on_reset_all(self, request: Trigger.Request, response: Trigger.Response
+                      ) -> Trigger.Response:
+        with self._node.lock:
+            for robot in self.robots.values():
+                self._reset(robot)
+            count = len(self.robots)
+        response.success = True
+        response.message = f'reset {count} robots to their initial poses at rest'
+        self._node.get_logger().info(response.message)
+        return response
+
+    def _on_reset(self, name: str, response: Trigger.Response) -> Trigger.Response:
+        with self._node.lock:
+            robot = self.robots.get(name)
+            x0 = None if robot is None else self._reset(robot)
+        if x0 is None:
+            response.success = False
+            response.message = f'robot {name!r} is no longer in the fleet'
+            return response
+        response.success = True
+        response.message = f'{name}: reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
+        self._node.get_logger().info(response.message)
+        return response
