@@ -188,6 +188,8 @@ class NodeFleet:
             order = list(configs)
             self.robots = {name: self.robots[name] for name in order if name in self.robots}
             self._rebuild_tf()
+            if self._pending is not None and list(self._pending) == order:
+                self._pending = None  # set again by the declarations' parameter callbacks
         node.get_logger().info(f'fleet: {", ".join(self.robots) or "no robots"}')
 
     # --- the tick ----------------------------------------------------------------------------

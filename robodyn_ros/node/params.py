@@ -736,12 +736,13 @@ def declare_all(node: Any) -> dict[str, Any]:
         values[spec.name] = spec.declared_value(param.value)
     known = set(SPECS) | {'use_sim_time', 'start_type_description_service'}
     robots = values[ROBOTS]
+    # In a fleet, per-robot values of robots not listed are kept for a live add.
     unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_')
-                     and robot_row(n) is None)
+                     and (not robots or robot_row(n) is None))
     if unknown:
         node.get_logger().warning(f'ignoring unknown parameter(s): {", ".join(unknown)}')
     later = sorted({n.partition('.')[0] for n in overrides
-                    if n not in known and robot_row(n) is not None} - set(robots))
+                    if robots and n not in known and robot_row(n) is not None} - set(robots))
     if later:
         node.get_logger().info(f'per-robot parameters of robots not in robots (taken if they '
                                f'are added live): {", ".join(later)}')
