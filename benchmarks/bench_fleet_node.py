@@ -144,6 +144,7 @@ def bench_fleet(n: int, rate: float, window: float) -> dict[str, float]:
 def run_floor(spec: str) -> None:
     """Child mode: a bare rclpy timer publishing N robots' messages and one TFMessage."""
     import rclpy
+    from rclpy.executors import ExternalShutdownException
     from tf2_msgs.msg import TFMessage
     n_text, rate_text = spec.split(':')
     n, rate = int(n_text), float(rate_text)
@@ -188,7 +189,7 @@ def run_floor(spec: str) -> None:
     node.create_timer(1.0, on_status)
     try:
         rclpy.spin(node)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node.destroy_node()
@@ -242,7 +243,7 @@ def main() -> None:
     parser.add_argument('--separate', default='10',
                         help='fleet sizes also run as separate processes (comma list, or "")')
     parser.add_argument('--floor', help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    args, _ = parser.parse_known_args()  # a child gets --ros-args too
     if args.floor:
         run_floor(args.floor)
         return
