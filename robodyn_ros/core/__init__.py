@@ -28,9 +28,11 @@ from .integrators import (
     step, wrap_angle)
 from .limits import apply_limits, InputLimits, TwistLimits, validate_limits
 from .models import (
-    arc_displacement, body_velocity, body_velocity_scalar, get_model, Model, model_names, MODELS,
-    resolve_params, validate_params)
+    arc_displacement, body_velocity, body_velocity_scalar, Constraint, get_model, Model,
+    model_names, MODELS, resolve_params, validate_params)
 from .noise import ProcessNoise, validate_noise_std
+from .pfaffian import (
+    constant_twist, constraint_names, detect_slip, SlipReport, trajectory_residuals)
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
 from .world import (
@@ -46,6 +48,8 @@ __all__ = [
     'resolve_method', 'step', 'wrap_angle',
     'InputLimits', 'TwistLimits', 'apply_limits', 'validate_limits',
     'ProcessNoise', 'validate_noise_std',
+    'constant_twist', 'constraint_names', 'detect_slip', 'SlipReport', 'trajectory_residuals',
+    'Constraint',
     'rollout',
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',

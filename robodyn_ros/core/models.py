@@ -32,7 +32,7 @@ x+ = x + dt (v + a dt / 2), v+ = v + a dt.
 
 from dataclasses import dataclass, field
 import math
-from typing import Callable, Mapping, Optional
+from typing import Callable, Mapping, NamedTuple, Optional
 
 import numpy as np
 
@@ -42,12 +42,27 @@ __all__ = [
     'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
     'resolve_params',
     'validate_params', 'arc_displacement', 'arc_step_scalar', 'diff_drive_twist',
-    'bicycle_yaw_rate', 'cos_sin', 'sinc_g',
+    'bicycle_yaw_rate', 'cos_sin', 'sinc_g', 'Constraint',
 ]
 
 ModelFunction = Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray]
 ExactFunction = Callable[[np.ndarray, np.ndarray, float, Mapping[str, float]], np.ndarray]
 ConstraintFunction = Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray]
+
+
+class Constraint(NamedTuple):
+    """
+    One Pfaffian constraint a(q, u) q' = 0 of a model, by name.
+
+    :ivar name: e.g. 'no_slip', 'rear_wheel', 'front_wheel'.
+    :ivar residual: ``residual(x, u, x_dot, p)``, zero when satisfied [m/s], batch axis first.
+    :ivar needs_input: whether the residual reads u (a steered wheel reads its angle).
+    """
+
+    name: str
+    residual: Callable
+    needs_input: bool = False
+
 
 # Below this |omega dt| the arc coefficients come from their series; the first omitted term,
 # a^6 / 5040 relative, is then below 2e-22, far under the double-precision rounding unit.
@@ -75,6 +90,8 @@ class Model:
     :ivar description: one line for documentation and help texts.
     :ivar exact_scalar: the same closed form on plain lists of floats for one robot,
         ``exact_scalar(x_list, u_list, dt, p) -> list`` (the per-tick hot path), or None.
+    :ivar constraints: every Pfaffian constraint of the model (``Constraint`` tuples), the
+        no-slip one (``constraint``) first; the bicycle adds its steered front wheel.
     :ivar time_varying: True for a system x' = f(t, x, u, p) whose right-hand side depends
         on time: ``f`` (and ``exact``, as ``exact(t, x, u, dt, p)``) then take the time [s]
         first, and the integrators pass each stage's time. False (every registered robot):
@@ -95,6 +112,7 @@ class Model:
     description: str = ''
     exact_scalar: Optional[Callable] = None
     time_varying: bool = False
+    constraints: tuple = ()
 
     @classmethod
     def ode(cls, f, state_names=('x',), *, name='ode', state_units=None, time_varying=True,
@@ -219,6 +237,26 @@ def _no_slip(x, x_dot, p):
     """Pfaffian no-slip residual x_dot sin(theta) - y_dot cos(theta) (zero when satisfied)."""
     theta = x[..., 2]
     return x_dot[..., 0] * np.sin(theta) - x_dot[..., 1] * np.cos(theta)
+
+
+def _no_slip_constraint(x, u, x_dot, p):
+    return _no_slip(x, x_dot, p)
+
+
+def bicycle_front_wheel(x, u, x_dot, p):
+    """
+    Return the bicycle's front-wheel no-slip residual [m/s] (zero when satisfied).
+
+    The front axle centre (x + L cos theta, y + L sin theta) must move along its wheel, at
+    theta + phi: x' sin(theta + phi) - y' cos(theta + phi) - L theta' cos(phi). With the rear
+    constraint this gives theta' = v tan(phi) / L, the bicycle's yaw rate.
+    """
+    heading = x[..., 2] + u[..., 1]
+    return (x_dot[..., 0] * np.sin(heading) - x_dot[..., 1] * np.cos(heading)
+            - p['wheelbase'] * x_dot[..., 2] * np.cos(u[..., 1]))
+
+
+_NO_SLIP = (Constraint('no_slip', _no_slip_constraint),)
 
 
 # --- unicycle: x = (x, y, theta), u = (v, omega) -------------------------------------------
@@ -401,6 +439,7 @@ MODELS = {
         input_names=('v', 'omega'), input_units=('m/s', 'rad/s'),
         param_defaults={},
         f=_unicycle_f, exact=_unicycle_exact, heading_index=2, constraint=_no_slip,
+        constraints=_NO_SLIP,
         exact_scalar=_unicycle_exact_scalar,
         input_domain=(_FREE, _FREE),
         description='kinematic unicycle: forward speed and yaw rate'),
@@ -411,6 +450,7 @@ MODELS = {
         # TurtleBot3 burger geometry.
         param_defaults={'wheel_radius': 0.033, 'wheel_separation': 0.160},
         f=_diff_drive_f, exact=_diff_drive_exact, heading_index=2, constraint=_no_slip,
+        constraints=_NO_SLIP,
         exact_scalar=_diff_drive_exact_scalar,
         input_domain=(_FREE, _FREE),
         description='differential drive: right and left wheel speeds'),
@@ -421,6 +461,8 @@ MODELS = {
         # F1TENTH car wheelbase.
         param_defaults={'wheelbase': 0.33},
         f=_bicycle_f, exact=_bicycle_exact, heading_index=2, constraint=_no_slip,
+        constraints=(Constraint('rear_wheel', _no_slip_constraint),
+                     Constraint('front_wheel', bicycle_front_wheel, needs_input=True)),
         exact_scalar=_bicycle_exact_scalar,
         input_domain=(_FREE, (-_HALF_PI, _HALF_PI)),
         description='kinematic bicycle (rear-axle centre): speed and steering angle'),
@@ -430,7 +472,7 @@ MODELS = {
         input_names=('omega', 'a'), input_units=('rad/s', 'm/s^2'),
         param_defaults={},
         f=_unicycle_dynamic_f, exact=_unicycle_dynamic_exact, heading_index=2,
-        constraint=_no_slip, exact_scalar=_unicycle_dynamic_exact_scalar,
+        constraint=_no_slip, exact_scalar=_unicycle_dynamic_exact_scalar, constraints=_NO_SLIP,
         input_domain=(_FREE, _FREE),
         description='dynamically extended unicycle: yaw rate and acceleration'),
     'double_integrator': Model(
