@@ -31,6 +31,7 @@ from .models import (
     arc_displacement, body_velocity, body_velocity_scalar, Constraint, get_model, Model,
     model_names, MODELS, resolve_params, validate_params)
 from .noise import ProcessNoise, validate_noise_std
+from .odometry import EncoderNoise, validate_encoder_noise
 from .pfaffian import (
     constant_twist, constraint_names, detect_slip, SlipReport, trajectory_residuals)
 from .rollout import rollout
@@ -47,7 +48,7 @@ __all__ = [
     'euler', 'midpoint', 'rk4', 'INTEGRATORS', 'integrator_names', 'default_integrator',
     'resolve_method', 'step', 'wrap_angle',
     'InputLimits', 'TwistLimits', 'apply_limits', 'validate_limits',
-    'ProcessNoise', 'validate_noise_std',
+    'ProcessNoise', 'validate_noise_std', 'EncoderNoise', 'validate_encoder_noise',
     'constant_twist', 'constraint_names', 'detect_slip', 'SlipReport', 'trajectory_residuals',
     'Constraint',
     'rollout',
