@@ -1,0 +1,145 @@
+"""
+Every chapter example runs headless (matplotlib Agg) and its numbers match the truth.
+
+Each script is run as a user runs it (``python examples/<name>.py --out DIR --quick``); its
+figure must be a PNG file and its printed numbers (also written to DIR/<name>.json) are
+checked against closed forms written here: the IVP's exact solution and its orders, the arc
+chain (closed_forms.arc), the inverse kinematics of each model, the Problems' bounds, random
+walk statistics and the double integrator's zero-order-hold polynomial. Timings are printed
+by the examples, never asserted.
+"""
+
+import importlib.util
+import json
+import math
+import os
+import pathlib
+import subprocess
+import sys
+
+from closed_forms import arc
+import numpy as np
+import pytest
+
+EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / 'examples'
+SCRIPTS = ('ch1_ivp_convergence', 'ch1_robot_models', 'ch1_problem1_odeint',
+           'ch1_problem2_robot_dynamics', 'ch1_problem3_double_integrator')
+
+
+def example_module(name):
+    """Import an example as a module (for the data its program is made of)."""
+    sys.path.insert(0, str(EXAMPLES))
+    try:
+        spec = importlib.util.spec_from_file_location(name, EXAMPLES / f'{name}.py')
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(EXAMPLES))
+    return module
+
+
+def run_example(name, out):
+    """Run an example headless; return its stdout and numbers."""
+    env = dict(os.environ, MPLBACKEND='Agg')
+    proc = subprocess.run([sys.executable, str(EXAMPLES / f'{name}.py'), '--out', str(out),
+                           '--quick'], capture_output=True, text=True, env=env, cwd=str(out),
+                          timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    png = out / f'{name}.png'
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert png.stat().st_size > 10_000
+    return proc.stdout, json.loads((out / f'{name}.json').read_text())
+
+
+def test_every_example_is_tested():
+    assert sorted(p.stem for p in EXAMPLES.glob('ch1_*.py')) == sorted(SCRIPTS)
+
+
+def test_ivp_convergence(tmp_path):
+    out, numbers = run_example('ch1_ivp_convergence', tmp_path)
+    x10 = math.exp((10.0 - math.sin(10.0) * math.cos(10.0)) / 2)
+    assert numbers['x_true_tf'] == pytest.approx(x10, rel=1e-15)
+    for method, order in (('euler', 1.0), ('midpoint', 2.0), ('rk4', 4.0)):
+        assert numbers['slopes'][method] == pytest.approx(order, abs=0.05)
+        errors = numbers['errors'][method]
+        assert all(b < a for a, b in zip(errors, errors[1:]))
+        assert math.log2(errors[-2] / errors[-1]) == pytest.approx(order, abs=0.05)
+        # The figure's final value is the error at dt = 0.5 (the first row).
+        assert abs(numbers['figure_final'][method] - x10) == pytest.approx(errors[0], rel=1e-12)
+    assert numbers['figure_final']['rk4'] == pytest.approx(x10, rel=3e-3)
+    assert numbers['figure_final']['euler'] < 0.5 * x10  # Figure 1.7: Euler far below
+    if 'lsoda_error' in numbers:
+        assert numbers['lsoda_error'] < 1e-6 * x10
+    assert 'observed order' in out and 'fitted slopes' in out
+
+
+def test_robot_models(tmp_path):
+    _, numbers = run_example('ch1_robot_models', tmp_path)
+    program = example_module('ch1_robot_models')
+    pose = (0.0, 0.0, 0.0)
+    for duration, w in program.SEGMENTS:
+        pose = arc(pose, program.V, w, duration)
+    assert numbers['truth_final'][:2] == pytest.approx(pose[:2], abs=1e-12)
+    v, w_left = program.V, program.SEGMENTS[1][1]
+    r, sep, base = 0.033, 0.160, 0.33
+    expected_inputs = {'unicycle': [v, w_left],
+                       'diff_drive': [(v + w_left * sep / 2) / r, (v - w_left * sep / 2) / r],
+                       'bicycle': [v, math.atan(w_left * base / v)],
+                       'unicycle_dynamic': [w_left, 0.0]}
+    for name, result in numbers['models'].items():
+        assert result['final'][:2] == pytest.approx(pose[:2], abs=1e-11)
+        assert math.remainder(result['final'][2] - pose[2], 2 * math.pi) == \
+            pytest.approx(0.0, abs=1e-11)
+        assert result['max_deviation'] < 1e-11
+        assert 0.01 < result['euler_max_deviation'] < 0.5  # Euler at dt = 0.25 s drifts
+        assert result['left_turn_input'] == pytest.approx(expected_inputs[name], rel=1e-12,
+                                                          abs=1e-15)
+    assert sorted(numbers['models']) == sorted(expected_inputs)
+
+
+def test_problem1_odeint(tmp_path):
+    pytest.importorskip('scipy.integrate', reason='scipy is not installed (lsoda needs it)')
+    _, numbers = run_example('ch1_problem1_odeint', tmp_path)
+    assert numbers['lsoda']['energy_drift'] < 1e-7
+    assert 1e-7 < numbers['rk4']['energy_drift'] < 1e-2
+    assert numbers['lsoda']['small_angle_rel_error'] < 1e-5
+    assert numbers['rk4']['small_angle_rel_error'] < 1e-3
+    assert numbers['lsoda']['f_evaluations'] > numbers['rk4']['f_evaluations'] == 4 * 200
+    assert numbers['bicycle_lsoda_error'] < 1e-6
+    assert numbers['bicycle_rk4_error'] < 1e-6
+    assert numbers['bicycle_euler_error'] > 1e-3
+
+
+def test_problem2_robot_dynamics(tmp_path):
+    _, numbers = run_example('ch1_problem2_robot_dynamics', tmp_path)
+    program = example_module('ch1_problem2_robot_dynamics')
+    assert numbers['max_abs_applied'] == [0.75, 1.0]
+    assert numbers['clean_equals_core_rollout']
+    u = program.controls()
+    theta = program.DT * np.clip(u[:, 1], -1.0, 1.0).sum()  # Euler integrates theta exactly
+    sigma = program.NOISE_STD[2] * math.sqrt(len(u) * program.DT)
+    n = numbers['n_batch']
+    assert numbers['theta_mean_expected'] == pytest.approx(theta, abs=1e-12)
+    assert numbers['theta_std_expected'] == pytest.approx(sigma, rel=1e-12)
+    assert numbers['theta_mean'] == pytest.approx(theta, abs=4 * sigma / math.sqrt(n))
+    assert numbers['theta_std'] == pytest.approx(sigma, rel=4 / math.sqrt(2 * n))
+    assert numbers['spread_xy_final'] > 0.01  # the disturbances do spread the rollouts
+
+
+def test_problem3_double_integrator(tmp_path):
+    out, numbers = run_example('ch1_problem3_double_integrator', tmp_path)
+    program = example_module('ch1_problem3_double_integrator')
+    n_steps, dt = numbers['n_steps'], program.DT
+    u = program.controls(n_steps)
+    # p_T = p_0 + T dt v_0 + sum_k (v_k dt + a_k dt^2 / 2), v_k = v_0 + dt sum_{j<k} a_j.
+    v = program.X0[2:] + dt * np.vstack([np.zeros(2), np.cumsum(u, axis=0)])
+    p = program.X0[:2] + np.sum(v[:-1] * dt + u * dt * dt / 2, axis=0)
+    assert numbers['truth_final'] == pytest.approx(np.concatenate([p, v[-1]]), abs=1e-12)
+    for error in numbers['errors'].values():
+        assert error < 1e-12
+    assert numbers['batched_equals_looped']
+    sigma = program.NOISE_STD[2] * math.sqrt(n_steps * dt)
+    n = numbers['n_batch']
+    for stds in numbers['v_std'].values():
+        assert stds == pytest.approx([sigma, sigma], rel=4 / math.sqrt(2 * n))
+    assert 'speed-up' in out
