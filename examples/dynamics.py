@@ -48,6 +48,15 @@ class Dynamics:
         """Return (n_rollouts, T + 1, n) states of repeated rollouts of one control sequence."""
         raise NotImplementedError
 
+    def rollout_looped(self, x0, controls, dt, n_rollouts):
+        """Roll out with two for-loops, one trajectory and one step at a time."""
+        states = np.empty((n_rollouts, len(controls) + 1, self.model.n_states))
+        for i in range(n_rollouts):
+            states[i, 0] = x0
+            for k, u in enumerate(controls):
+                states[i, k + 1] = self.step(states[i, k], u, dt)
+        return states
+
 
 class RobotDynamics(Dynamics):
     """Problem 2: the unicycle (eq. 1.34), Euler, |v| <= 0.75 m/s, |omega| <= 1.0 rad/s."""
@@ -57,13 +66,8 @@ class RobotDynamics(Dynamics):
                          seed)
 
     def rollout(self, x0, controls, dt, n_rollouts):
-        """Two for-loops calling step, as Problem 2 asks."""
-        states = np.empty((n_rollouts, len(controls) + 1, self.model.n_states))
-        for i in range(n_rollouts):
-            states[i, 0] = x0
-            for k, u in enumerate(controls):
-                states[i, k + 1] = self.step(states[i, k], u, dt)
-        return states
+        """Roll out with two for-loops calling step, as Problem 2 asks."""
+        return self.rollout_looped(x0, controls, dt, n_rollouts)
 
 
 class DoubleIntegratorDynamics(Dynamics):
@@ -78,13 +82,4 @@ class DoubleIntegratorDynamics(Dynamics):
         states[:, 0] = x0
         for k, u in enumerate(controls):
             states[:, k + 1] = self.step(states[:, k], u, dt)
-        return states
-
-    def rollout_looped(self, x0, controls, dt, n_rollouts):
-        """Roll out with two for-loops (one trajectory at a time), to time against."""
-        states = np.empty((n_rollouts, len(controls) + 1, self.model.n_states))
-        for i in range(n_rollouts):
-            states[i, 0] = x0
-            for k, u in enumerate(controls):
-                states[i, k + 1] = self.step(states[i, k], u, dt)
         return states

@@ -69,7 +69,7 @@ def test_node_choices_are_the_fixed_step_methods_only():
     ({'method': None, 'atol': 1e-6}, 'rtol / atol apply to the adaptive methods'),
     ({'method': 'rk45', 'rtol': 0.0}, 'rtol must be finite and > 0'),
     ({'method': 'rk45', 'atol': math.nan}, 'atol must be finite and > 0'),
-    ({'method': 'lsoda', 'rtol': 'tight'}, 'rtol must be a positive number'),
+    ({'method': 'lsoda', 'rtol': 'tight'}, 'rtol must be a number'),
     ({'method': 'rk23'}, "unknown integrator 'rk23'.*rk45, dop853, lsoda"),
 ])
 def test_bad_adaptive_options_are_refused(kwargs, pattern):

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .errors import CoreError, MissingDependency
+from .errors import check_number, CoreError, MissingDependency
 
 __all__ = ['ADAPTIVE_METHODS', 'DEFAULT_RTOL', 'DEFAULT_ATOL', 'adaptive_step',
            'check_tolerances', 'solve_ivp_function']
@@ -64,18 +64,7 @@ def check_tolerances(method, rtol, atol):
         return None
     out = []
     for name, value, default in (('rtol', rtol, DEFAULT_RTOL), ('atol', atol, DEFAULT_ATOL)):
-        if value is None:
-            out.append(default)
-            continue
-        if isinstance(value, (bool, np.bool_, str, bytes)):
-            raise CoreError(f'{name} must be a positive number, got {value!r}')
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise CoreError(f'{name} must be a positive number, got {value!r}') from None
-        if not (math.isfinite(value) and value > 0.0):
-            raise CoreError(f'{name} must be finite and > 0, got {value}')
-        out.append(value)
+        out.append(default if value is None else check_number(value, name, positive=True))
     return tuple(out)
 
 

@@ -1,6 +1,10 @@
 """Errors raised by the modeling core."""
 
-__all__ = ['CoreError', 'MissingDependency']
+import math
+
+import numpy as np
+
+__all__ = ['CoreError', 'MissingDependency', 'check_number']
 
 
 class CoreError(ValueError):
@@ -17,3 +21,22 @@ class MissingDependency(CoreError, ImportError):
 
     Both a CoreError (the request cannot be served, like a bad name) and an ImportError.
     """
+
+
+def check_number(value, what, unit='', positive=False) -> float:
+    """
+    Return value as a finite float (> 0 if positive), or raise a CoreError naming ``what``.
+
+    Strings, bytes and booleans are refused although float() would take them ('0.5', True).
+    """
+    suffix = f' [{unit}]' if unit else ''
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise CoreError(f'{what} must be a number{suffix}, got {value!r}')
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise CoreError(f'{what} must be a number{suffix}, got {value!r}') from None
+    if not math.isfinite(value) or (positive and not value > 0.0):
+        raise CoreError(f'{what} must be finite{" and > 0" if positive else ""}{suffix}, '
+                        f'got {value}')
+    return value

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import adaptive
 from .adaptive import ADAPTIVE_METHODS
-from .errors import CoreError
+from .errors import check_number, CoreError
 from .models import get_model, resolve_params
 
 __all__ = [
@@ -223,28 +223,12 @@ def check_input(model, u, batch_shape=(), what='input') -> np.ndarray:
 
 def check_dt(dt) -> float:
     """Return dt [s] as a float after checking that it is a finite positive number."""
-    if isinstance(dt, (bool, np.bool_, str, bytes)):
-        raise CoreError(f'dt must be a number [s], got {dt!r}')
-    try:
-        dt = float(dt)
-    except (TypeError, ValueError):
-        raise CoreError(f'dt must be a number [s], got {dt!r}') from None
-    if not (math.isfinite(dt) and dt > 0.0):
-        raise CoreError(f'dt must be finite and > 0 [s], got {dt}')
-    return dt
+    return check_number(dt, 'dt', 's', positive=True)
 
 
 def check_time(t, what='t') -> float:
     """Return a time [s] as a float after checking that it is a finite number."""
-    if isinstance(t, (bool, np.bool_, str, bytes)):
-        raise CoreError(f'{what} must be a number [s], got {t!r}')
-    try:
-        t = float(t)
-    except (TypeError, ValueError):
-        raise CoreError(f'{what} must be a number [s], got {t!r}') from None
-    if not math.isfinite(t):
-        raise CoreError(f'{what} must be finite [s], got {t}')
-    return t
+    return check_number(t, what, 's')
 
 
 def _advance(model, method, x, u, dt, p, t=0.0, tolerances=None):
