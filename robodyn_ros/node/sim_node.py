@@ -52,7 +52,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -72,6 +72,9 @@ from ..core.simulator import tick_period_ns
 
 NODE_NAME = 'robodyn_sim'
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: tf2_ros's TransformBroadcaster QoS (DynamicBroadcasterQoS): reliable, keep-last 100, volatile.
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 _WARN_PERIOD = 2.0  # [s] between repeated warnings of the same kind
 # Per-tick fields of the serialised messages (PatchedMessage): the header stamp, a pose.
@@ -93,6 +96,22 @@ class Driver(Protocol):
 
     def stop(self) -> None:
         """Stop ticking and release resources; idempotent."""
+
+
+def _ackermann_type() -> Any:
+    """
+    Return ackermann_msgs/AckermannDriveStamped.
+
+    :raises ParamError: ackermann_msgs does not import (command_type: ackermann needs it).
+    """
+    try:
+        from ackermann_msgs.msg import AckermannDriveStamped
+    except ImportError:
+        raise ParamError("parameter 'command_type': 'ackermann' needs ackermann_msgs, which is "
+                         'not importable here (./robodyn setup builds it where cmake and a C++ '
+                         'compiler are installed; on a ROS install: the ackermann_msgs package); '
+                         'allowed here: twist') from None
+    return AckermannDriveStamped
 
 
 def _as_declared_type(spec: Any, param: Parameter) -> Parameter:
@@ -193,7 +212,9 @@ class SimNode(Node):
                               context=self.context, use_global_arguments=False,
                               enable_rosout=False, start_parameter_services=False)
         self._polled = []
-        if cfg.cmd_vel_stamped:
+        if cfg.command_type == 'ackermann':
+            self._poll(_ackermann_type(), 'ackermann_cmd', self._on_ackermann)
+        elif cfg.cmd_vel_stamped:
             self._poll(TwistStamped, 'cmd_vel', self._on_twist_stamped)
         else:
             self._poll(Twist, 'cmd_vel', self._on_twist)
@@ -215,23 +236,30 @@ class SimNode(Node):
         robot = cfg.robot
         self.get_logger().info(
             f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
-            f'{robot.odom_frame_id} -> {robot.base_frame_id}, cmd_vel as '
-            f'{"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}')
+            f'{robot.odom_frame_id} -> {robot.base_frame_id}, ' + (
+                'ackermann_cmd as AckermannDriveStamped' if cfg.command_type == 'ackermann'
+                else f'cmd_vel as {"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}'))
 
     # --- configuration ---------------------------------------------------------------------
 
     def _setup_tf(self) -> None:
+        """Publish the odom -> base transform on /tf ourselves, as tf2_ros's broadcaster does."""
         try:
-            from tf2_ros import TransformBroadcaster
+            from tf2_msgs.msg import TFMessage
         except ImportError:
-            self.get_logger().info('tf2_ros is not importable here: the odom -> base TF is not '
-                                   'broadcast (enable_odom_tf has no effect); odom, pose and '
-                                   'joint_states are published as usual')
+            self.get_logger().info('tf2_msgs is not importable here: the odom -> base TF is not '
+                                   'published (enable_odom_tf has no effect; ./robodyn setup '
+                                   'builds tf2_msgs where cmake and a C++ compiler are '
+                                   'installed); odom, pose and joint_states are published as '
+                                   'usual')
             return
         from geometry_msgs.msg import TransformStamped
-        self._tf = TransformBroadcaster(self)
         self._tf_msg = TransformStamped()
         self._tf_msg.header.stamp = self._stamp
+        self._tf_msg.transform.rotation.w = 1.0
+        # The message holds a reference to the reused transform: a tick writes the transform.
+        self._tf_batch = TFMessage(transforms=[self._tf_msg])
+        self._tf = self.create_publisher(TFMessage, '/tf', TF_QOS)
         self._set_tf_frames(self.config)
 
     def _apply_output_config(self, cfg: SimConfig) -> None:
@@ -385,6 +413,25 @@ class SimNode(Node):
         self._offer('cmd_vel', self.engine.offer_twist, msg.twist.linear.x,
                     msg.twist.angular.z, now_ns, stamp_ns)
 
+    def _on_ackermann(self, msg: Any, now_ns: int) -> None:
+        """
+        Take an AckermannDriveStamped as the bicycle input (v, phi) = (speed, steering_angle).
+
+        Held and limited like any model input (linear.x bounds and acceleration for v,
+        max_steering_angle / max_steering_rate for phi), timed out and judged stale by its
+        stamp as a TwistStamped; steering_angle_velocity, acceleration and jerk are ignored
+        (the node's own rate limits apply), but a NaN or Inf in any field rejects the command.
+        """
+        drive = msg.drive
+        fields = [drive.steering_angle, drive.steering_angle_velocity, drive.speed,
+                  drive.acceleration, drive.jerk]
+        if not all_finite(fields):
+            self._reject('nan', f'ackermann_cmd with a NaN or Inf field: {fields}')
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._offer('ackermann_cmd', self.engine.offer_input,
+                    (drive.speed, drive.steering_angle), now_ns, stamp_ns)
+
     def _on_wheels(self, msg: Float64MultiArray, now_ns: int) -> None:
         data = list(msg.data)
         if len(data) != 2:
@@ -503,7 +550,7 @@ class SimNode(Node):
             tf.transform.translation.y = py
             tf.transform.rotation.z = qz
             tf.transform.rotation.w = qw
-            self._tf.sendTransform(tf)
+            self._tf.publish(self._tf_batch)
 
     # --- diagnostics -------------------------------------------------------------------------
 
