@@ -22,8 +22,9 @@ import numpy as np
 import pytest
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / 'examples'
-SCRIPTS = ('ch1_ivp_convergence', 'ch1_robot_models', 'ch1_problem1_odeint',
-           'ch1_problem2_robot_dynamics', 'ch1_problem3_double_integrator')
+SCRIPTS = ('ch1_constraints', 'ch1_ivp_convergence', 'ch1_robot_models',
+           'ch1_problem1_odeint', 'ch1_problem2_robot_dynamics',
+           'ch1_problem3_double_integrator')
 
 
 def example_module(name):
@@ -143,3 +144,24 @@ def test_problem3_double_integrator(tmp_path):
     for stds in numbers['v_std'].values():
         assert stds == pytest.approx([sigma, sigma], rel=4 / math.sqrt(2 * n))
     assert 'speed-up' in out
+
+
+def test_constraints(tmp_path):
+    _, numbers = run_example('ch1_constraints', tmp_path)
+    program = example_module('ch1_constraints')
+    for dt, peak in numbers['residuals'].items():
+        h = program.W * float(dt) / 2
+        sinc = math.sin(h) / h
+        assert peak['exact, mid-step heading'] < 1e-13
+        # An arc's chord (length v dt sinc(h)) leaves the start heading by h; Euler's step
+        # (length v dt along the start heading) leaves the mid-step heading by h.
+        assert peak['exact, start heading'] == pytest.approx(program.V * sinc * math.sin(h),
+                                                             rel=1e-9)
+        assert peak['euler, mid-step heading'] == pytest.approx(
+            program.V * math.sin(h) / sinc, rel=1e-9)
+    bike = numbers['bicycle']
+    assert max(bike['exact_max']) < 1e-13 and bike['too_fast_rear_max'] < 1e-13
+    assert bike['too_fast_front'] == pytest.approx(-0.33 * 0.2 * math.cos(0.3), rel=1e-9)
+    slip = numbers['slip']
+    assert slip['flagged'] == list(range(100, 105)) and len(slip['intervals']) == 1
+    assert 0.004 / 0.025 < slip['max_lateral_speed'] < 0.004 / 0.015
