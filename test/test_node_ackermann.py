@@ -18,8 +18,8 @@ from nav_msgs.msg import Odometry
 import pytest
 from rclpy.duration import Duration
 from rosproc import (
-    allocate_domain, deliver, diagnostic_values, import_optional, RosProcess, sim_session,
-    stamp_nanoseconds)
+    allocate_domain, deliver, diagnostic_values, exe_path, import_optional, RosProcess,
+    sim_session, stamp_nanoseconds)
 
 pytestmark = pytest.mark.dds
 
@@ -143,3 +143,20 @@ def test_bad_command_type_exits_2_with_one_line(params, reason):
         assert proc.wait(30.0) == 2, proc.output()
         assert reason in proc.output()
         assert 'Traceback' not in proc.output()
+
+
+def test_drive_type_ackermann_drives_the_arc():
+    """`drive --type ackermann` sends stamped AckermannDriveStamped on ackermann_cmd."""
+    import_optional('ackermann_msgs.msg', 'ackermann_msgs (./robodyn setup builds it)')
+    with sim_session(PARAMS) as (_proc, probe):
+        odoms = probe.subscribe('odom', Odometry)
+        n0 = len(odoms) - 1
+        with RosProcess(probe.context.get_domain_id(), exe_path('drive'), args=[
+                '--type', 'ackermann', '--profile', 'constant', '--linear', '0.5',
+                '--angular', '0.25', '--rate', '50', '--duration', '3.0']) as drive:
+            assert drive.wait(30.0) == 0, drive.output()
+            assert 'on /ackermann_cmd' in drive.output()
+        probe.spin_for(0.1)
+        # The node's side of discovery may lag a loaded machine's first second or so: the
+        # commands that arrive must drive the arc, and most of the 3 s must have arrived.
+        assert_on_bicycle_arc(odoms[n0:], 0.5, 0.25, min_ticks=50)
