@@ -7,8 +7,9 @@ Ackermann input for the bicycle (``command_type: ackermann``), over real DDS.
 
     x(t) = x0 + v / w (sin(th0 + w t) - sin th0),  y(t) = y0 - v / w (cos(th0 + w t) - cos th0)
 
-Each odometry tick must lie on that arc; commands beyond the limits are clipped to them; NaN
-and stale stamped commands are rejected and counted; the command times out like cmd_vel.
+Each odometry tick must lie on that arc; commands beyond the limits are clipped to them; NaN,
+absurd (beyond the sanity bound) and stale stamped commands are rejected and counted; the
+command times out like cmd_vel.
 """
 
 import math
@@ -101,7 +102,8 @@ def test_ackermann_arcs_limits_rejections_and_timeout():
             probe.spin_for(0.1)
             assert_on_bicycle_arc(odoms[n0:], *applied)
 
-        # NaN in any field is rejected and counted; the held command goes on untouched.
+        # NaN in any field, or a speed beyond the sanity bound, is rejected and counted; the
+        # held command goes on untouched.
         before = rejected(probe)
         bad = ackermann(msgs, 0.5, 0.25)
         bad.drive.jerk = float('nan')
@@ -110,9 +112,12 @@ def test_ackermann_arcs_limits_rejections_and_timeout():
         probe.publish_for('ackermann_cmd', ackermann(msgs, 0.5, 0.25), 0.3)
         pub.publish(bad)
         deliver(pub)
-        probe.publish_for('ackermann_cmd', ackermann(msgs, 0.5, 0.25), 0.3)
+        probe.publish_for('ackermann_cmd', ackermann(msgs, 0.5, 0.25), 0.2)
+        pub.publish(ackermann(msgs, 1e7, 0.25))  # beyond the engine's sanity bound (1e6)
+        deliver(pub)
+        probe.publish_for('ackermann_cmd', ackermann(msgs, 0.5, 0.25), 0.2)
         t_last = probe.node.get_clock().now().nanoseconds  # the last command sent
-        assert rejected(probe) == before + 1
+        assert rejected(probe) == before + 2
         assert_on_bicycle_arc(odoms[n0:], 0.5, 0.25, min_ticks=25)
 
         # Silence: after cmd_vel_timeout (0.5 s) the robot stops.
@@ -153,10 +158,11 @@ def test_drive_type_ackermann_drives_the_arc():
         n0 = len(odoms) - 1
         with RosProcess(probe.context.get_domain_id(), exe_path('drive'), args=[
                 '--type', 'ackermann', '--profile', 'constant', '--linear', '0.5',
-                '--angular', '0.25', '--rate', '50', '--duration', '3.0']) as drive:
+                '--angular', '0.25', '--rate', '50', '--duration', '2.5']) as drive:
             assert drive.wait(30.0) == 0, drive.output()
             assert 'on /ackermann_cmd' in drive.output()
-        probe.spin_for(0.1)
-        # The node's side of discovery may lag a loaded machine's first second or so: the
-        # commands that arrive must drive the arc, and most of the 3 s must have arrived.
-        assert_on_bicycle_arc(odoms[n0:], 0.5, 0.25, min_ticks=50)
+        # The probe did not spin while drive ran: take every tick up to now before checking.
+        t_end = probe.node.get_clock().now().nanoseconds
+        probe.wait_until(lambda: stamp_nanoseconds(odoms[-1].header.stamp) > t_end, 20.0,
+                         'the odometry of the whole drive run')
+        assert_on_bicycle_arc(odoms[n0:], 0.5, 0.25, min_ticks=75)  # of about 125

@@ -259,8 +259,14 @@ class TickEngine:
         return None
 
     def offer_input(self, u: Sequence[float], now_ns: int, stamp_ns: int = 0) -> Refusal | None:
-        """Offer a model input (held as it is, limited by the input limits at each tick)."""
-        return self._offer(_INPUT, tuple(float(v) for v in u), now_ns, stamp_ns)
+        """
+        Offer a model input (held as it is, limited by the input limits at each tick).
+
+        Refused like a twist with a NaN / Inf value or one beyond ``COMMAND_BOUND`` (an
+        Ackermann command's (speed, steering_angle) comes this way).
+        """
+        values = tuple(float(v) for v in u)
+        return self._check_command(values) or self._offer(_INPUT, values, now_ns, stamp_ns)
 
     def offer_wheel_speeds(self, left: float, right: float, now_ns: int) -> Refusal | None:
         """
