@@ -88,7 +88,9 @@ def test_raw_command_takes_effect_at_next_tick_and_times_out(tmp_path):
                      command='cmd_vel')
     comparison = compare(result)
     assert comparison.max_position_error <= 1e-12, comparison.lines()
-    assert result.timeouts == n - 1 - moving.index(True) - sum(moving) + 1
+    # One timeout event, as the node counts them (issue 10: was the ticks spent timed out).
+    assert result.timeouts == 1
+    assert result.timed_out_ticks == n - 1 - moving.index(True) - sum(moving) + 1
     assert comparison.passed
 
 

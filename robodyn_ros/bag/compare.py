@@ -3,12 +3,15 @@ Compare a replay with the recorded odometry, and the tolerance tick quantisation
 
 Quantisation bound (doc/bags.md derives it): a raw command takes effect at the first tick at
 or after its arrival, and node and recorder see the same arrival only to within scheduling
-jitter, so any change of the applied body velocity can land one tick early or late. Moving a
-change (dv, dw) at tick j by one tick changes the position by at most |dv| dt directly and the
-heading by |dw| dt, which turns the rest of the path (length s_j) by that angle. To first
-order the effects add:
+jitter, so any change of the applied body velocity can land one step early or late. Moving a
+change (dv, dw) at step j (of length dt_j, the recorded spacing) by one step changes the
+position by at most |dv| dt_j directly and the heading by |dw| dt_j, which turns the rest of
+the path (length s_j) by that angle. To first order the effects add:
 
-    e_pos <= sum_j dt (|dv_j| + |dw_j| s_j),    e_heading <= sum_j dt |dw_j|.
+    e_pos <= sum_j dt_j (|dv_j| + |dw_j| s_j),    e_heading <= sum_j dt_j |dw_j|.
+
+The odometry-only check has the same bound: the twist between two stamps is known only at
+its ends, so each change may fall anywhere within its interval.
 """
 
 from __future__ import annotations
@@ -90,22 +93,29 @@ def path_length(pose: np.ndarray) -> np.ndarray:
 
 
 def quantisation_tolerance(result: ReplayResult) -> tuple[float, float]:
-    """Return the (position [m], heading [rad]) bound for a one-tick shift of every change."""
-    twist = result.twist
-    if len(twist) < 2:
+    """
+    Return the (position [m], heading [rad]) bound for a one-step shift of every change.
+
+    Each change of the applied body velocity counts with the length of the step it entered
+    on, the recorded spacing (``ReplayResult.change``): e_pos <= sum_j (c_v,j + c_w,j s_j),
+    e_heading <= sum_j c_w,j with c_v = sum step |dv|, c_w = sum step |dw| into tick j.
+    """
+    if len(result.twist) < 2:
         return FLOOR, FLOOR
-    dt = result.dt
-    # The change entering at tick j is the applied body velocity at j minus that at j-1; the
-    # first tick's change is against the velocity before the replay started (recorded).
-    previous = np.vstack([result.recording.odom_twist[0] if result.start == 'bag'
-                          else np.zeros(2), twist[:-1]])
-    dv = np.abs(twist[:, 0] - previous[:, 0])
-    dw = np.abs(twist[:, 1] - previous[:, 1])
+    change = result.change
+    if change is None:  # a result built by hand: the nominal period at every tick
+        previous = np.vstack([result.recording.odom_twist[0] if result.start == 'bag'
+                              else np.zeros(2), result.twist[:-1]])
+        change = result.dt * np.abs(result.twist - previous)
     s = path_length(result.recorded_pose)
     remaining = s[-1] - s
-    position = float(np.sum(dt * (dv + dw * remaining)))
-    heading = float(np.sum(dt * dw))
+    position = float(np.sum(change[:, 0] + change[:, 1] * remaining))
+    heading = float(np.sum(change[:, 1]))
     return position + FLOOR, heading + FLOOR
+
+
+MIN_TICKS = 2
+"""Fewer compared ticks than this are refused (a comparison of one tick proves nothing)."""
 
 
 def compare(result: ReplayResult, *, tolerance_position: float | None = None,
@@ -117,8 +127,15 @@ def compare(result: ReplayResult, *, tolerance_position: float | None = None,
     :func:`quantisation_tolerance` for raw commands; an explicit value overrides.
     """
     position, heading = errors(result)
+    if len(position) < MIN_TICKS:
+        raise ReplayError(f'{result.recording.odom_topic or result.recording.command_topic}: '
+                          f'{len(position)} tick(s) to compare; a comparison needs at least '
+                          f'{MIN_TICKS}')
     if result.recording.command_kind == 'applied':
         tol_p, tol_h, source = APPLIED_TOLERANCE, APPLIED_TOLERANCE, 'cmd_vel_applied: exact'
+    elif result.recording.command_kind == 'odometry':
+        tol_p, tol_h = quantisation_tolerance(result)
+        source = 'odometry only: one-interval bound of its twist changes'
     else:
         tol_p, tol_h = quantisation_tolerance(result)
         source = 'one-tick quantisation bound'
@@ -128,8 +145,6 @@ def compare(result: ReplayResult, *, tolerance_position: float | None = None,
         tol_h, source = float(tolerance_heading), 'given'
     t = result.t
     s = path_length(result.recorded_pose)
-    if len(position) == 0:
-        return Comparison(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, tol_p, tol_h, source)
     ip = int(np.argmax(position))
     ih = int(np.argmax(heading))
     return Comparison(

@@ -19,7 +19,8 @@ from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
 from robodyn_ros.bag.reader import BagReader
-from robodyn_ros.bag.replay import load_recording, replay, ReplayResult
+from robodyn_ros.bag.replay import (
+    load_odometry, load_recording, odometry_spec, replay, ReplayResult)
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.node.params import build_config, check_type, defaults, ParamError, SPECS
 from robodyn_ros.node.sim_node import NODE_NAME
@@ -135,6 +136,8 @@ def load_spec(params_file: str | None, overrides: Sequence[str] = (),
             raise CliError(f'bad parameter override {item!r}; use NAME:=VALUE with a sim_node '
                            'parameter name')
         values[name] = _coerce(name, text)
+    if overrides:
+        source += ', with ' + ' '.join(f'-p {item}' for item in overrides)
     for name, value in list(values.items()):
         if name in SPECS:
             check_type(SPECS[name], value)
@@ -160,10 +163,15 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('-p', '--param', dest='overrides', action='append', default=[],
                         metavar='NAME:=VALUE', help='override one parameter (repeatable)')
     parser.add_argument('--command', metavar='TOPIC',
-                        help='command topic to replay: cmd_vel_applied, cmd_vel or '
-                             'wheel_speeds (default: the first of these in the bag)')
+                        help='command topic to replay: cmd_vel_applied, cmd_vel, wheel_speeds '
+                             'or any Twist topic (default: the first of those three in the '
+                             'bag, else its only Twist topic)')
     parser.add_argument('--odom', default='odom', metavar='TOPIC',
                         help='recorded odometry; its stamps are the tick times (default: odom)')
+    parser.add_argument('--odometry-only', action='store_true',
+                        help='no commands: drive the model by the body twist of the odometry '
+                             'between its stamps and compare with its pose (any Nav2, Gazebo '
+                             'or robot recording with odometry)')
     parser.add_argument('--start', choices=('auto', 'bag', 'config'), default='auto',
                         help='bag: replay from the first recorded odom (with process noise '
                              'the seeded stream is aligned to it); config: from the '
@@ -199,17 +207,49 @@ LONG_REPLAY_TICKS = 20_000
 
 def run_replay(args: argparse.Namespace, *, label: str = 'replay',
                require_odom: bool = True) -> ReplayResult:
-    """Open the bag named in ``args``, build the spec and replay it (raises user errors)."""
+    """
+    Open the bag named in ``args``, build the spec and replay it (raises user errors).
+
+    With ``args.odometry_only`` the odometry's own twist drives the model (no command topic,
+    no limits, noise or timeout: ``odometry_spec``). Notes on how the topics were chosen are
+    printed on stderr, one line each.
+    """
     path = os.fspath(args.bag)
     with BagReader(path) as reader:
         for warning in reader.warnings:
             print(f'{label}: warning: {warning}', file=sys.stderr)
         embedded = reader.custom_data.get(EMBEDDED_PARAMS_KEY)
         spec, source = load_spec(args.params_file, args.overrides, embedded)
-        rec = load_recording(reader, command_topic=args.command, odom_topic=args.odom,
-                             timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
-                             model=spec.model, require_odom=require_odom)
+        if getattr(args, 'odometry_only', False):
+            if args.command:
+                raise CliError('--odometry-only replays no command topic; drop --command')
+            rec = load_odometry(reader, odom_topic=args.odom)
+            spec = odometry_spec(spec)
+        else:
+            rec = load_recording(reader, command_topic=args.command, odom_topic=args.odom,
+                                 timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
+                                 model=spec.model, require_odom=require_odom)
     args.params_source = source
+    for note in rec.notes:
+        print(f'{label}: note: {note}', file=sys.stderr)
     long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS
     bar = ProgressBar(label) if long else None
     return replay(rec, spec, start=args.start, progress=bar)
+
+
+def describe(result: ReplayResult) -> list[str]:
+    """Return the lines every replaying tool prints before its comparison: what was replayed."""
+    rec = result.recording
+    if rec.command_kind == 'odometry':
+        what = (f'odometry only: the body twist of {rec.odom_topic} through '
+                f'{result.spec.model} ({result.spec.method or "default integrator"}) between '
+                'its stamps, no limits')
+    else:
+        what = (f'{rec.command_topic} ({rec.command_kind}): {len(rec.command_ns)} commands, '
+                f'{result.applied_commands} applied, {rec.rejected} rejected')
+    lines = [what]
+    if result.spacing is not None:
+        lines.append(result.spacing.line())
+    if len(rec.odom_ns):
+        lines.append(rec.clock.line())
+    return lines

@@ -4,7 +4,9 @@
     plot BAG -o out.png [--params-file config/x.yaml] [--command cmd_vel]
 
 Four panels: the XY path (recorded and replayed), heading and speed against time, and the
-position and heading error against time.
+position and heading error against time with both tolerances. A bag of commands without
+odometry draws the replayed trajectory alone; a bag without a command topic (such as the
+output of ``replay -o``) draws its odometry against its own twist (``--odometry-only``).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import matplotlib
 import numpy as np
 
 from robodyn_ros.bag.compare import compare, errors
+from robodyn_ros.bag.errors import TopicNotFoundError
 from robodyn_ros.bag.replay import ReplayResult
 from robodyn_ros.cli.common import add_replay_arguments, CliError, EXIT_OK, run_main, run_replay
 
@@ -45,43 +48,71 @@ def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str) -> None:
 
 
 def draw(result: ReplayResult, title: str) -> plt.Figure:
-    """Return the four-panel figure of a replay."""
+    """
+    Return the figure of a replay: path, heading, speed and (with recorded odom) the error.
+
+    Without recorded odometry (a bag of commands only) the replayed trajectory is drawn on its
+    own and the error panel says there is nothing to compare.
+    """
     t = result.t
-    recorded, replayed = result.recorded_pose, result.pose
-    position_error, heading_error = errors(result)
-    comparison = compare(result)
+    replayed = result.pose
+    recorded = result.recorded_pose if len(result.recorded_pose) == len(replayed) else None
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
     ax = axes[0, 0]
-    ax.plot(recorded[:, 0], recorded[:, 1], lw=3, alpha=0.5, label='recorded odom')
+    if recorded is not None:
+        ax.plot(recorded[:, 0], recorded[:, 1], lw=3, alpha=0.5, label='recorded odom')
     ax.plot(replayed[:, 0], replayed[:, 1], lw=1.2, ls='--', label='replayed')
-    ax.plot(recorded[:1, 0], recorded[:1, 1], 'ko', ms=4, label='start')
+    start = recorded if recorded is not None else replayed
+    ax.plot(start[:1, 0], start[:1, 1], 'ko', ms=4, label='start')
     ax.set_aspect('equal', adjustable='datalim')
     _finish(ax, 'x [m]', 'y [m]', 'path')
 
     ax = axes[0, 1]
-    ax.plot(t, np.unwrap(recorded[:, 2]), lw=3, alpha=0.5, label='recorded')
+    if recorded is not None:
+        ax.plot(t, np.unwrap(recorded[:, 2]), lw=3, alpha=0.5, label='recorded')
     ax.plot(t, np.unwrap(replayed[:, 2]), lw=1.2, ls='--', label='replayed')
     _finish(ax, 't [s]', 'heading (unwrapped) [rad]', 'heading')
 
     ax = axes[1, 0]
-    ax.plot(t, result.recorded_twist[:, 0], lw=3, alpha=0.5, label='v recorded [m/s]')
+    if recorded is not None:
+        ax.plot(t, result.recorded_twist[:, 0], lw=3, alpha=0.5, label='v recorded [m/s]')
     ax.plot(t, result.twist[:, 0], lw=1.2, ls='--', label='v replayed [m/s]')
-    ax.plot(t, result.recorded_twist[:, 1], lw=3, alpha=0.5, label='w recorded [rad/s]')
+    if recorded is not None:
+        ax.plot(t, result.recorded_twist[:, 1], lw=3, alpha=0.5, label='w recorded [rad/s]')
     ax.plot(t, result.twist[:, 1], lw=1.2, ls='--', label='w replayed [rad/s]')
     _finish(ax, 't [s]', 'body velocity', 'speed and yaw rate')
 
     ax = axes[1, 1]
+    if recorded is None:
+        ax.text(0.5, 0.5, 'no recorded odometry:\nthe replayed trajectory alone',
+                ha='center', va='center', transform=ax.transAxes)
+        ax.set_axis_off()
+    else:
+        _draw_errors(ax, result)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _draw_errors(ax: plt.Axes, result: ReplayResult) -> None:
+    """Draw position and heading error on a log scale, each with its own tolerance."""
+    t = result.t
+    position_error, heading_error = errors(result)
+    comparison = compare(result)
     floor = 1e-17  # exact replays are 0 at many ticks: draw them at the floor of a log axis
     ax.semilogy(t, np.maximum(position_error, floor), color='C3', label='position error [m]')
     ax.axhline(comparison.tolerance_position, color='C3', ls=':', lw=1,
-               label=f'tolerance {comparison.tolerance_position:.1e} m')
+               label=f'position tolerance {comparison.tolerance_position:.1e} m')
     ax.set_xlabel('t [s]')
     ax.set_ylabel('position error [m]')
     twin = ax.twinx()
     twin.semilogy(t, np.maximum(heading_error, floor), color='C4', lw=1,
                   label='heading error [rad]')
+    twin.axhline(comparison.tolerance_heading, color='C4', ls='-.', lw=1,
+                 label=f'heading tolerance {comparison.tolerance_heading:.1e} rad')
     low = min(ax.get_ylim()[0], twin.get_ylim()[0])
-    high = max(ax.get_ylim()[1], twin.get_ylim()[1], comparison.tolerance_position * 3)
+    high = max(ax.get_ylim()[1], twin.get_ylim()[1], comparison.tolerance_position * 3,
+               comparison.tolerance_heading * 3)
     ax.set_ylim(low, high)
     twin.set_ylim(low, high)
     twin.set_ylabel('heading error [rad]')
@@ -93,9 +124,6 @@ def draw(result: ReplayResult, title: str) -> plt.Figure:
     ax.set_title(f'error, log scale (max {comparison.max_position_error:.2e} m, '
                  f'{comparison.max_heading_error:.2e} rad: {verdict})')
     ax.grid(True, alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return fig
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,9 +131,19 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
-        result = run_replay(args, label=PROG)
+        try:
+            result = run_replay(args, label=PROG, require_odom=False)
+        except TopicNotFoundError as err:
+            if args.command or args.odometry_only or 'command topic' not in str(err):
+                raise
+            # No command topic (e.g. the output of replay -o): the odometry on its own.
+            print(f'{PROG}: note: no command topic in the bag; drawing {args.odom} against its '
+                  'own twist (--odometry-only)', file=sys.stderr)
+            args.odometry_only = True
+            result = run_replay(args, label=PROG)
         rec = result.recording
-        title = (f'{args.bag}: {rec.command_topic} replayed through {result.spec.model} '
+        what = 'odometry only' if rec.command_kind == 'odometry' else rec.command_topic
+        title = (f'{args.bag}: {what} replayed through {result.spec.model} '
                  f'({result.spec.method}, {1.0 / result.dt:g} Hz)')
         fig = draw(result, title)
         try:

@@ -4,9 +4,11 @@
     regress BAG [--params-file config/diff_drive.yaml] [--command cmd_vel]
 
 Prints max and RMS position error and max heading error, with where along the run they
-occur; exit 0 within tolerance, 1 outside, 2 on a bad bag or bad parameters. Tolerances:
-1e-9 m / rad replaying ``cmd_vel_applied``; for raw commands the one-tick quantisation bound
-of doc/bags.md, unless given.
+occur; exit 0 within tolerance, 1 outside, 2 on a bad bag or bad parameters (or fewer than
+two ticks to compare). Tolerances: 1e-9 m / rad replaying ``cmd_vel_applied``; for raw
+commands the one-step quantisation bound of doc/bags.md, and for ``--odometry-only`` (the
+odometry's own twist through the model, any recording with odometry) its one-interval bound,
+each computed per bag from the changes and the recorded spacing, unless given.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import sys
 
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.cli.common import (
-    add_replay_arguments, EXIT_FAIL, EXIT_OK, run_main, run_replay)
+    add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
 
 PROG = 'regress'
 
@@ -40,10 +42,12 @@ def main(argv: list[str] | None = None) -> int:
         result = run_replay(args, label=PROG)
         comparison = compare(result, tolerance_position=args.tolerance_position,
                              tolerance_heading=args.tolerance_heading)
-        rec = result.recording
-        print(f'{args.bag}: {rec.command_topic} through {result.spec.model} '
-              f'({result.spec.method}) at {1.0 / result.dt:g} Hz, start from {result.start}, '
-              f'parameters from {args.params_source}')
+        lines = describe(result)
+        print(f'{args.bag}: {lines[0]}; model {result.spec.model} ({result.spec.method}) at '
+              f'{1.0 / result.dt:g} Hz, start from {result.start}, parameters from '
+              f'{args.params_source}')
+        for line in lines[1:]:
+            print(line)
         print(result.events_line())
         for line in comparison.lines():
             print(line)

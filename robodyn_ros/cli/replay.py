@@ -3,22 +3,27 @@
 
     replay BAG [--params-file config/diff_drive.yaml] [-o OUT_BAG] [--command cmd_vel]
 
-Ticks at the recorded odom stamps with the node's rate, hold, limits and timeout; no DDS,
-faster than real time. Prints the comparison with the recorded odom; ``-o`` writes the
-replayed ``odom`` and ``pose`` to a new bag. A bag without odometry (commands only) ticks at
-``publish_rate`` from its first command until the timeout after its last.
+Ticks at the recorded odom stamps (stepping by their spacing) with the node's hold, limits and
+timeout; no DDS, faster than real time. Prints the comparison with the recorded odom (exit 1
+outside the tolerance); ``-o`` writes the replayed ``odom`` and ``pose`` to a new bag (an
+existing one is refused before replaying). A bag without odometry (commands only) ticks at
+``publish_rate`` from its first command until the timeout after its last;
+``--odometry-only`` drives the model by the odometry's own twist.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 import time
 
 from robodyn_ros.bag.compare import compare
+from robodyn_ros.bag.errors import BagExistsError
 from robodyn_ros.bag.output import write_replay
 from robodyn_ros.bag.writer import STORAGES
-from robodyn_ros.cli.common import add_replay_arguments, EXIT_OK, run_main, run_replay
+from robodyn_ros.cli.common import (
+    add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
 
 PROG = 'replay'
 
@@ -41,21 +46,29 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
+        if args.output and Path(args.output).exists() and not args.overwrite:
+            raise BagExistsError(f'{args.output} exists already, not overwriting (pass '
+                                 '--overwrite to replace it)')  # before the replay, not after
         wall = time.perf_counter()
         result = run_replay(args, label=PROG, require_odom=False)
         wall = time.perf_counter() - wall
         rec = result.recording
-        simulated = len(result.t_ns) * result.dt
-        print(f'replayed {rec.command_topic} ({rec.command_kind}, {len(rec.command_ns)} '
-              f'commands, {rec.rejected} rejected) on {len(result.t_ns)} ticks of '
-              f'{result.dt * 1e3:g} ms, model {result.spec.model}, start from {result.start}, '
-              f'parameters from {args.params_source}')
+        simulated = float(result.t_ns[-1] - result.t_ns[0]) * 1e-9 + result.dt \
+            if len(result.t_ns) else 0.0
+        lines = describe(result)
+        print(f'replayed {lines[0]}; {len(result.t_ns)} ticks, model {result.spec.model}, '
+              f'start from {result.start}, parameters from {args.params_source}')
+        for line in lines[1:]:
+            print(line)
         print(f'{simulated:.2f} s simulated in {wall:.3f} s wall '
               f'({simulated / max(wall, 1e-9):.0f}x real time)')
         print(result.events_line())
+        code = EXIT_OK
         if len(rec.odom_ns):
-            for line in compare(result).lines():
+            comparison = compare(result)
+            for line in comparison.lines():
                 print(line)
+            code = EXIT_OK if comparison.passed else EXIT_FAIL
         else:
             x, y, yaw = result.pose[-1]
             print(f'no recorded {args.odom}: ticked at {1.0 / result.dt:g} Hz from the first '
@@ -67,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
             count = write_replay(result, args.output, storage=args.storage,
                                  overwrite=args.overwrite)
             print(f'wrote {count} messages to {args.output} ({args.storage})')
-        return EXIT_OK
+        return code
 
     return run_main(PROG, body)
 

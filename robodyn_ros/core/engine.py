@@ -272,13 +272,17 @@ class TickEngine:
 
     # --- the tick ----------------------------------------------------------------------------
 
-    def tick(self, t_ns: int) -> TickResult:
+    def tick(self, t_ns: int, dt: float | None = None) -> TickResult:
         """
         Step by exactly dt under the held command, its timeout evaluated at ``t_ns`` [ns].
 
+        :param dt: this step's length [s] instead of 1 / publish_rate: the offline replay of a
+            recording whose stamps are not on the node's grid steps by the recorded spacing
+            (``bag.spacing``); rate limits and the step use it. The node never passes it.
         :raises CoreError: never for a command (refusals are in the result); only for an
             internal inconsistency.
         """
+        step_dt = self._dt if dt is None else dt
         values, timed_out = self._hold.current(t_ns * 1e-9)
         counts = self.counts
         if timed_out and not self._timed_out:
@@ -292,8 +296,8 @@ class TickEngine:
             u_cmd, twist_clipped = limited_twist_to_input(
                 self._model, float(values[0]), float(values[1]), self._params, sim.state,
                 sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
-                dt=self._dt)
-        step, refusal = sim.step_or_hold(u_cmd, self._dt)
+                dt=step_dt)
+        step, refusal = sim.step_or_hold(u_cmd, step_dt)
         clipped = step.clipped or twist_clipped
         fresh = self._fresh
         if clipped:

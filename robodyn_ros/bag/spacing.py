@@ -1,0 +1,71 @@
+"""
+How a replay steps between recorded stamps: the recorded spacing, with one rule for gaps.
+
+Each compared tick steps the model by the recorded stamp difference, never by an assumed
+1 / publish_rate: an interval of length T is stepped in n = ceil(T / P) equal sub-steps (P the
+nominal tick period, ``tick_period_ns(publish_rate)``), each of T / n <= P, with the held
+command; its timeout is judged at each sub-step's time and a command received inside the
+interval applies from the first sub-step at or after its arrival. So an interval of one
+period is one step (exactly dt = 1 / publish_rate when it is exactly P: bit for bit the node's
+step), jitter around the period changes only the step length, a lost message of a node bag
+(an interval of exactly 2 P) is the node's two steps, and a gap is driven through at no
+coarser than the node's period. Intervals longer than ``GAP_PERIODS`` periods are reported as
+gaps; a repeated stamp (interval 0) is no step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GAP_PERIODS = 3
+"""An interval longer than this many nominal periods is reported as a gap."""
+
+
+def substeps(interval_ns: int, period_ns: int) -> int:
+    """Return the number of sub-steps of an interval: ceil(interval / period), 0 if none."""
+    if interval_ns <= 0:
+        return 0
+    return -(-interval_ns // period_ns)
+
+
+def substep_dt(interval_ns: int, n: int, period_ns: int, nominal_dt: float) -> float:
+    """Return the length [s] of each of the n sub-steps (the nominal dt, exactly, on the grid)."""
+    if interval_ns == n * period_ns:
+        return nominal_dt
+    return interval_ns / n * 1e-9
+
+
+@dataclass(frozen=True)
+class Spacing:
+    """The recorded tick spacing a replay stepped by."""
+
+    period: float  # [s] nominal
+    intervals: int
+    median: float  # [s]
+    longest: float  # [s]
+    gaps: int  # intervals longer than GAP_PERIODS periods
+    gap_time: float  # [s] in those
+    steps: int  # steps made (sub-steps included)
+
+    @classmethod
+    def of(cls, intervals_ns: np.ndarray, period_ns: int, steps: int) -> Spacing:
+        """Summarise the intervals stepped through."""
+        intervals = np.asarray(intervals_ns, dtype=np.int64)
+        gap = intervals > GAP_PERIODS * period_ns
+        return cls(period=period_ns * 1e-9, intervals=len(intervals),
+                   median=float(np.median(intervals)) * 1e-9 if len(intervals) else 0.0,
+                   longest=float(intervals.max()) * 1e-9 if len(intervals) else 0.0,
+                   gaps=int(np.count_nonzero(gap)),
+                   gap_time=float(intervals[gap].sum()) * 1e-9, steps=steps)
+
+    def line(self) -> str:
+        """Return one line on the stepping: spacing, gaps and sub-steps."""
+        text = (f'stepping: at the recorded stamps, median spacing {self.median * 1e3:.4g} ms '
+                f'(nominal {self.period * 1e3:.4g} ms), longest {self.longest * 1e3:.4g} ms, '
+                f'{self.steps} steps for {self.intervals} intervals')
+        if self.gaps:
+            text += (f'; {self.gaps} gap(s) over {GAP_PERIODS} periods ({self.gap_time:.3f} s), '
+                     'driven through in sub-steps of at most the nominal period')
+        return text
