@@ -24,6 +24,9 @@ Command topics:
   the recorded odometry to rounding.
 - ``wheel_speeds`` (Float64MultiArray ``[left, right]`` rad/s, diff_drive only), mapped on
   arrival.
+- ``ackermann_cmd`` (ackermann_msgs/AckermannDriveStamped, bicycle with ``command_type:
+  ackermann``): the input (v, phi) = (drive.speed, drive.steering_angle), judged by its stamp
+  like a TwistStamped; a NaN or Inf in any field is rejected, as the node does.
 - No command at all (``odometry_only``): the odometry's own body twist drives the model
   between its stamps, the consistency check of any recording with odometry.
 """
@@ -50,11 +53,12 @@ from robodyn_ros.core.frames import quaternion_to_yaw
 TWIST = 'geometry_msgs/msg/Twist'
 TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
 WHEELS = 'std_msgs/msg/Float64MultiArray'
+ACKERMANN = 'ackermann_msgs/msg/AckermannDriveStamped'
 ODOMETRY = 'nav_msgs/msg/Odometry'
 POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 POSE_COV_STAMPED = 'geometry_msgs/msg/PoseWithCovarianceStamped'
 
-COMMAND_TOPICS = ('cmd_vel_applied', 'cmd_vel', 'wheel_speeds')
+COMMAND_TOPICS = ('cmd_vel_applied', 'cmd_vel', 'wheel_speeds', 'ackermann_cmd')
 """Command topics in the order ``regress`` picks the first one present."""
 
 AT_TICK = np.iinfo(np.int64).max
@@ -78,7 +82,7 @@ class Recording:
     """
 
     command_topic: str
-    command_kind: str  # 'twist', 'applied', 'wheels' or 'odometry' (the odometry's own twist)
+    command_kind: str  # 'twist', 'applied', 'wheels', 'ackermann' or 'odometry' (its own twist)
     command_ns: np.ndarray  # (K,) int64 receive times: the order commands reach the hold
     command: np.ndarray  # (K, 2): (linear.x, angular.z), or the model input
     accept_ns: np.ndarray  # (K,) int64 stamps (AT_TICK: none, accepted at the tick's stamp)
@@ -187,6 +191,8 @@ def command_note(topic: str) -> str | None:
 def _command_kind(topic: str, msgtype: str) -> str:
     if msgtype == WHEELS:
         return 'wheels'
+    if msgtype == ACKERMANN:
+        return 'ackermann'
     if topic.rstrip('/').endswith('cmd_vel_applied'):
         if msgtype != TWIST_STAMPED:
             raise TopicTypeError(f'{topic} holds {msgtype}, expected {TWIST_STAMPED}')
@@ -231,7 +237,7 @@ class _Raw:
 def _sources(reader: BagReader, command_topic: str | None, odom_topic: str,
              require_odom: bool) -> _Sources:
     cmd_info = reader.topic(command_topic or pick_command_topic(reader),
-                            (TWIST, TWIST_STAMPED, WHEELS))
+                            (TWIST, TWIST_STAMPED, WHEELS, ACKERMANN))
     try:
         odom_info: TopicInfo | None = reader.topic(odom_topic, (ODOMETRY,))
     except TopicNotFoundError:
@@ -292,6 +298,17 @@ def _decode(reader: BagReader, src: _Sources, model: str,
             raw.cmd_receive.append(t_receive)
             raw.cmd_stamp.append(0)
             raw.cmd.append((float(u[0]), float(u[1])))
+        elif src.kind == 'ackermann':
+            msg = decode(ACKERMANN, data)
+            drive = msg.drive
+            values = [drive.steering_angle, drive.steering_angle_velocity, drive.speed,
+                      drive.acceleration, drive.jerk]
+            if not all(math.isfinite(v) for v in values):
+                raw.rejected += 1  # as the node: a NaN / Inf in any field
+                continue
+            raw.cmd_receive.append(t_receive)  # stale ones go with the others (_drop_stale)
+            raw.cmd_stamp.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            raw.cmd.append((float(drive.speed), float(drive.steering_angle)))
         else:
             stamp, fields = _twist_stamped(reader, data) if stamped \
                 else (0, _twist(reader, data))
@@ -543,6 +560,9 @@ def _check(rec: Recording, spec: RobotSpec, start: str) -> tuple[str, Any]:
     if rec.command_kind == 'wheels' and model.name != 'diff_drive':
         raise ReplayError(f'{rec.command_topic} holds wheel speeds, which drive only model '
                           f'diff_drive, not {model.name}')
+    if rec.command_kind == 'ackermann' and model.name != 'bicycle':
+        raise ReplayError(f'{rec.command_topic} holds Ackermann commands, which drive only '
+                          f'model bicycle, not {model.name}')
     if not spec.publish_rate > 0.0:
         raise ReplayError(f'publish_rate must be > 0 Hz, got {spec.publish_rate}')
     if len(rec.odom_ns) == 0:  # no recorded odometry: tick at the node's rate from a command
