@@ -42,11 +42,10 @@ def main(argv: list[str] | None = None) -> int:
         result = run_replay(args, label=PROG)
         comparison = compare(result, tolerance_position=args.tolerance_position,
                              tolerance_heading=args.tolerance_heading)
-        lines = describe(result)
-        print(f'{args.bag}: {lines[0]}; model {result.spec.model} ({result.spec.method}) at '
-              f'{1.0 / result.dt:g} Hz, start from {result.start}, parameters from '
-              f'{args.params_source}')
-        for line in lines[1:]:
+        print(f'{args.bag}: {result.recording.command_topic} through {result.spec.model} '
+              f'({result.spec.method}) at {1.0 / result.dt:g} Hz, start from {result.start}, '
+              f'parameters from {args.params_source}')
+        for line in describe(result):
             print(line)
         print(result.events_line())
         for line in comparison.lines():
