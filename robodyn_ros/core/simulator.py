@@ -34,12 +34,20 @@ def _float_list(values, n, what, model, names) -> list:
     :raises CoreError: not a sequence of n numbers (a string, booleans, the wrong length).
     """
     try:
-        if isinstance(values, _NOT_NUMBERS):
-            raise TypeError
-        out = [float(v) for v in values]
-        for v in values:
-            if type(v) is not float and isinstance(v, _NOT_NUMBERS):
+        if isinstance(values, np.ndarray):  # one dtype check, not one per element
+            if values.dtype.kind not in 'iuf' or values.ndim != 1:
                 raise TypeError
+            out = values.astype(float, copy=False).tolist()
+        else:
+            if isinstance(values, _NOT_NUMBERS):
+                raise TypeError
+            out = []
+            for v in values:
+                if type(v) is not float:
+                    if isinstance(v, _NOT_NUMBERS):
+                        raise TypeError
+                    v = float(v)
+                out.append(v)
     except (TypeError, ValueError):
         raise CoreError(f'{what} must be a sequence of {n} numbers, got {values!r}') from None
     if len(out) != n:
