@@ -20,9 +20,11 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 __all__ = ['parse_args', 'plt', 'print_table', 'save']
 
 
-def parse_args(description, argv=None):
-    """Return the options every example takes (--out, --quick)."""
+def parse_args(description, argv=None, add_arguments=None):
+    """Return the options every example takes (--out, --quick), and its own ones."""
     parser = argparse.ArgumentParser(description=description)
+    if add_arguments is not None:
+        add_arguments(parser)
     parser.add_argument('--out', default='.', type=pathlib.Path,
                         help='directory for the figure and the numbers (default: here)')
     parser.add_argument('--quick', action='store_true',

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / 'examples'
+# odometry_slip (a bag tool, not a chapter part) has its own test below.
 SCRIPTS = ('ch1_constraints', 'ch1_ivp_convergence', 'ch1_robot_models',
            'ch1_problem1_odeint', 'ch1_problem2_robot_dynamics',
            'ch1_problem3_double_integrator')
@@ -39,12 +40,12 @@ def example_module(name):
     return module
 
 
-def run_example(name, out):
+def run_example(name, out, *args):
     """Run an example headless; return its stdout and numbers."""
     env = dict(os.environ, MPLBACKEND='Agg')
     proc = subprocess.run([sys.executable, str(EXAMPLES / f'{name}.py'), '--out', str(out),
-                           '--quick'], capture_output=True, text=True, env=env, cwd=str(out),
-                          timeout=300)
+                           '--quick', *args], capture_output=True, text=True, env=env,
+                          cwd=str(out), timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     png = out / f'{name}.png'
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
@@ -165,3 +166,28 @@ def test_constraints(tmp_path):
     slip = numbers['slip']
     assert slip['flagged'] == list(range(100, 105)) and len(slip['intervals']) == 1
     assert 0.004 / 0.025 < slip['max_lateral_speed'] < 0.004 / 0.015
+
+
+DATA = pathlib.Path(__file__).resolve().parent / 'data'
+
+
+def test_odometry_slip_on_recorded_bags(tmp_path):
+    # A golden bag without process noise: the node's exact arcs read no lateral speed.
+    _, clean = run_example('odometry_slip', tmp_path, str(DATA / 'unicycle_limits'),
+                           '--threshold', '1e-9')
+    assert clean['max_lateral_speed'] < 1e-12 and clean['slipping_intervals'] == 0
+    # diff_drive_figure_eight was recorded with process noise of 0.002 m / sqrt(s) on x and y
+    # (its metadata): the lateral displacement per tick has std 0.002 sqrt(dt), a lateral
+    # speed of rms 0.002 / sqrt(dt).
+    _, noisy = run_example('odometry_slip', tmp_path, str(DATA / 'diff_drive_figure_eight'),
+                           '--threshold', '0.03')
+    assert noisy['median_dt'] == pytest.approx(0.02, abs=1e-6)
+    rms = 0.002 / math.sqrt(0.02)
+    assert noisy['rms_lateral_speed'] == pytest.approx(rms, rel=4 / math.sqrt(2 * 875))
+    assert noisy['slipping_intervals'] > 0 and noisy['max_lateral_speed'] > 0.03
+    proc = subprocess.run([sys.executable, str(EXAMPLES / 'odometry_slip.py'),
+                           str(tmp_path / 'missing'), '--out', str(tmp_path)],
+                          capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, MPLBACKEND='Agg'))
+    assert proc.returncode == 1 and 'Traceback' not in proc.stderr
+    assert proc.stderr.strip().count('\n') == 0 and 'missing' in proc.stderr
