@@ -13,6 +13,7 @@ command times out like cmd_vel.
 """
 
 import math
+import os
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
@@ -166,3 +167,18 @@ def test_drive_type_ackermann_drives_the_arc():
         probe.wait_until(lambda: stamp_nanoseconds(odoms[-1].header.stamp) > t_end, 20.0,
                          'the odometry of the whole drive run')
         assert_on_bicycle_arc(odoms[n0:], 0.5, 0.25, min_ticks=75)  # of about 125
+
+
+def test_without_ackermann_msgs_the_ackermann_command_type_exits_2(tmp_path):
+    hidden = tmp_path / 'ackermann_msgs'  # shadows the real package: its import fails
+    hidden.mkdir()
+    (hidden / '__init__.py').write_text("raise ImportError('hidden by the test')\n")
+    paths = (str(tmp_path), os.environ.get('PYTHONPATH'))
+    env = {'PYTHONPATH': os.pathsep.join(p for p in paths if p)}
+    with allocate_domain() as lease, RosProcess(
+            lease.domain_id, params={'model': 'bicycle', 'command_type': 'ackermann'},
+            env=env) as proc:
+        assert proc.wait(30.0) == 2, proc.output()
+        lines = [line for line in proc.output().splitlines() if 'ackermann_msgs' in line]
+        assert len(lines) == 1 and 'not importable' in lines[0], proc.output()
+        assert 'Traceback' not in proc.output()
