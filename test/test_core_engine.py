@@ -257,11 +257,12 @@ def test_invalid_specs_are_refused_with_the_reason():
         TickEngine(RobotSpec(model='no_such_model'))
 
 
-def test_an_input_beyond_the_sanity_bound_is_refused_like_a_twist():
-    """An input (e.g. an Ackermann (speed, steering_angle)) beyond COMMAND_BOUND is refused."""
+def test_an_ackermann_command_is_the_bicycle_input_checked_like_a_twist():
+    """offer_ackermann: (speed, steering_angle) held as (v, phi); absurd or NaN refused."""
     engine = TickEngine(RobotSpec(model='bicycle', cmd_vel_timeout=0.0))
-    assert engine.offer_input([0.5, 0.2], tick_ns(1)) is None
-    for bad in ([2e6, 0.2], [0.5, -2e6]):
-        assert engine.offer_input(bad, tick_ns(1)).kind == 'out_of_range'
-    assert engine.counts.rejected == 2 and engine.counts.accepted == 1
+    assert engine.offer_ackermann(0.5, 0.2, tick_ns(1)) is None
+    for bad in ((2e6, 0.2), (0.5, -2e6)):
+        assert engine.offer_ackermann(*bad, tick_ns(1)).kind == 'out_of_range'
+    assert engine.offer_ackermann(math.nan, 0.2, tick_ns(1)).kind == 'non_finite'
+    assert engine.counts.rejected == 3 and engine.counts.accepted == 1
     assert engine.tick(tick_ns(1)).u_applied == [0.5, 0.2]

@@ -421,7 +421,8 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
     twist = np.empty((n_ticks, 2))
     # Raw twists are limited and mapped by the engine at each tick; applied inputs and wheel
     # speeds (mapped on arrival by load_recording) are model inputs, held as they are.
-    offer = engine.offer_twist if rec.command_kind == 'twist' else _input_offer(engine)
+    offer = {'twist': engine.offer_twist, 'ackermann': engine.offer_ackermann}.get(
+        rec.command_kind) or _input_offer(engine)
     cmd_ns = rec.command_ns.tolist()
     stamps = [0 if stamp == AT_TICK else stamp for stamp in rec.accept_ns.tolist()]
     cmd = rec.command.tolist()

@@ -298,13 +298,20 @@ class TickEngine:
         return None
 
     def offer_input(self, u: Sequence[float], now_ns: int, stamp_ns: int = 0) -> Refusal | None:
-        """
-        Offer a model input (held as it is, limited by the input limits at each tick).
+        """Offer a model input (held as it is, limited by the input limits at each tick)."""
+        return self._offer(_INPUT, tuple(float(v) for v in u), now_ns, stamp_ns)
 
-        Refused like a twist with a NaN / Inf value or one beyond ``COMMAND_BOUND`` (an
-        Ackermann command's (speed, steering_angle) comes this way).
+    def offer_ackermann(self, speed: float, steering_angle: float, now_ns: int,
+                        stamp_ns: int = 0) -> Refusal | None:
         """
-        values = tuple(float(v) for v in u)
+        Offer an Ackermann command as the bicycle input (v, phi) = (speed, steering_angle).
+
+        Checked as a command (NaN / Inf or beyond ``COMMAND_BOUND``: refused, like a twist),
+        then held as the model input (input limits at each tick).
+
+        :param stamp_ns: the command's own stamp [ns]; 0: unstamped, accepted at ``now_ns``.
+        """
+        values = (float(speed), float(steering_angle))
         return self._check_command(values) or self._offer(_INPUT, values, now_ns, stamp_ns)
 
     def offer_wheel_speeds(self, left: float, right: float, now_ns: int) -> Refusal | None:

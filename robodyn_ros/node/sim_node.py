@@ -429,8 +429,8 @@ class SimNode(Node):
             self._reject('nan', f'ackermann_cmd with a NaN or Inf field: {fields}')
             return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._offer('ackermann_cmd', self.engine.offer_input,
-                    (drive.speed, drive.steering_angle), now_ns, stamp_ns)
+        self._offer('ackermann_cmd', self.engine.offer_ackermann, drive.speed,
+                    drive.steering_angle, now_ns, stamp_ns)
 
     def _on_wheels(self, msg: Float64MultiArray, now_ns: int) -> None:
         data = list(msg.data)
