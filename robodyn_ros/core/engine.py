@@ -344,24 +344,30 @@ class TickEngine:
 
     # --- the tick ----------------------------------------------------------------------------
 
-    def tick(self, t_ns: int) -> TickResult:
+    def tick(self, t_ns: int, dt: float | None = None) -> TickResult:
         """
         Step by exactly dt under the held command, its timeout evaluated at ``t_ns`` [ns].
 
+        :param dt: this step's length [s] instead of 1 / publish_rate: the offline replay of a
+            recording whose stamps are not on the node's grid steps by the recorded spacing
+            (``bag.spacing``); rate limits and the step use it. The node never passes it.
         :raises CoreError: never for a command (refusals are in the result); only for an
             internal inconsistency.
         """
-        u_cmd, twist_clipped, timed_out = self.decide(t_ns)
-        step, refusal = self._sim.step_or_hold(u_cmd, self._dt)
+        step_dt = self._dt if dt is None else dt
+        u_cmd, twist_clipped, timed_out = self.decide(t_ns, step_dt)
+        step, refusal = self._sim.step_or_hold(u_cmd, step_dt)
         return self.complete(step, refusal, twist_clipped, timed_out)
 
     # ``tick`` in two halves around the step, so that core.fleet can step many robots' decided
     # inputs in one batch and still give each robot exactly this tick:
     # decide (hold, timeout, twist limits, mapping) -> step -> complete (counts, result).
 
-    def decide(self, t_ns: int) -> tuple:
+    def decide(self, t_ns: int, dt: float | None = None) -> tuple:
         """
         Decide the input of the tick ``t_ns``: the part of ``tick`` before the step.
+
+        :param dt: the step's length [s] the rate limits use (default 1 / publish_rate).
 
         :returns: (u_cmd, twist_clipped, timed_out): the model input to step (before the input
             limits), whether the twist limits changed the command, whether the hold timed out.
@@ -379,7 +385,7 @@ class TickEngine:
         u_cmd, twist_clipped = limited_twist_to_input(
             self._model, float(values[0]), float(values[1]), self._params, sim.state,
             sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
-            dt=self._dt)
+            dt=self._dt if dt is None else dt)
         return u_cmd, twist_clipped, timed_out
 
     def complete(self, step, refusal, twist_clipped: bool, timed_out: bool) -> TickResult:
