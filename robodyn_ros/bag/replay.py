@@ -512,8 +512,12 @@ class _Feed:
         self.dt = dt
         # Raw twists are limited and mapped by the engine at each tick; applied inputs and wheel
         # speeds (mapped on arrival by load_recording) are model inputs, held as they are.
-        self.offer = engine.offer_twist if rec.command_kind in ('twist', 'odometry') \
-            else _input_offer(engine)
+        if rec.command_kind in ('twist', 'odometry'):
+            self.offer = engine.offer_twist
+        elif rec.command_kind == 'ackermann':
+            self.offer = engine.offer_ackermann
+        else:
+            self.offer = _input_offer(engine)
         self.cmd_ns = rec.command_ns.tolist()
         self.stamps = [0 if stamp == AT_TICK else stamp for stamp in rec.accept_ns.tolist()]
         self.cmd = rec.command.tolist()
