@@ -301,6 +301,19 @@ class TickEngine:
         """Offer a model input (held as it is, limited by the input limits at each tick)."""
         return self._offer(_INPUT, tuple(float(v) for v in u), now_ns, stamp_ns)
 
+    def offer_ackermann(self, speed: float, steering_angle: float, now_ns: int,
+                        stamp_ns: int = 0) -> Refusal | None:
+        """
+        Offer an Ackermann command as the bicycle input (v, phi) = (speed, steering_angle).
+
+        Checked as a command (NaN / Inf or beyond ``COMMAND_BOUND``: refused, like a twist),
+        then held as the model input (input limits at each tick).
+
+        :param stamp_ns: the command's own stamp [ns]; 0: unstamped, accepted at ``now_ns``.
+        """
+        values = (float(speed), float(steering_angle))
+        return self._check_command(values) or self._offer(_INPUT, values, now_ns, stamp_ns)
+
     def offer_wheel_speeds(self, left: float, right: float, now_ns: int) -> Refusal | None:
         """
         Offer a diff_drive wheel-speed command [rad/s], mapped to the input on arrival.
@@ -338,24 +351,30 @@ class TickEngine:
 
     # --- the tick ----------------------------------------------------------------------------
 
-    def tick(self, t_ns: int) -> TickResult:
+    def tick(self, t_ns: int, dt: float | None = None) -> TickResult:
         """
         Step by exactly dt under the held command, its timeout evaluated at ``t_ns`` [ns].
 
+        :param dt: this step's length [s] instead of 1 / publish_rate: the offline replay of a
+            recording whose stamps are not on the node's grid steps by the recorded spacing
+            (``bag.spacing``); rate limits and the step use it. The node never passes it.
         :raises CoreError: never for a command (refusals are in the result); only for an
             internal inconsistency.
         """
-        u_cmd, twist_clipped, timed_out = self.decide(t_ns)
-        step, refusal = self._sim.step_or_hold(u_cmd, self._dt)
+        step_dt = self._dt if dt is None else dt
+        u_cmd, twist_clipped, timed_out = self.decide(t_ns, step_dt)
+        step, refusal = self._sim.step_or_hold(u_cmd, step_dt)
         return self.complete(step, refusal, twist_clipped, timed_out)
 
     # ``tick`` in two halves around the step, so that core.fleet can step many robots' decided
     # inputs in one batch and still give each robot exactly this tick:
     # decide (hold, timeout, twist limits, mapping) -> step -> complete (counts, result).
 
-    def decide(self, t_ns: int) -> tuple:
+    def decide(self, t_ns: int, dt: float | None = None) -> tuple:
         """
         Decide the input of the tick ``t_ns``: the part of ``tick`` before the step.
+
+        :param dt: the step's length [s] the rate limits use (default 1 / publish_rate).
 
         :returns: (u_cmd, twist_clipped, timed_out): the model input to step (before the input
             limits), whether the twist limits changed the command, whether the hold timed out.
@@ -373,7 +392,7 @@ class TickEngine:
         u_cmd, twist_clipped = limited_twist_to_input(
             self._model, float(values[0]), float(values[1]), self._params, sim.state,
             sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
-            dt=self._dt)
+            dt=self._dt if dt is None else dt)
         return u_cmd, twist_clipped, timed_out
 
     def complete(self, step, refusal, twist_clipped: bool, timed_out: bool) -> TickResult:
