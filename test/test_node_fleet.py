@@ -9,13 +9,15 @@ add / remove are checked against what doc/fleet.md says.
 
 import math
 import time
+import zlib
 
 from closed_forms import arc, yaw_of
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import pytest
-from rosproc import import_optional, sim_session, stamp_nanoseconds
+from rosproc import (allocate_domain, deliver, import_optional, NODE_NAME, Probe, RosProcess,
+                     sim_session, stamp_nanoseconds)
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -240,3 +242,55 @@ def test_namespaced_fleet_composes_namespace_robot_and_frame():
         probe.wait_for('/sim/b/odom', Odometry, lambda m: m.twist.twist.linear.x == 0.5)
         assert probe.call(Trigger, '/sim/b/reset', Trigger.Request()).success
         assert probe.call(Trigger, '/sim/robodyn_sim/reset', Trigger.Request()).success
+
+
+# --- a fleet equals its robots run alone, bit for bit, noise included ---------------------
+
+STEPPED = {'publish_clock': True, 'step_mode': True, 'step_count': 5, 'cmd_vel_timeout': 0.0,
+           'process_noise_std': [0.02, 0.02, 0.01], 'noise_seed': 1234,
+           'linear.x.max_acceleration': 2.0, 'publish_joint_states': False}
+CAR = {'model': 'bicycle', 'wheelbase': 0.3}
+SCHEDULE = [(0.6, 0.8), (1.0, -0.5), (-0.3, 0.2)]  # each command, then 3 steps of 5 ticks
+
+
+def _stepped_run(params, prefixes):
+    """Run the schedule on one node; return {prefix: {stamp [ns]: odom fields}}."""
+    with allocate_domain() as lease, RosProcess(lease.domain_id, params=params) as proc, \
+            Probe(lease.domain_id, 'fleet_twin_probe') as probe:
+        odoms = {p: probe.subscribe(f'/{p}odom', Odometry) for p in prefixes}
+        pubs = {p: probe.publisher(f'/{p}cmd_vel', Twist) for p in prefixes}
+        probe.wait_until(lambda: all(pub.get_subscription_count() > 0 for pub in pubs.values())
+                         and all(probe.node.count_publishers(f'/{p}odom') > 0
+                                 for p in prefixes), 20.0, f'the node:\n{proc.output()}')
+        probe.sync_readers()
+        for k, (v, w) in enumerate(SCHEDULE):
+            for p, pub in pubs.items():
+                pub.publish(twist(v, w))
+                deliver(pub)
+            for _ in range(3):
+                assert probe.call(Trigger, f'/{NODE_NAME}/step', Trigger.Request()).success
+        ticks = 3 * 5 * len(SCHEDULE)
+        probe.wait_until(lambda: all(len(o) >= ticks for o in odoms.values()), 10.0,
+                         f'{ticks} ticks')
+        out = {}
+        for p, msgs in odoms.items():
+            out[p] = {stamp_nanoseconds(m.header.stamp): (
+                m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.orientation.z,
+                m.pose.pose.orientation.w, m.twist.twist.linear.x, m.twist.twist.angular.z)
+                for m in msgs}
+        return out
+
+
+def test_a_fleet_node_equals_its_robots_alone_bit_for_bit_with_noise():
+    # Each robot alone is a one-robot node with the robot's parameters and the seed
+    # doc/fleet.md gives it (noise_seed + CRC-32 of its name): a wrong seed, a shared noise
+    # stream or a batch that rounds differently would change the bits.
+    fleet = _stepped_run({**STEPPED, 'robots': ['a', 'b'],
+                          **{f'b.{k}': v for k, v in CAR.items()}}, ['a/', 'b/'])
+    seeds = {name: (1234 + zlib.crc32(name.encode())) % 2**62 for name in 'ab'}
+    alone_a = _stepped_run({**STEPPED, 'noise_seed': seeds['a']}, [''])['']
+    alone_b = _stepped_run({**STEPPED, **CAR, 'noise_seed': seeds['b']}, [''])['']
+    ticks = 3 * 5 * len(SCHEDULE)
+    assert sorted(fleet['a/']) == sorted(alone_a) == [k * DT_NS for k in range(1, ticks + 1)]
+    assert fleet['a/'] == alone_a  # floats compared exactly
+    assert fleet['b/'] == alone_b
