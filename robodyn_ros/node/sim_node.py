@@ -72,6 +72,7 @@ from ..core.simulator import tick_period_ns
 
 NODE_NAME = 'robodyn_sim'
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 #: tf2_ros's TransformBroadcaster QoS (DynamicBroadcasterQoS): reliable, keep-last 100, volatile.
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -186,6 +187,7 @@ class SimNode(Node):
         self._wheel_angle = [0.0, 0.0]  # [rad] left, right
         self._reset_wall_ns = 0  # [ns, system clock] of the last ~/reset or initialpose
         self._last_warn: dict[str, float] = {}
+        self._last_info: dict[str, list] = {}  # kind -> [time logged, events not logged since]
         self._lateness: list[int] = []  # [ns] per tick since the last diagnostics
         self._received_ns = 0  # [ns, system clock] middleware receive time of the command
         self._cmd_arrival = 0  # [ns, system clock] arrival of the oldest unused command
@@ -222,7 +224,8 @@ class SimNode(Node):
             self._poll(Float64MultiArray, 'wheel_speeds', self._on_wheels)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  QOS)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        # A queue for every request: a flood of calls is answered in full, none dropped.
+        self.create_service(Trigger, '~/reset', self._on_reset, qos_profile=SERVICE_QOS)
         # `ros2 param set ... wheel_radius 1` sends an integer: take it as the double it names
         # (rclpy's type check runs before the on-set callback, so convert before that).
         self.add_pre_set_parameters_callback(
@@ -372,6 +375,23 @@ class SimNode(Node):
         self._cmd_node.destroy_node()
         super().destroy_node()
 
+    def _info(self, kind: str, text: str) -> None:
+        """
+        Log an INFO line at most once per _WARN_PERIOD per kind; the next says how many not.
+
+        For events a user may repeat at any rate (teleports, resets): a flood of them costs
+        one line per period, not one per event (each line is a write to the terminal).
+        """
+        now = time.monotonic()
+        last = self._last_info.get(kind)
+        if last is not None and now - last[0] < _WARN_PERIOD:
+            last[1] += 1
+            return
+        if last is not None and last[1]:
+            text += f' ({last[1]} more {kind} in the {now - last[0]:.1f} s before, not logged)'
+        self._last_info[kind] = [now, 0]
+        self.get_logger().info(text)
+
     def _warn(self, kind: str, text: str) -> None:
         """Log a warning at most once per _WARN_PERIOD per kind."""
         now = time.monotonic()
@@ -463,8 +483,8 @@ class SimNode(Node):
         with self._lock:
             self.engine.teleport(fields[0], fields[1], yaw)
             self._reset_wall_ns = time.time_ns()
-        self.get_logger().info(f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
-                               f'yaw={yaw:.6g} at rest')
+        self._info('teleports', f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
+                   f'yaw={yaw:.6g} at rest')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -474,7 +494,7 @@ class SimNode(Node):
             self._wheel_angle = [0.0, 0.0]
         response.success = True
         response.message = f'reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
-        self.get_logger().info(response.message)
+        self._info('resets', response.message)
         return response
 
     # --- the tick ----------------------------------------------------------------------------
