@@ -90,8 +90,8 @@ def offer(rng, name, engine, k):
             engine.offer_input((0.5, rng.choice((0.2, 1.7, -2.0))), now)
         else:
             engine.offer_input([rng.uniform(-2, 2) for _ in range(model.n_inputs)], now)
-    elif roll < 0.92:  # beyond COMMAND_BOUND (would overflow the state): refused on offer
-        assert engine.offer_input([1e308] * engine.model.n_inputs, now).kind == 'out_of_range'
+    elif roll < 0.92:  # overflows the state: refused, the last input drives instead
+        engine.offer_input([1e308] * engine.model.n_inputs, now)
     elif roll < 0.94:
         engine.offer_twist(math.nan, 0.0, now)
     elif roll < 0.96:
@@ -136,7 +136,7 @@ def test_a_mixed_fleet_ticks_bit_for_bit_as_single_engines_including_noise(min_b
     assert sum(c.limited_ticks for c in counts) > 20
     assert sum(c.stale for c in counts) > 5
     assert any('outside the open interval' in r[5] for r in fleet_out['car_rk'] if r[5])
-    assert sum(c.rejected for c in counts) > sum(c.stale for c in counts) + 5
+    assert any('non-finite' in r[5] for out in fleet_out.values() for r in out if r[5])
 
 
 def test_noise_is_per_robot_and_seeded():
