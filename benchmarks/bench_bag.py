@@ -130,6 +130,44 @@ def bench_replay(tmp: Path, minutes: float) -> list[str]:
     return rows
 
 
+def bench_replay_jittered(tmp: Path, minutes: float) -> list[str]:
+    """
+    Return the replay-speed row of a Nav2-like bag (recorded-stamp stepping, sub-steps).
+
+    Odometry every 36 ms +-20 % with a 2 s gap every minute, cmd_vel at 20 Hz.
+    """
+    import random
+    rng = random.Random(5)
+    bag = tmp / 'jittered'
+    spec = RobotSpec(model='unicycle', cmd_vel_timeout=0.0, publish_rate=RATE)
+    end = T0 + int(minutes * 60e9)
+    stamps = [T0]
+    while stamps[-1] < end:
+        gap = (len(stamps) % 1667) == 0
+        stamps.append(stamps[-1] + (2_000_000_000 if gap else
+                                    int(36_000_000 * rng.uniform(0.8, 1.2))))
+    odom_type = 'nav_msgs/msg/Odometry'
+    twist_type = 'geometry_msgs/msg/Twist'
+    with BagWriter(bag) as writer:
+        writer.add_topic('/odom', odom_type)
+        writer.add_topic('/cmd_vel', twist_type)
+        events = [(s, '/odom', serialize(odometry_message(s, 0.0, 0.0, 0.0, 0.5, 0.2),
+                                         odom_type)) for s in stamps]
+        events += [(t, '/cmd_vel', serialize(twist_message(0.5, 0.2), twist_type))
+                   for t in range(T0 - 1_000_000, end, 50_000_000)]
+        for t, topic, data in sorted(events, key=lambda e: e[0]):
+            writer.write(topic, t, data)
+    start = time.perf_counter()
+    with BagReader(bag) as reader:
+        rec = load_recording(reader, command_topic='/cmd_vel', timeout=0.0)
+    result = replay(rec, spec)
+    wall = time.perf_counter() - start
+    simulated = (stamps[-1] - stamps[0]) * 1e-9
+    return [f'| /cmd_vel, odometry every 36 ms +-20 % with gaps ({result.spacing.steps} steps '
+            f'for {len(stamps) - 1} intervals, {result.spacing.gaps} gaps) | no | {wall:.2f} | '
+            f'{simulated:.0f} | {simulated / wall:.0f} | - |']
+
+
 def bench_sizes(tmp: Path) -> list[str]:
     """Return the bag size per minute rows."""
     rows = ['| topics | storage | compressed | size per minute [KiB] |', '|---|---|---|---|']
@@ -198,7 +236,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix='robodyn-bench-') as name:
         tmp = Path(name)
         print('## Replay speed (simulated s per wall s)\n')
-        print('\n'.join(bench_replay(tmp, 1.0 if args.quick else 10.0)) + '\n')
+        print('\n'.join(bench_replay(tmp, 1.0 if args.quick else 10.0)))
+        print('\n'.join(bench_replay_jittered(tmp, 1.0 if args.quick else 10.0)) + '\n')
         print('## Bag size per minute at 50 Hz\n')
         print('\n'.join(bench_sizes(tmp)) + '\n')
         print('## Recorder throughput (nav_msgs/Odometry)\n')

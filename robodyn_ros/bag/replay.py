@@ -502,6 +502,8 @@ def _twist_tuple(twist: Any) -> tuple[float, ...]:
 PROGRESS_STEP = 5000
 """Ticks between two calls of replay's progress callback."""
 
+_NEVER = np.iinfo(np.int64).max
+
 
 class _Feed:
     """Hands the recorded commands to the engine in receive order, following resets."""
@@ -521,6 +523,11 @@ class _Feed:
         self.epoch = self.epochs[0] if self.epochs else 0.0
         self.j = 0
         self.resets = 0
+        self.next_ns = self.cmd_ns[0] if self.cmd_ns else _NEVER  # receive time of the next
+
+    def _advance(self, j: int) -> None:
+        self.j = j
+        self.next_ns = self.cmd_ns[j] if j < len(self.cmd_ns) else _NEVER
 
     def before_start(self, t_first: int) -> None:
         """Offer the commands received up to the first recorded tick (already in the hold)."""
@@ -529,7 +536,7 @@ class _Feed:
             self.offer(*self.cmd[j], t_first, self.stamps[j])
             self.epoch = self.epochs[j]
             j += 1
-        self.j = j
+        self._advance(j)
 
     def until(self, t_ns: int) -> None:
         """Offer every command received up to ``t_ns``, as the node's tick at ``t_ns`` takes."""
@@ -545,7 +552,7 @@ class _Feed:
                 self.resets += 1
             self.offer(*self.cmd[j], t_ns, self.stamps[j])  # refused when stale at this tick
             j += 1
-        self.j = j
+        self._advance(j)
 
 
 def _check(rec: Recording, spec: RobotSpec, start: str) -> tuple[str, Any]:
@@ -665,7 +672,8 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
             cv = cw = 0.0
             for i in range(1, n + 1):
                 t_sub = t_ns if i == n else previous + interval * i // n
-                until(t_sub)
+                if feed.next_ns <= t_sub:
+                    until(t_sub)
                 result = tick(t_sub, dt)
                 v, w = result.twist[0], result.twist[2]
                 cv += dt * abs(v - last_v)
