@@ -55,11 +55,13 @@ class NodeFleet:
 
     :param node: the SimNode (its ``lock``, ``warn``, ``config``, ``diagnostics``).
     :param values: the node's parameter values (``robots`` among them).
+    :param service_qos: the QoS of the reset services (the node's, for one robot too).
     :raises ParamError: an invalid robot name or per-robot value (the message names it).
     """
 
-    def __init__(self, node: Any, values: dict[str, Any]) -> None:
+    def __init__(self, node: Any, values: dict[str, Any], *, service_qos: Any = None) -> None:
         self._node = node
+        self._service_qos = service_qos
         self.robot_values: dict[str, Any] = {}  # per-robot values that are set, by full name
         for robot in values['robots']:
             self.robot_values.update(declare_robot(node, robot))
@@ -80,7 +82,10 @@ class NodeFleet:
         for name, cfg in configs.items():
             self._add(name, cfg)
         self._rebuild_tf()
-        node.create_service(Trigger, '~/reset', self._on_reset_all)
+        node.create_service(Trigger, '~/reset', self._on_reset_all, **self._qos())
+
+    def _qos(self) -> dict[str, Any]:
+        return {} if self._service_qos is None else {'qos_profile': self._service_qos}
 
     def destroy(self) -> None:
         """Destroy the helper node of the commands."""
@@ -99,7 +104,7 @@ class NodeFleet:
         intake = CommandIntake(node, engine, cfg=cfg, prefix=prefix, cmd_node=self._cmd_node)
         service = node.create_service(
             Trigger, prefix + 'reset',
-            lambda request, response, name=name: self._on_reset(name, response))
+            lambda request, response, name=name: self._on_reset(name, response), **self._qos())
         self.robots[name] = FleetRobot(name, cfg, engine, intake, outputs, service)
 
     def _remove(self, name: str) -> None:

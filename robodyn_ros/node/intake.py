@@ -226,5 +226,5 @@ class CommandIntake:
         with self._node.lock:
             self._engine.teleport(fields[0], fields[1], yaw)
             self.mark_reset()
-        self._node.get_logger().info(f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
-                                     f'yaw={yaw:.6g} at rest')
+        self._node.info('teleports', f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
+                        f'yaw={yaw:.6g} at rest')
