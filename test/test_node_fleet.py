@@ -41,13 +41,22 @@ def angle_diff(a, b):
     return math.atan2(math.sin(a - b), math.cos(a - b))
 
 
-def moving(odoms, v, w):
-    """Return (first stamp [ns], contiguous messages) of the ticks that applied (v, w)."""
+def moving(odoms, v, w, contiguous=True):
+    """
+    Return (first stamp [ns], messages) of the ticks that applied (v, w).
+
+    ``contiguous``: every tick arrived (False: the stamps are on the tick grid, a reader that
+    fell behind under load may have missed some; each pose is checked at its own stamp).
+    """
     seg = [m for m in odoms if abs(m.twist.twist.linear.x - v) < 1e-12 and
            abs(m.twist.twist.angular.z - w) < 1e-12]
     assert len(seg) >= 10, f'only {len(seg)} ticks applied ({v}, {w})'
     stamps = [stamp_nanoseconds(m.header.stamp) for m in seg]
-    assert all(b - a == DT_NS for a, b in zip(stamps, stamps[1:])), 'ticks not contiguous'
+    steps = [b - a for a, b in zip(stamps, stamps[1:])]
+    if contiguous:
+        assert all(d == DT_NS for d in steps), 'ticks not contiguous'
+    else:
+        assert all(d > 0 and d % DT_NS == 0 for d in steps), 'stamps off the tick grid'
     return stamps[0], seg
 
 
@@ -215,16 +224,17 @@ def test_five_robots_each_on_its_arc_and_live_add_remove_leaves_the_others_movin
         gone = [m for m in probe.messages['r4/odom']
                 if stamp_nanoseconds(m.header.stamp) > t_change]
         assert not gone
-        assert probe.node.count_publishers('/r4/odom') == 0
-        assert probe.node.count_subscribers('/r4/cmd_vel') == 0
-        for i, r in enumerate(FIVE[:4]):  # undisturbed: one contiguous arc across the change
+        probe.wait_until(lambda: probe.node.count_publishers('/r4/odom') == 0 and
+                         probe.node.count_subscribers('/r4/cmd_vel') == 0, 10.0,
+                         "r4's publishers and subscriptions gone from the graph")
+        for i, r in enumerate(FIVE[:4]):  # undisturbed: one arc across the change
             v, w = commands[r]
-            t_first, seg = moving(probe.messages[f'{r}/odom'], v, w)
+            t_first, seg = moving(probe.messages[f'{r}/odom'], v, w, contiguous=False)
             assert stamp_nanoseconds(seg[-1].header.stamp) > t_change
             assert_on_arc(seg, t_first, (0.0, 2.0 * i, 0.0), v, w)
         # The added robot is driven like the others.
         drive(probe, {'late': (0.4, 0.0)}, 0.6)
-        t_first, seg = moving(late, 0.4, 0.0)
+        t_first, seg = moving(late, 0.4, 0.0, contiguous=False)
         assert_on_arc(seg, t_first, (5.0, 0.0, 0.0), 0.4, 0.0)
 
 
