@@ -12,7 +12,9 @@ Stable API (the node, bag and sim-time tests import it; extend, do not break):
   ``<prefix>/lib/robodyn_ros/<name>``, the prefix found through the ament index
   (``AMENT_PREFIX_PATH``) as ``ros2 run`` finds it: ``.venv`` under ``./robodyn test``, the
   workspace's ``install/robodyn_ros`` under ``colcon test`` or a sourced workspace.
-- ``import_optional(module, package)``: import an optional test dependency or skip naming it.
+- ``import_optional(module, package)``: import an optional test dependency or skip naming it;
+  ``hiding_package(folder, package)``: environment variables under which a child cannot import
+  ``package`` (to run a node as where it is not installed).
 - ``RosProcess``: starts an executable with ``--ros-args`` parameters, output captured to a file
   (no pipe can fill up); a context manager that always ends it (SIGINT, then SIGKILL after a
   deadline). ``stop()`` returns the exit code, ``output()`` the captured text.
@@ -133,6 +135,20 @@ def package_prefix(package: str = 'robodyn_ros') -> pathlib.Path:
 def exe_path(name: str = 'sim_node') -> str:
     """Return the installed executable ``<prefix>/lib/robodyn_ros/<name>`` (ament index)."""
     return str(package_prefix() / 'lib' / 'robodyn_ros' / name)
+
+
+def hiding_package(folder: pathlib.Path, package: str) -> dict[str, str]:
+    """
+    Return child-process environment variables under which ``import <package>`` fails.
+
+    A stand-in package that raises ImportError is written into ``folder``, which goes first
+    on PYTHONPATH: the way to run a node as on a machine without that package.
+    """
+    hidden = folder / package
+    hidden.mkdir(parents=True, exist_ok=True)
+    (hidden / '__init__.py').write_text("raise ImportError('hidden by the test')\n")
+    paths = (str(folder), os.environ.get('PYTHONPATH'))
+    return {'PYTHONPATH': os.pathsep.join(p for p in paths if p)}
 
 
 def import_optional(module: str, package: str) -> Any:

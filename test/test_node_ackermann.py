@@ -13,15 +13,14 @@ command times out like cmd_vel.
 """
 
 import math
-import os
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.duration import Duration
 from rosproc import (
-    allocate_domain, deliver, diagnostic_values, exe_path, import_optional, RosProcess,
-    sim_session, stamp_nanoseconds)
+    allocate_domain, deliver, diagnostic_values, exe_path, hiding_package, import_optional,
+    RosProcess, sim_session, stamp_nanoseconds)
 
 pytestmark = pytest.mark.dds
 
@@ -170,11 +169,7 @@ def test_drive_type_ackermann_drives_the_arc():
 
 
 def test_without_ackermann_msgs_the_ackermann_command_type_exits_2(tmp_path):
-    hidden = tmp_path / 'ackermann_msgs'  # shadows the real package: its import fails
-    hidden.mkdir()
-    (hidden / '__init__.py').write_text("raise ImportError('hidden by the test')\n")
-    paths = (str(tmp_path), os.environ.get('PYTHONPATH'))
-    env = {'PYTHONPATH': os.pathsep.join(p for p in paths if p)}
+    env = hiding_package(tmp_path, 'ackermann_msgs')
     with allocate_domain() as lease, RosProcess(
             lease.domain_id, params={'model': 'bicycle', 'command_type': 'ackermann'},
             env=env) as proc:

@@ -9,13 +9,12 @@ in one line and publishes everything else.
 """
 
 import math
-import os
 
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosproc import deliver, import_optional, sim_session, stamp_nanoseconds
+from rosproc import deliver, hiding_package, import_optional, sim_session, stamp_nanoseconds
 
 pytestmark = pytest.mark.dds
 
@@ -101,11 +100,7 @@ def test_enable_odom_tf_false_publishes_no_tf():
 
 
 def test_without_tf2_msgs_one_line_and_everything_else_runs(tmp_path):
-    hidden = tmp_path / 'tf2_msgs'  # shadows the real package: its import fails
-    hidden.mkdir()
-    (hidden / '__init__.py').write_text("raise ImportError('hidden by the test')\n")
-    paths = (str(tmp_path), os.environ.get('PYTHONPATH'))
-    env = {'PYTHONPATH': os.pathsep.join(p for p in paths if p)}
+    env = hiding_package(tmp_path, 'tf2_msgs')
     with sim_session({'model': 'unicycle'}, env=env) as (proc, probe):
         probe.wait_for('odom', Odometry, count=5)
         assert probe.node.get_publishers_info_by_topic('/tf') == []
