@@ -30,6 +30,7 @@ from ..core.integrators import integrator_names
 from ..core.limits import InputLimits, TwistLimits, validate_limits
 from ..core.models import get_model, resolve_params
 from ..core.noise import validate_noise_std
+from ..core.world import LaserSpec, NO_RETURN_MODES
 
 NAN = float('nan')
 
@@ -49,7 +50,7 @@ NAME_CHARS = 'A-Z a-z 0-9 _ - . /'
 _NAME_RE = re.compile(r'[A-Za-z0-9_./-]*')
 #: Parameters holding a frame id, a frame prefix or a joint name (checked by ``check_name``).
 NAME_PARAMETERS = ('odom_frame_id', 'base_frame_id', 'tf_frame_prefix', 'left_wheel_joint_name',
-                   'right_wheel_joint_name')
+                   'right_wheel_joint_name', 'map_frame_id', 'scan_frame_id')
 #: The core's defaults of what a robot's engine reads (rate, timeout, steering input, frames).
 _ROBOT = RobotSpec(model='diff_drive')
 
@@ -220,9 +221,91 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'free run at real_time_factor.'),
     ParamSpec('step_count', _INT, 1, 'Ticks one ~/step call advances in step_mode.',
               low=1, high=1_000_000),
+    # --- world: map, collisions, ground truth, odometry errors, laser scan (issue 13) ---
+    ParamSpec('map', _STR, '',
+              'map_server map file (YAML with image, resolution, origin, ...), published on '
+              'map (transient local); empty = take a nav_msgs/OccupancyGrid from the map '
+              'topic instead.', read_only=True),
+    ParamSpec('map_frame_id', _STR, 'map',
+              'Map frame: header.frame_id of map, ground_truth and the map -> odom TF (not '
+              'prefixed).', read_only=True),
+    ParamSpec('publish_map_odom_tf', _BOOL, False,
+              'Broadcast map -> odom (identity until an initialpose in the map frame moves '
+              'it) with the tick stamp; off when a localizer (AMCL) provides it.',
+              read_only=True),
+    ParamSpec('publish_ground_truth', _BOOL, True,
+              'Publish the true state as nav_msgs/Odometry on ground_truth (map frame).'),
+    ParamSpec('footprint_radius', _DOUBLE, 0.0,
+              'Radius [m] of the disc footprint that collides with occupied map cells: a step '
+              'into them is not taken (moving away always is); 0 = no collisions.',
+              low=0.0, high=100.0),
+    ParamSpec('odom_noise.wheel_speed_std', _DOUBLE, 0.0,
+              'diff_drive: white noise on each measured wheel speed [rad/sqrt(s)] that the '
+              'odometry integrates (seeded); 0 = none.', read_only=True, low=0.0, high=1e3),
+    ParamSpec('odom_noise.left_wheel_scale_error', _DOUBLE, 0.0,
+              'diff_drive: scale error of the measured left wheel speed (0.01 = 1 % high).',
+              read_only=True, low=-0.5, high=0.5),
+    ParamSpec('odom_noise.right_wheel_scale_error', _DOUBLE, 0.0,
+              'diff_drive: scale error of the measured right wheel speed.', read_only=True,
+              low=-0.5, high=0.5),
+    ParamSpec('odom_noise.speed_std', _DOUBLE, 0.0,
+              'bicycle, unicycle: white noise on the measured speed [m/sqrt(s)]; 0 = none.',
+              read_only=True, low=0.0, high=1e3),
+    ParamSpec('odom_noise.steering_std', _DOUBLE, 0.0,
+              'bicycle: white noise on the measured steering angle [rad/sqrt(s)]; 0 = none.',
+              read_only=True, low=0.0, high=10.0),
+    ParamSpec('odom_noise.seed', _INT, 0, 'Seed of the odometry noise generator.',
+              read_only=True, low=0, high=2**62),
+    ParamSpec('publish_scan', _BOOL, True,
+              'Publish a ray-cast sensor_msgs/LaserScan on scan once a map is known.',
+              read_only=True),
+    ParamSpec('scan_frame_id', _STR, 'base_scan',
+              'Scanner frame (header.frame_id of scan; prefixed like base_frame_id).',
+              read_only=True),
+    ParamSpec('scan.x', _DOUBLE, 0.0, 'Scanner position on the robot, x in the base frame [m].',
+              read_only=True),
+    ParamSpec('scan.y', _DOUBLE, 0.0, 'Scanner position on the robot, y in the base frame [m].',
+              read_only=True),
+    ParamSpec('scan.yaw', _DOUBLE, 0.0, 'Scanner heading on the robot [rad].', read_only=True),
+    ParamSpec('scan.angle_min', _DOUBLE, -math.pi, 'First beam angle [rad].', read_only=True),
+    ParamSpec('scan.angle_max', _DOUBLE, math.pi - math.pi / 180.0,
+              'Last beam angle at most [rad] (the message carries the last beam cast).',
+              read_only=True),
+    ParamSpec('scan.angle_increment', _DOUBLE, math.pi / 180.0,
+              'Angle between beams [rad], > 0.', read_only=True),
+    ParamSpec('scan.range_min', _DOUBLE, 0.12,
+              'Returns closer than this [m] are too close to measure.', read_only=True,
+              low=0.0, high=1e4),
+    ParamSpec('scan.range_max', _DOUBLE, 12.0, 'Nothing is seen farther than this [m].',
+              read_only=True, low=1e-3, high=1e4),
+    ParamSpec('scan.rate', _DOUBLE, 10.0,
+              'Scans per second [Hz]: one every round(publish_rate / scan.rate) ticks, '
+              'stamped with that tick.', read_only=True, low=1e-3, high=MAX_PUBLISH_RATE),
+    ParamSpec('scan.no_return', _STR, 'inf',
+              "A beam without a return reads +inf (REP-117; too close reads -inf) or "
+              'range_max (too close reads 0).', read_only=True, choices=NO_RETURN_MODES),
+    ParamSpec('scan.noise_std', _DOUBLE, 0.0,
+              'Std [m] of the Gaussian noise on each return (seeded, clipped to the range '
+              'limits); 0 = exact ranges.', read_only=True, low=0.0, high=100.0),
+    ParamSpec('scan.noise_seed', _INT, 0, 'Seed of the range-noise generator.',
+              read_only=True, low=0, high=2**62),
 )
 
 SPECS: dict[str, ParamSpec] = {spec.name: spec for spec in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """What the node's world publishes (node/world.py); the engine's part is in RobotSpec."""
+
+    map_path: str  # '' = take the map topic
+    map_frame_id: str
+    publish_map_odom_tf: bool
+    publish_ground_truth: bool
+    laser: LaserSpec | None  # None: no scan
+    scan_every: int  # ticks per scan
+    scan_frame_id: str
+    scan_noise_seed: int
 
 
 @dataclass(frozen=True)
@@ -256,6 +339,8 @@ class SimConfig:
     real_time_factor: float
     step_mode: bool
     step_count: int
+    # --- world ---
+    world: WorldConfig
 
 
 def compose_frame(prefix: str, frame: str) -> str:
@@ -430,6 +515,76 @@ def check_value(spec: ParamSpec, value: Any) -> None:
                                  'values >= 0')
 
 
+def _encoder_errors(model: str, values: Mapping[str, Any]) -> tuple[tuple, tuple]:
+    """
+    Map the odom_noise parameters onto the model's inputs: (std per input, scale per input).
+
+    diff_drive (omega_r, omega_l): the wheel speed noise on both, the scale errors per wheel;
+    bicycle (v, phi): speed and steering noise; unicycle (v, omega): speed noise.
+
+    :raises ParamError: a non-zero odom_noise parameter the model has no input for.
+    """
+    wheel = float(values['odom_noise.wheel_speed_std'])
+    left = float(values['odom_noise.left_wheel_scale_error'])
+    right = float(values['odom_noise.right_wheel_scale_error'])
+    speed = float(values['odom_noise.speed_std'])
+    steering = float(values['odom_noise.steering_std'])
+    given = {'odom_noise.wheel_speed_std': wheel, 'odom_noise.left_wheel_scale_error': left,
+             'odom_noise.right_wheel_scale_error': right, 'odom_noise.speed_std': speed,
+             'odom_noise.steering_std': steering}
+    used = {'diff_drive': ('odom_noise.wheel_speed_std', 'odom_noise.left_wheel_scale_error',
+                           'odom_noise.right_wheel_scale_error'),
+            'bicycle': ('odom_noise.speed_std', 'odom_noise.steering_std'),
+            'unicycle': ('odom_noise.speed_std',)}.get(model, ())
+    for name, value in given.items():
+        if value != 0.0 and name not in used:
+            models = [m for m, names in (('diff_drive', ('wheel', 'scale')),
+                                         ('bicycle', ('speed', 'steering')),
+                                         ('unicycle', ('speed',)))
+                      if any(n in name for n in names)]
+            raise ParamError(f'parameter {name!r}: {value} is not allowed for model '
+                             f'{model!r}; allowed: 0 (it applies to {", ".join(models)})')
+    if model == 'diff_drive':
+        return (wheel, wheel), (right, left)
+    if model == 'bicycle':
+        return (speed, steering), (0.0, 0.0)
+    if model == 'unicycle':
+        return (speed, 0.0), (0.0, 0.0)
+    return (0.0, 0.0), (0.0, 0.0)
+
+
+def _world_config(values: Mapping[str, Any], prefix: str) -> WorldConfig:
+    """
+    Validate the map, frame and scan parameters.
+
+    :raises ParamError: a scan geometry the core's LaserSpec refuses, an empty frame id.
+    """
+    laser = None
+    rate = float(values['publish_rate'])
+    scan_every = max(1, round(rate / float(values['scan.rate'])))
+    if values['publish_scan']:
+        try:
+            laser = LaserSpec(
+                angle_min=values['scan.angle_min'], angle_max=values['scan.angle_max'],
+                angle_increment=values['scan.angle_increment'],
+                range_min=values['scan.range_min'], range_max=values['scan.range_max'],
+                no_return=values['scan.no_return'], noise_std=values['scan.noise_std'],
+                mount=(values['scan.x'], values['scan.y'], values['scan.yaw']))
+        except CoreError as exc:
+            raise ParamError(f'scan parameters: {exc}') from None
+    scan_frame = compose_frame(prefix, values['scan_frame_id'])
+    map_frame = compose_frame('', values['map_frame_id'])
+    for key, frame in (('scan_frame_id', scan_frame), ('map_frame_id', map_frame)):
+        if not frame:
+            raise ParamError(f'parameter {key!r}: empty frame id; allowed: a non-empty name')
+    return WorldConfig(
+        map_path=values['map'], map_frame_id=map_frame,
+        publish_map_odom_tf=bool(values['publish_map_odom_tf']),
+        publish_ground_truth=bool(values['publish_ground_truth']), laser=laser,
+        scan_every=scan_every, scan_frame_id=scan_frame,
+        scan_noise_seed=int(values['scan.noise_seed']))
+
+
 def _diag36(diag: Any) -> tuple:
     cov = [0.0] * 36
     for i, v in enumerate(diag):
@@ -509,12 +664,20 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
     if joints[0] == joints[1]:
         raise ParamError(f"parameters 'left_wheel_joint_name' and 'right_wheel_joint_name' are "
                          f'both {joints[0]!r}; allowed: two different names')
+    encoder_std, encoder_scale = _encoder_errors(model_name, values)
+    world = _world_config(values, prefix)
+    if world.map_frame_id in (odom_frame, base_frame):
+        raise ParamError(f"parameter 'map_frame_id': {world.map_frame_id!r} is also the odom or "
+                         'base frame; allowed: a frame of its own')
     robot = RobotSpec(
         model=model_name, method=method, params=model_params, limits=limits,
         noise_std=noise_std, noise_seed=int(values['noise_seed']), x0=tuple(x0),
         cmd_vel_timeout=float(values['cmd_vel_timeout']),
         steering_input=values['steering_input'], publish_rate=float(values['publish_rate']),
-        odom_frame_id=odom_frame, base_frame_id=base_frame, twist_limits=twist_limits)
+        odom_frame_id=odom_frame, base_frame_id=base_frame, twist_limits=twist_limits,
+        footprint_radius=float(values['footprint_radius']),
+        encoder_std=encoder_std, encoder_scale=encoder_scale,
+        encoder_seed=int(values['odom_noise.seed']))
     return SimConfig(
         values=dict(values), robot=robot, cmd_vel_stamped=bool(values['cmd_vel_stamped']),
         command_type=values['command_type'],
@@ -529,7 +692,7 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
         tick_thread_priority=int(values['tick_thread_priority']),
         tick_spin=float(values['tick_spin']), publish_clock=bool(values['publish_clock']),
         real_time_factor=float(values['real_time_factor']), step_mode=bool(values['step_mode']),
-        step_count=int(values['step_count']))
+        step_count=int(values['step_count']), world=world)
 
 
 def defaults() -> dict[str, Any]:
