@@ -455,9 +455,10 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
             result = tick(t_ns)
             if result.timed_out:
                 timeouts += 1
-            states[k] = result.state
+            # What the node publishes on odom: the truth unless the odometry errors are on.
+            states[k] = result.odom
             inputs[k] = result.u_applied
-            twist[k] = result.twist[0], result.twist[2]
+            twist[k] = result.odom_twist[0], result.odom_twist[2]
             if progress is not None and (k + 1) % PROGRESS_STEP == 0 and k + 1 < n_ticks:
                 progress(k + 1, n_ticks)  # the last tick's call follows the loop, once
     except CoreError as err:

@@ -176,6 +176,8 @@ class TickResult(NamedTuple):
     """Body twist the odometry reports (from the measured input)."""
     blocked: bool = False
     """Whether the step was not taken because the footprint would have hit the map."""
+    map_to_odom: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The map -> odom transform (x [m], y [m], yaw [rad]) at the end of the step."""
 
 
 def stamp_is_stale(stamp_ns: int, now_ns: int, timeout: float) -> bool:
@@ -411,7 +413,7 @@ class TickEngine:
             odom_twist = twist if u_measured == u else \
                 body_velocity_scalar(self._model, odom, u_measured, self._params)
         return TickResult(x, u, twist, clipped, timed_out, refusal, fresh, self.epoch, odom,
-                          odom_twist, blocked)
+                          odom_twist, blocked, self._odometry.map_to_odom)
 
     @property
     def simulator(self) -> Simulator:

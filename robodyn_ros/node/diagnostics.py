@@ -65,7 +65,8 @@ class Diagnostics:
                 'commands accepted': c.accepted, 'commands rejected': c.rejected,
                 'stale stamped commands': c.stale, 'commands clipped': c.clipped,
                 'ticks limited': c.limited_ticks, 'timeouts': c.timeouts, 'steps': steps,
-                'skipped ticks': node.skipped_ticks,
+                'skipped ticks': node.skipped_ticks, 'collisions': c.collisions,
+                **node.world.diagnostics(),
             }
             robot = node.config.robot
             timed_out = node.engine.timed_out

@@ -201,11 +201,15 @@ class CommandIntake:
             return
         frame = msg.header.frame_id.lstrip('/')
         odom_frame = self._engine.spec.odom_frame_id
-        if frame and frame != odom_frame:
+        in_map = frame == self._node.config.world.map_frame_id
+        if frame and frame != odom_frame and not in_map:
             self._node.warn('pose_frame', f'initialpose in frame {frame!r} is applied as a pose '
                             f'in {odom_frame!r} (no TF lookup)')
         with self._node.lock:
-            self._engine.teleport(fields[0], fields[1], yaw)
+            if in_map:  # the robot is put there in the map; map -> odom takes the difference
+                self._engine.place_in_map(fields[0], fields[1], yaw)
+            else:
+                self._engine.teleport(fields[0], fields[1], yaw)
             self.mark_reset()
         self._node.get_logger().info(f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
-                                     f'yaw={yaw:.6g} at rest')
+                                     f'yaw={yaw:.6g} in {frame or odom_frame!r} at rest')

@@ -82,6 +82,7 @@ class RobotOutputs:
         self._wheel_angle = [0.0, 0.0]  # [rad] left, right
         self._tf = None
         self._tf_msg = None
+        self._map_tf = None
         self.configure(cfg)
         if cfg.enable_odom_tf:
             self._setup_tf(cfg)
@@ -103,6 +104,12 @@ class RobotOutputs:
         self._tf_msg.transform.rotation.w = 1.0
         # The message holds a reference to the reused transform: a tick writes the transform.
         self._tf_batch = TFMessage(transforms=[self._tf_msg])
+        if cfg.world.publish_map_odom_tf:
+            # map -> odom, the second transform of the same message, with the same stamp.
+            self._map_tf = TransformStamped()
+            self._map_tf.header.stamp = self._stamp
+            self._map_tf.transform.rotation.w = 1.0
+            self._tf_batch.transforms = [self._tf_msg, self._map_tf]
         self._tf = self._node.create_publisher(TFMessage, '/tf', TF_QOS)
         self._set_tf_frames(cfg)
 
@@ -134,6 +141,9 @@ class RobotOutputs:
         if self._tf_msg is not None:
             self._tf_msg.header.frame_id = cfg.robot.odom_frame_id
             self._tf_msg.child_frame_id = cfg.robot.base_frame_id
+        if self._map_tf is not None:
+            self._map_tf.header.frame_id = cfg.world.map_frame_id
+            self._map_tf.child_frame_id = cfg.robot.odom_frame_id
 
     def reset_wheels(self) -> None:
         """Zero the wheel angles (``~/reset``); call under the node's lock."""
@@ -147,8 +157,11 @@ class RobotOutputs:
         """
         if not self._publish_joints:
             return None
-        rate_l, rate_r = wheel_rates(self._model, result.state, result.u_applied,
-                                     self._joint_params)
+        if result.blocked:  # the step was not taken: the wheels did not turn
+            rate_l = rate_r = 0.0
+        else:
+            rate_l, rate_r = wheel_rates(self._model, result.state, result.u_applied,
+                                         self._joint_params)
         angle = self._wheel_angle
         angle[0] += rate_l * self._dt
         angle[1] += rate_r * self._dt
@@ -158,9 +171,11 @@ class RobotOutputs:
                 wheel: tuple[list[float], list[float]] | None) -> None:
         """Publish one tick's outputs stamped ``stamp_ns`` (joint_states if ``wheel``)."""
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
-        x, u = result.state, result.u_applied
+        # odom, pose and the odom -> base TF are the wheel odometry (the true state while its
+        # errors are off and map -> odom is the identity); ground_truth is node/world.py's.
+        x, u = result.odom, result.u_applied
         px, py = x[0], x[1]
-        vx, vy, wz = result.twist
+        vx, vy, wz = result.odom_twist
         qx, qy, qz, qw = yaw_to_quaternion(x[2])
         # Same field order as ODOM_FIELDS, POSE_FIELDS and APPLIED_FIELDS.
         self._odom_pub.publish(self._odom.with_values(sec, nanosec, px, py, qx, qy, qz, qw,
@@ -182,4 +197,9 @@ class RobotOutputs:
             tf.transform.translation.y = py
             tf.transform.rotation.z = qz
             tf.transform.rotation.w = qw
+            if self._map_tf is not None:
+                mx, my, myaw = result.map_to_odom
+                t = self._map_tf.transform
+                t.translation.x, t.translation.y = mx, my
+                _, _, t.rotation.z, t.rotation.w = yaw_to_quaternion(myaw)
             self._tf.publish(self._tf_batch)

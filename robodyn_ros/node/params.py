@@ -283,7 +283,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Scans per second [Hz]: one every round(publish_rate / scan.rate) ticks, '
               'stamped with that tick.', read_only=True, low=1e-3, high=MAX_PUBLISH_RATE),
     ParamSpec('scan.no_return', _STR, 'inf',
-              "A beam without a return reads +inf (REP-117; too close reads -inf) or "
+              'A beam without a return reads +inf (REP-117; too close reads -inf) or '
               'range_max (too close reads 0).', read_only=True, choices=NO_RETURN_MODES),
     ParamSpec('scan.noise_std', _DOUBLE, 0.0,
               'Std [m] of the Gaussian noise on each return (seeded, clipped to the range '

@@ -44,6 +44,7 @@ from .intake import CommandIntake
 from .outputs import RobotOutputs
 from .params import (build_config, coerce_to_declared_types, declare_all, ParamError,
                      rclpy_refusal, SimConfig, SPECS)
+from .world import WorldIO
 from ..core.engine import TickEngine
 from ..core.errors import CoreError
 
@@ -74,6 +75,7 @@ class SimNode(Node):
             self.engine = TickEngine(cfg.robot)
         except CoreError as exc:
             raise ParamError(str(exc)) from None
+        self.world = WorldIO(self, cfg, self.engine)
         self.outputs = RobotOutputs(self, cfg)
         self.intake = CommandIntake(self, self.engine)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -127,6 +129,7 @@ class SimNode(Node):
                 return SetParametersResult(successful=False, reason=str(exc))
             self.config = cfg
             self.outputs.configure(cfg)
+            self.world.configure(cfg)
         return SetParametersResult(successful=True)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
@@ -160,7 +163,12 @@ class SimNode(Node):
             wheel = self.outputs.joint_state(result)
         if result.refusal is not None:  # the last input (or the state) was held instead
             self.warn('step', f'command not applied: {result.refusal}')
-        self.middleware_call(self.outputs.publish, stamp_ns, result, wheel)
+        if result.blocked:
+            self.warn('collision', f'collision: the footprint would hit the map at x='
+                      f'{result.state[0]:.3f} y={result.state[1]:.3f}; step not taken '
+                      f'({self.engine.counts.collisions} so far)')
+        if self.middleware_call(self.outputs.publish, stamp_ns, result, wheel):
+            self.middleware_call(self.world.publish, stamp_ns, result)
 
     def middleware_call(self, func: Any, *args: Any) -> bool:
         """

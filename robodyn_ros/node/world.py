@@ -24,11 +24,13 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
-from .params import SimConfig, WorldConfig
+from .outputs import ODOM_FIELDS
+from .params import ParamError, SimConfig
 from .patched import PatchedMessage
 from ..core.errors import CoreError
 from ..core.frames import quaternion_to_yaw, yaw_to_quaternion
 from ..core.world import OccupancyGrid, scan
+from ..maps import load_map, MapFileError
 
 #: map_server's QoS for the map: the last map kept for subscribers that come later.
 MAP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -71,17 +73,25 @@ class WorldIO:
     """
     The world topics of one sim_node (see the module docstring).
 
-    :param node: the SimNode (publishers, subscriptions and logging are created on it).
-    :param cfg: its configuration; ``cfg.world`` says what to publish.
-    :param grid: the map loaded at start-up, or None (then ``map`` is subscribed to).
-    :param on_grid: called with each new grid (the node hands it to the engine).
+    :param node: the SimNode (publishers, subscriptions and logging are created on it; its
+        ``lock`` guards the engine).
+    :param cfg: its configuration; ``cfg.world`` says what to load and publish.
+    :param engine: the robot's TickEngine, given each map for its collisions.
+    :raises ParamError: the map file cannot be used (one line naming it and the problem).
     """
 
-    def __init__(self, node: Any, cfg: SimConfig, grid: OccupancyGrid | None,
-                 on_grid: Any) -> None:
+    def __init__(self, node: Any, cfg: SimConfig, engine: Any) -> None:
         self._node = node
-        self._on_grid = on_grid
+        self._engine = engine
         world = cfg.world
+        grid = None
+        if world.map_path:
+            try:
+                grid, _ = load_map(world.map_path)
+            except MapFileError as exc:
+                raise ParamError(f"parameter 'map': {exc}") from None
+            grid.clearance  # the ray caster's distance map, made before the first tick
+            engine.set_grid(grid)
         self.grid = grid
         self._rng = np.random.default_rng(world.scan_noise_seed)
         self._scan_tick = 0
@@ -108,13 +118,7 @@ class WorldIO:
         truth = Odometry()
         truth.header.frame_id = world.map_frame_id
         truth.child_frame_id = cfg.robot.base_frame_id
-        self._truth = PatchedMessage(truth, (
-            ('header.stamp.sec', 'i'), ('header.stamp.nanosec', 'I'),
-            ('pose.pose.position.x', 'd'), ('pose.pose.position.y', 'd'),
-            ('pose.pose.orientation.x', 'd'), ('pose.pose.orientation.y', 'd'),
-            ('pose.pose.orientation.z', 'd'), ('pose.pose.orientation.w', 'd'),
-            ('twist.twist.linear.x', 'd'), ('twist.twist.linear.y', 'd'),
-            ('twist.twist.angular.z', 'd')))
+        self._truth = PatchedMessage(truth, ODOM_FIELDS)
         if world.laser is not None:
             spec = world.laser
             msg = LaserScan()
@@ -135,14 +139,16 @@ class WorldIO:
             self._node.get_logger().warning(f'map ignored: {exc}')
             return
         grid.clearance  # the ray caster's distance map, made here rather than in a tick
-        self.grid = grid
+        with self._node.lock:
+            self.grid = grid
+            self._engine.set_grid(grid)
         self.maps_received += 1
-        self._on_grid(grid)
         self._node.get_logger().info(
             f'map received: {grid.width} x {grid.height} cells of {grid.resolution:g} m')
 
-    def publish(self, sec: int, nanosec: int, result: Any) -> None:
+    def publish(self, stamp_ns: int, result: Any) -> None:
         """Publish a tick's ground truth and, on every scan_every-th tick, a scan."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         x = result.state
         vx, vy, wz = result.twist
         world = self._world
@@ -150,13 +156,14 @@ class WorldIO:
             qx, qy, qz, qw = yaw_to_quaternion(x[2])
             self._truth_pub.publish(self._truth.with_values(sec, nanosec, x[0], x[1], qx, qy,
                                                             qz, qw, vx, vy, wz))
-        if self._scan_pub is None or self.grid is None:
+        grid = self.grid
+        if self._scan_pub is None or grid is None:
             return
         self._scan_tick += 1
         if self._scan_tick < world.scan_every:
             return
         self._scan_tick = 0
-        ranges = scan(self.grid, x[:3], world.laser, rng=self._rng)
+        ranges = scan(grid, x[:3], world.laser, rng=self._rng)
         msg = self._scan_msg
         msg.header.stamp.sec = sec
         msg.header.stamp.nanosec = nanosec

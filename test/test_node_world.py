@@ -1,0 +1,223 @@
+"""
+sim_node in a world (real DDS): map, scan, ground_truth, collisions, map -> odom, drift.
+
+A map file in; map (transient local), scan and ground_truth out; a footprint stopped by a
+wall; initialpose in the map frame and the map -> odom transform; the drifting odometry's
+statistics.
+
+Truths: the analytic room of test/scenes.py (written to a PGM here, walls on cell boundaries,
+so every range is known in closed form), the disc-at-a-wall stopping distance, pose
+composition by hand, and the variances of the odometry's per-tick increments from the
+encoder-noise parameters (diff_drive straight ahead: heading 2 (r / b)^2 sigma^2 dt,
+distance r^2 sigma^2 dt / 2).
+"""
+
+import math
+
+from closed_forms import yaw_of
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+from nav_msgs.msg import OccupancyGrid, Odometry
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosproc import (
+    allocate_domain, deliver, diagnostic_values, NODE_NAME, Probe, RosProcess, sim_session,
+    stamp_nanoseconds)
+import scenes
+from sensor_msgs.msg import LaserScan
+from std_srvs.srv import Trigger
+
+pytestmark = pytest.mark.dds
+PIL = pytest.importorskip('PIL.Image', reason='Pillow (python3-pil) is not installed')
+LATE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture
+def room_map(tmp_path):
+    """Write the analytic room as a map_server map; return the YAML path."""
+    pixels = np.where(scenes.room_mask(), 0, 254).astype(np.uint8)[::-1]  # top row first
+    PIL.fromarray(pixels, 'L').save(tmp_path / 'room.pgm')
+    x0, y0, _ = scenes.ROOM_ORIGIN
+    (tmp_path / 'room.yaml').write_text(
+        f'image: room.pgm\nresolution: {scenes.ROOM_RES}\norigin: [{x0}, {y0}, 0.0]\n'
+        'negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n')
+    return str(tmp_path / 'room.yaml')
+
+
+def twist(v, w=0.0):
+    """Return a Twist (v [m/s], w [rad/s])."""
+    msg = Twist()
+    msg.linear.x, msg.angular.z = float(v), float(w)
+    return msg
+
+
+def test_scan_is_the_analytic_room_and_a_late_subscriber_gets_the_map(room_map):
+    pose, mount = (1.3, -0.7, 0.4), (0.1, 0.05, 0.2)
+    params = {'model': 'unicycle', 'map': room_map, 'initial_pose.x': pose[0],
+              'initial_pose.y': pose[1], 'initial_pose.yaw': pose[2], 'scan.x': mount[0],
+              'scan.y': mount[1], 'scan.yaw': mount[2], 'scan.angle_min': -2.0,
+              'scan.angle_max': 2.0, 'scan.angle_increment': 0.01, 'scan.range_max': 5.0,
+              'scan.rate': 25.0, 'scan_frame_id': 'laser'}
+    with sim_session(params) as (proc, probe):
+        msg = probe.wait_for('scan', LaserScan, timeout=10.0)[0]
+        assert msg.header.frame_id == 'laser' and len(msg.ranges) == 401
+        assert msg.angle_max == pytest.approx(-2.0 + 400 * 0.01, abs=1e-6)
+        assert (msg.range_min, msg.range_max) == pytest.approx((0.12, 5.0))
+        assert msg.scan_time == pytest.approx(2 / 50.0)  # every 2nd tick at 50 Hz
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        sx, sy = pose[0] + c * mount[0] - s * mount[1], pose[1] + s * mount[0] + c * mount[1]
+        truth = [scenes.room_distance(sx, sy, pose[2] + mount[2] - 2.0 + 0.01 * k)
+                 for k in range(401)]
+        truth = np.where(np.array(truth) > 5.0, np.inf, truth)
+        assert np.isinf(truth).any() and np.isfinite(truth).sum() > 100
+        np.testing.assert_allclose(np.array(msg.ranges), truth, rtol=1e-6, atol=1e-6)
+        # The map, published once at start-up, reaches a subscriber that comes later.
+        late = probe.node.create_subscription(OccupancyGrid, 'map', probe.messages.setdefault(
+            'late_map', []).append, LATE)
+        probe.wait_until(lambda: probe.messages['late_map'], 10.0, 'the latched map')
+        grid = probe.messages['late_map'][0]
+        assert grid.header.frame_id == 'map'
+        assert (grid.info.width, grid.info.height) == scenes.ROOM_CELLS[::-1]
+        assert grid.info.resolution == pytest.approx(scenes.ROOM_RES)
+        assert (grid.info.origin.position.x, grid.info.origin.position.y) == (-5.0, -4.0)
+        expected = np.where(scenes.room_mask(), 100, 0).reshape(-1)
+        np.testing.assert_array_equal(np.array(grid.data, dtype=np.int8), expected)
+        probe.node.destroy_subscription(late)
+
+
+def test_noisy_scan_in_range_max_mode(room_map):
+    sigma = 0.02
+    params = {'model': 'unicycle', 'map': room_map, 'scan.noise_std': sigma,
+              'scan.noise_seed': 3, 'scan.no_return': 'range_max', 'scan.range_max': 5.5,
+              'scan.rate': 50.0}
+    with sim_session(params) as (proc, probe):
+        scans = probe.wait_for('scan', LaserScan, count=20, timeout=10.0)
+        truth = np.array([scenes.room_distance(0.0, 0.0, -math.pi + k * math.pi / 180)
+                          for k in range(360)])
+        ranges = np.array([m.ranges for m in scans])
+        far = truth > 5.5 + 6 * sigma
+        assert far.sum() > 10 and np.all(ranges[:, far] == np.float32(5.5))  # range_max
+        near = truth < 5.5 - 6 * sigma
+        residual = (ranges[:, near] - truth[near]).ravel()
+        assert residual.size > 1000
+        assert abs(residual.mean()) < 4 * sigma / math.sqrt(residual.size)
+        assert sigma * 0.9 < residual.std() < sigma * 1.1
+        assert not np.array_equal(ranges[0], ranges[1])  # a new draw per scan
+
+
+def test_a_robot_driven_into_a_wall_stops_at_the_footprint_distance(room_map):
+    v, r = 0.5, 0.2
+    params = {'model': 'diff_drive', 'map': room_map, 'footprint_radius': r,
+              'initial_pose.x': 3.5, 'cmd_vel_timeout': 0.0, 'publish_scan': False}
+    with sim_session(params) as (proc, probe):
+        probe.wait_for_subscriber('cmd_vel', Twist)
+        pub = probe.publisher('cmd_vel', Twist)
+        pub.publish(twist(v))
+        deliver(pub)
+        diag = probe.wait_for('diagnostics', DiagnosticArray,
+                              lambda d: int(diagnostic_values(d)['collisions']) > 20, 15.0)[-1]
+        wall = scenes.ROOM_X[1]
+        truth = probe.wait_for('ground_truth', Odometry)[-1]
+        stop = truth.pose.pose.position.x
+        assert wall - r - v * 0.02 < stop <= wall - r + 1e-12
+        assert truth.header.frame_id == 'map'
+        assert truth.twist.twist.linear.x == 0.0  # blocked: not moving
+        odom = probe.wait_for('odom', Odometry)[-1]
+        assert odom.pose.pose.position.x == stop  # no encoder errors: odom is the truth
+        assert 'collision' in proc.output()
+        # Backing away is allowed, and the count stops rising.
+        pub.publish(twist(-v))
+        deliver(pub)
+        probe.wait_for('ground_truth', Odometry,
+                       lambda m: m.pose.pose.position.x < stop - 0.2, timeout=5.0)
+        probe.clear('diagnostics')
+        counts = [int(diagnostic_values(d)['collisions'])
+                  for d in probe.wait_for('diagnostics', DiagnosticArray, count=2, timeout=5.0)]
+        assert counts[0] == counts[1] >= int(diagnostic_values(diag)['collisions'])
+
+
+def test_initialpose_in_the_map_frame_and_map_to_odom():
+    tf2_msgs = pytest.importorskip('tf2_msgs.msg', reason='tf2_msgs is not importable')
+    params = {'model': 'unicycle', 'publish_map_odom_tf': True, 'cmd_vel_timeout': 0.0}
+    with sim_session(params) as (proc, probe):
+        probe.subscribe('/tf', tf2_msgs.TFMessage)
+        probe.wait_for_subscriber('cmd_vel', Twist)
+        pub = probe.publisher('cmd_vel', Twist)
+        pub.publish(twist(0.5, 0.4))
+        deliver(pub)
+        probe.wait_for('odom', Odometry, lambda m: m.pose.pose.position.x > 0.2)
+        target = (2.0, -1.0, 2.5)
+        msg = PoseWithCovarianceStamped()
+        msg.header.frame_id = 'map'
+        msg.pose.pose.position.x, msg.pose.pose.position.y = target[:2]
+        msg.pose.pose.orientation.z = math.sin(target[2] / 2)
+        msg.pose.pose.orientation.w = math.cos(target[2] / 2)
+        probe.publish('initialpose', msg)
+        placed = probe.wait_for('ground_truth', Odometry,
+                                lambda m: abs(m.pose.pose.position.x - 2.0) < 1e-9)[-1]
+        stamp = stamp_nanoseconds(placed.header.stamp)
+        odom = probe.wait_for('odom', Odometry,
+                              lambda m: stamp_nanoseconds(m.header.stamp) == stamp)[-1]
+        previous = [m for m in probe.messages['odom']
+                    if stamp_nanoseconds(m.header.stamp) == stamp - 20_000_000]
+        tf = probe.wait_for('/tf', tf2_msgs.TFMessage,
+                            lambda m: stamp_nanoseconds(m.transforms[0].header.stamp) == stamp)
+        transforms = {(t.header.frame_id, t.child_frame_id): t for t in tf[-1].transforms}
+        assert set(transforms) == {('odom', 'base_link'), ('map', 'odom')}
+        m = transforms[('map', 'odom')].transform
+        p = odom.pose.pose
+        # map -> odom composed with the odom pose is the placed pose (by hand).
+        m_yaw, o_yaw = yaw_of(m.rotation), yaw_of(p.orientation)
+        c, s = math.cos(m_yaw), math.sin(m_yaw)
+        composed = (m.translation.x + c * p.position.x - s * p.position.y,
+                    m.translation.y + s * p.position.x + c * p.position.y)
+        assert composed == pytest.approx(target[:2], abs=1e-9)
+        yaw_error = math.remainder(m_yaw + o_yaw - target[2], 2 * math.pi)
+        assert yaw_error == pytest.approx(0.0, abs=1e-9)
+        # The odometry did not jump: where it was the tick before (then at rest).
+        q = previous[0].pose.pose
+        assert (p.position.x, p.position.y) == pytest.approx((q.position.x, q.position.y),
+                                                             abs=1e-9)
+        assert abs(p.position.x - 2.0) > 0.05
+        assert placed.twist.twist.linear.x == 0.0  # at rest
+
+
+def test_drift_statistics_match_the_encoder_noise():
+    r, b, sigma, v, dt = 0.033, 0.16, 0.04, 0.3, 0.02
+    params = {'model': 'diff_drive', 'publish_clock': True, 'step_mode': True,
+              'step_count': 50, 'cmd_vel_timeout': 0.0, 'odom_noise.wheel_speed_std': sigma,
+              'odom_noise.seed': 11, 'publish_joint_states': False, 'publish_scan': False}
+    with allocate_domain() as lease, RosProcess(lease.domain_id, params=params) as proc, \
+            Probe(lease.domain_id, 'world_drift_probe') as probe:
+        odom = probe.subscribe('/odom', Odometry)
+        truth = probe.subscribe('/ground_truth', Odometry)
+        probe.wait_until(lambda: probe.node.count_publishers('/odom') > 0, 15.0,
+                         f'the node to start:\n{proc.output()}')
+        probe.wait_for_subscriber('cmd_vel', Twist)
+        probe.sync_readers()
+        pub = probe.publisher('cmd_vel', Twist)
+        pub.publish(twist(v))
+        deliver(pub)
+        for k in range(1, 31):  # 1500 ticks, 50 per call, each batch collected in full
+            assert probe.call(Trigger, f'/{NODE_NAME}/step', Trigger.Request()).success
+            probe.wait_until(lambda: len(odom) >= 50 * k and len(truth) >= 50 * k, 10.0,
+                             f'batch {k}')
+    stamps = [stamp_nanoseconds(m.header.stamp) for m in odom]
+    assert stamps == sorted(stamps) and len(set(stamps)) == 1500
+    # The truth drives the straight line exactly; the odometry random-walks off it.
+    x1 = truth[0].pose.pose.position.x
+    for k, m in enumerate(truth):
+        assert m.pose.pose.position.x == pytest.approx(x1 + v * dt * k, abs=1e-9)
+        assert m.pose.pose.position.y == 0.0
+    heading = np.unwrap([yaw_of(m.pose.pose.orientation) for m in odom])
+    xy = np.array([(m.pose.pose.position.x, m.pose.pose.position.y) for m in odom])
+    d_heading = np.diff(heading)
+    d_dist = np.hypot(*np.diff(xy, axis=0).T)
+    # 1499 increments: sample variances within 4 of their relative std sqrt(2 / 1498).
+    tol = 4 * math.sqrt(2 / 1498)
+    assert abs(np.var(d_heading) / (2 * (r / b) ** 2 * sigma ** 2 * dt) - 1) < tol
+    assert abs(np.var(d_dist) / (r ** 2 * sigma ** 2 * dt / 2) - 1) < tol
+    assert abs(np.mean(d_dist) - v * dt) < 4 * math.sqrt(r ** 2 * sigma ** 2 * dt / 2 / 1499)
+    assert abs(heading[-1]) > 0.0 and np.max(np.abs(heading)) > 1e-3  # it did drift
