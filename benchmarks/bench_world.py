@@ -11,9 +11,10 @@ Run with ``./robodyn bench bench_world`` (about a minute). Tables:
    compared (max |diff|).
 2. Collision check cost per tick (``gate_steps``, footprint 0.2 m, grid and robot-robot) at
    N = 1, 10, 100 robots, with the floor: one numpy call on (N, 2) positions.
-3. Core budget of a fleet of 10 robots scanning at 10 Hz (360 beams, 12 m) while ticking at
-   50 Hz: the share of one core the scans and collision checks take (no DDS, no messages: the
-   node's fleet is not built yet).
+3. A fleet of 10 robots in the core (``FleetEngine``, collisions with the map) ticking at
+   50 Hz with absolute deadlines, each scanning at 10 Hz (staggered: two robots per tick) with
+   the other robots as discs in its scan: the share of ticks whose work was done by the next
+   tick, and the work per tick (no DDS, no messages: the node's fleet is not built yet).
 """
 
 import math
@@ -23,6 +24,7 @@ import time
 
 from bench_core import best_time, table
 import numpy as np
+from robodyn_ros.core import FleetEngine, RobotSpec
 from robodyn_ros.core.world import gate_steps, grid_penetration, LaserSpec, OccupancyGrid, scan
 
 RES = 0.05          # [m]
@@ -160,25 +162,50 @@ def collision_table(grid):
 
 
 def fleet_table(grid):
-    """Table 3."""
+    """Table 3: a paced core loop of 10 robots, 50 Hz ticks, 10 Hz scans that see each other."""
     rng = np.random.default_rng(3)
-    poses = free_poses(grid, 10, rng)
+    n, rate, scan_every, seconds, radius = 10, 50.0, 5, 4.0, 0.2
+    poses = free_poses(grid, n, rng, clearance=0.5)
+    fleet = FleetEngine({f'r{i}': RobotSpec(model='diff_drive', x0=p, footprint_radius=radius,
+                                            cmd_vel_timeout=0.0)
+                         for i, p in enumerate(poses)})
+    for name in fleet:
+        fleet[name].set_grid(grid)
     spec = LaserSpec(angle_increment=2 * math.pi / 360, range_max=12.0)
-    xy = np.array(poses)[:, :2]
-    scan(grid, poses[0], spec)          # warm-up
-    t0 = time.perf_counter()
-    for _ in range(10):                 # one simulated second: 10 scans per robot
-        for p in poses:
-            scan(grid, p, spec)
-    t_scan = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(50):                 # 50 ticks of collision checks
-        gate_steps(grid, xy, xy + 0.004, 0.2)
-    t_gate = time.perf_counter() - t0
-    table('3. Core budget of 10 robots, scans at 10 Hz (360 beams, 12 m), ticks at 50 Hz, per '
-          'simulated second', ['part', 'CPU [ms]', 'share of one core'],
-          [['100 scans', f'{t_scan * 1e3:.1f}', f'{t_scan:.1%}'],
-           ['50 collision checks', f'{t_gate * 1e3:.2f}', f'{t_gate:.2%}']])
+    dt_ns = round(1e9 / rate)
+    t0 = time.perf_counter_ns()
+    held = scans = 0
+    work = []
+    ticks = int(seconds * rate)
+    for k in range(1, ticks + 1):
+        deadline = t0 + k * dt_ns
+        while time.perf_counter_ns() < deadline - dt_ns:  # wait for this tick's start
+            time.sleep(0.0005)
+        start = time.perf_counter_ns()
+        if k % 25 == 1:  # a new random twist for every robot every 0.5 s
+            for name in fleet:
+                fleet[name].offer_twist(rng.uniform(-0.2, 0.3), rng.uniform(-1, 1), k * dt_ns)
+        results = fleet.tick(k * dt_ns)
+        states = [results[name].state for name in fleet]
+        # Scans staggered: robot i scans on the ticks k with (k + i) % scan_every == 0, the
+        # other robots as discs of their footprint in its scan.
+        for i, name in enumerate(fleet):
+            if (k + i) % scan_every == 0:
+                others = [(x[0], x[1], radius) for j, x in enumerate(states) if j != i]
+                scan(grid, states[i][:3], spec, discs=others)
+                scans += 1
+        end = time.perf_counter_ns()
+        work.append(end - start)
+        held += end <= deadline
+    work_ms = np.array(work) * 1e-6
+    collisions = sum(fleet[name].counts.collisions for name in fleet)
+    table(f'3. Fleet of {n} robots in the core, ticks at {rate:g} Hz (FleetEngine, collisions '
+          f'with the map), each robot scanning at {rate / scan_every:g} Hz (360 beams, 12 m, '
+          f'the others as discs), paced for {seconds:g} s; no DDS',
+          ['ticks', 'held (work done by the next tick)', 'work per tick p50 / p99 / max [ms]',
+           'scans', 'collisions'],
+          [[ticks, f'{held / ticks:.1%}', '/'.join(f'{np.percentile(work_ms, q):.2f}'
+                                                   for q in (50, 99, 100)), scans, collisions]])
 
 
 def main():

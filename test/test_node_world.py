@@ -221,3 +221,42 @@ def test_drift_statistics_match_the_encoder_noise():
     assert abs(np.var(d_dist) / (r ** 2 * sigma ** 2 * dt / 2) - 1) < tol
     assert abs(np.mean(d_dist) - v * dt) < 4 * math.sqrt(r ** 2 * sigma ** 2 * dt / 2 / 1499)
     assert abs(heading[-1]) > 0.0 and np.max(np.abs(heading)) > 1e-3  # it did drift
+
+
+def test_a_map_from_the_map_topic_is_scanned_and_collided_with():
+    """Without a map file the node takes a map_server's OccupancyGrid (transient local)."""
+    grid = OccupancyGrid()
+    grid.header.frame_id = 'map'
+    grid.info.resolution = scenes.ROOM_RES
+    grid.info.height, grid.info.width = scenes.ROOM_CELLS
+    grid.info.origin.position.x, grid.info.origin.position.y = scenes.ROOM_ORIGIN[:2]
+    grid.info.origin.orientation.w = 1.0
+    grid.data = np.where(scenes.room_mask(), 100, 0).astype(np.int8).reshape(-1).tolist()
+    params = {'model': 'unicycle', 'footprint_radius': 0.3, 'initial_pose.y': 3.0,
+              'scan.angle_min': 0.0, 'scan.angle_max': math.pi, 'scan.angle_increment': 0.05,
+              'cmd_vel_timeout': 0.0}
+    with sim_session(params) as (proc, probe):
+        probe.spin_for(0.5)
+        assert not probe.messages.get('scan')  # no map yet: nothing to scan
+        probe.subscribe('scan', LaserScan)
+        probe.publisher('map', OccupancyGrid, LATE).publish(grid)  # map_server's QoS
+        msg = probe.wait_for('scan', LaserScan, timeout=10.0)[0]
+        truth = [scenes.room_distance(0.0, 3.0, 0.05 * k) for k in range(len(msg.ranges))]
+        np.testing.assert_allclose(np.array(msg.ranges), truth, rtol=1e-6, atol=1e-6)
+        assert 'map received: 200 x 160 cells' in proc.output()
+        pub = probe.publisher('cmd_vel', Twist)
+        pub.publish(twist(0.0, 0.0))
+        deliver(pub)
+        msg = PoseWithCovarianceStamped()  # face the wall at y = 3.8 and drive into it
+        msg.pose.pose.position.y = 3.0
+        msg.pose.pose.orientation.z = math.sin(math.pi / 4)
+        msg.pose.pose.orientation.w = math.cos(math.pi / 4)
+        probe.publish('initialpose', msg)
+        probe.wait_for('ground_truth', Odometry,
+                       lambda m: abs(yaw_of(m.pose.pose.orientation) - math.pi / 2) < 1e-9)
+        pub.publish(twist(0.4))
+        deliver(pub)
+        probe.wait_for('diagnostics', DiagnosticArray,
+                       lambda d: int(diagnostic_values(d)['collisions']) > 5, 10.0)
+        y = probe.wait_for('ground_truth', Odometry)[-1].pose.pose.position.y
+        assert scenes.ROOM_Y[1] - 0.3 - 0.4 * 0.02 < y <= scenes.ROOM_Y[1] - 0.3 + 1e-12
