@@ -7,7 +7,8 @@
 Default topics: cmd_vel, cmd_vel_applied, wheel_speeds, ackermann_cmd, odom, pose,
 joint_states, /tf and /tf_static (so a recording opens in tools that expect TF; /tf_static
 only when some node publishes it, recorded transient local so a static transform sent before
-the start is kept, and never warned about). Messages are taken raw (``raw=True``, serialised
+the start is kept, and never warned about), ground_truth, scan and map (the simulator's
+world; scan and map, like /tf_static, only where published, map transient local). Messages are taken raw (``raw=True``, serialised
 CDR bytes straight into the bag) with the rmw receive timestamp; each topic's offered QoS
 profiles (of the publishers present at its first message) and its Jazzy message definition
 and RIHS01 type hash go into the bag.
@@ -57,9 +58,10 @@ from robodyn_ros.node.cmdline import init_rclpy, split_ros_args, stop_on_signals
 
 PROG = 'record'
 DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'wheel_speeds', 'ackermann_cmd', 'odom', 'pose',
-                  'joint_states', '/tf', '/tf_static')
-#: Topics recorded when present without a warning when absent (most graphs have no static TF).
-QUIET_WHEN_ABSENT = frozenset({'/tf_static'})
+                  'joint_states', '/tf', '/tf_static', 'ground_truth', 'scan', 'map')
+#: Topics recorded when present without a warning when absent (most graphs have no static TF;
+#: scan and map only exist where the simulator has a map).
+QUIET_WHEN_ABSENT = frozenset({'/tf_static', '/scan', '/map'})
 GRAPH_POLL = 0.1  # [s]
 DRAIN_LIMIT = 2.0  # [s] at most spent taking already delivered messages after a stop
 QUEUE_DEPTH = 1000  # deep subscriber queues: a burst is buffered, not dropped
