@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosproc import (
-    allocate_domain, deliver, diagnostic_values, NODE_NAME, Probe, RosProcess, sim_session,
-    stamp_nanoseconds)
+    allocate_domain, deliver, diagnostic_values, exe_path, NODE_NAME, Probe, RosProcess,
+    sim_session, stamp_nanoseconds)
 import scenes
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Trigger
@@ -260,3 +260,60 @@ def test_a_map_from_the_map_topic_is_scanned_and_collided_with():
                        lambda d: int(diagnostic_values(d)['collisions']) > 5, 10.0)
         y = probe.wait_for('ground_truth', Odometry)[-1].pose.pose.position.y
         assert scenes.ROOM_Y[1] - 0.3 - 0.4 * 0.02 < y <= scenes.ROOM_Y[1] - 0.3 + 1e-12
+
+
+def test_record_keeps_the_world_and_its_scans_are_reproduced_from_the_map(room_map, tmp_path):
+    """
+    The recorder's default topics take ground_truth, scan and the transient-local map.
+
+    Every recorded scan is what core.world.scan gives from the recorded true pose at its stamp
+    and the recorded map, to the last bit of float32 but one: the heading comes back through
+    the quaternion (its rounding moves a range by at most one float32 step); the replayed
+    state itself (float64, as a replay has it) gives the same scan: scan() is a pure function.
+    """
+    from robodyn_ros.bag import BagReader
+    from robodyn_ros.core import LaserSpec, OccupancyGrid as Grid, scan
+    bag = tmp_path / 'bag'
+    params = {'model': 'unicycle', 'map': room_map, 'cmd_vel_timeout': 0.0, 'scan.rate': 25.0,
+              'scan.x': 0.1}
+    with sim_session(params) as (_node, probe):
+        pub = probe.publisher('cmd_vel', Twist)
+        probe.wait_for_subscriber('cmd_vel', Twist)
+        pub.publish(twist(0.3, 0.5))
+        deliver(pub)
+        with RosProcess(probe.context.get_domain_id(), exe_path('record'),
+                        args=['-o', str(bag)]) as rec:
+            rec.wait_for_output('recording')
+            probe.wait_until(lambda: probe.node.count_subscribers('scan') > 0
+                             and probe.node.count_subscribers('ground_truth') > 0, 10.0,
+                             'the recorder on scan and ground_truth')
+            probe.clear()
+            probe.wait_for('scan', LaserScan, count=10, timeout=20.0)
+            assert rec.stop() == 0, rec.output()
+    with BagReader(bag) as reader:
+        topics = reader.topics
+        assert topics['/map'].message_count == 1
+        assert topics['/map'].qos[0].durability == 'transient_local'
+        (grid_msg,) = [reader.decode('nav_msgs/msg/OccupancyGrid', d)
+                       for _, _, d in reader.messages(['/map'])]
+        truth = {stamp_nanoseconds(m.header.stamp): m for m in (
+            reader.decode('nav_msgs/msg/Odometry', d)
+            for _, _, d in reader.messages(['/ground_truth']))}
+        scans = [reader.decode('sensor_msgs/msg/LaserScan', d)
+                 for _, _, d in reader.messages(['/scan'])]
+    info = grid_msg.info
+    grid = Grid.from_values(np.asarray(grid_msg.data), info.width, info.height,
+                            info.resolution, (info.origin.position.x, info.origin.position.y,
+                                              0.0))
+    spec = LaserSpec(mount=(0.1, 0.0, 0.0))
+    matched = [(m, truth[stamp_nanoseconds(m.header.stamp)]) for m in scans
+               if stamp_nanoseconds(m.header.stamp) in truth]
+    assert len(matched) >= 8
+    for msg, odom in matched:
+        p = odom.pose.pose
+        pose = (p.position.x, p.position.y, yaw_of(p.orientation))
+        again = scan(grid, pose, spec).astype(np.float32)
+        got = np.asarray(msg.ranges, dtype=np.float32)
+        assert np.array_equal(np.isinf(got), np.isinf(again))
+        finite = np.isfinite(got)
+        np.testing.assert_array_max_ulp(got[finite], again[finite], maxulp=1)
