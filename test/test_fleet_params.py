@@ -16,9 +16,10 @@ from robodyn_ros.node.params import (
     robot_specs, SPECS, split_robot_param)
 
 CONFIG = pathlib.Path(__file__).resolve().parent.parent / 'config'
-# The parameters that are the node's, not a robot's (one tick, one clock, one fleet).
+# The parameters that are the node's, not a robot's (one tick, one clock, one fleet, one map).
 NODE_LEVEL = {'publish_rate', 'tick_thread_priority', 'tick_spin', 'publish_clock',
-              'real_time_factor', 'step_mode', 'step_count', 'robots'}
+              'real_time_factor', 'step_mode', 'step_count', 'robots', 'map', 'map_frame_id',
+              'publish_map_odom_tf'}
 
 
 def fleet(robots, **node_values):

@@ -8,8 +8,9 @@ Default topics: cmd_vel, cmd_vel_applied, wheel_speeds, ackermann_cmd, odom, pos
 joint_states, /tf and /tf_static (so a recording opens in tools that expect TF; /tf_static
 only when some node publishes it, recorded transient local so a static transform sent before
 the start is kept, and never warned about), ground_truth, scan and map (the simulator's
-world; scan and map, like /tf_static, only where published, map transient local). Messages are taken raw (``raw=True``, serialised
-CDR bytes straight into the bag) with the rmw receive timestamp; each topic's offered QoS
+world; scan and map, like /tf_static, only where published, map transient local). Messages
+are taken raw (``raw=True``, serialised CDR bytes straight into the bag) with the rmw receive
+timestamp; each topic's offered QoS
 profiles (of the publishers present at its first message) and its Jazzy message definition
 and RIHS01 type hash go into the bag.
 

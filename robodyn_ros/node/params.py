@@ -386,8 +386,9 @@ def robot_config(values: Mapping[str, Any], own: Mapping[str, Any], robot: str,
     :param own: the robot's per-robot values that are set, by plain parameter name.
     :param robot: its name: its frames are prefixed with ``<prefix>/<robot>`` (the prefix is
         ``tf_frame_prefix``, else the node's namespace, as for one robot) unless it sets its
-        own ``<robot>.tf_frame_prefix``; its noise seed is ``robot_seed`` unless it sets its own
-        ``<robot>.noise_seed``.
+        own ``<robot>.tf_frame_prefix``; its noise seeds (process, odometry, scan) are
+        ``robot_seed`` unless it sets its own ``<robot>.noise_seed`` (``odom_noise.seed``,
+        ``scan.noise_seed``).
     :raises ParamError: naming ``<robot>.<parameter>`` for a per-robot value, else the robot.
     """
     for name, value in own.items():
@@ -398,8 +399,9 @@ def robot_config(values: Mapping[str, Any], own: Mapping[str, Any], robot: str,
                                               f'parameter {robot_param(robot, name)!r}', 1)) \
                 from None
     merged = {**values, **own}
-    if 'noise_seed' not in own:
-        merged['noise_seed'] = robot_seed(values['noise_seed'], robot)
+    for seed in ('noise_seed', 'odom_noise.seed', 'scan.noise_seed'):  # a stream per robot
+        if seed not in own:
+            merged[seed] = robot_seed(values[seed], robot)
     if 'tf_frame_prefix' not in own:
         merged['tf_frame_prefix'] = compose_frame(values['tf_frame_prefix'], robot) \
             if values['tf_frame_prefix'] else ''
