@@ -211,5 +211,5 @@ class CommandIntake:
             else:
                 self._engine.teleport(fields[0], fields[1], yaw)
             self.mark_reset()
-        self._node.get_logger().info(f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
-                                     f'yaw={yaw:.6g} in {frame or odom_frame!r} at rest')
+        self._node.info('teleports', f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
+                        f'yaw={yaw:.6g} in {frame or odom_frame!r} at rest')

@@ -34,6 +34,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from std_srvs.srv import Trigger
 
@@ -50,6 +51,8 @@ from ..core.errors import CoreError
 
 NODE_NAME = 'robodyn_sim'
 WARN_PERIOD_S = 2.0  # [s] between repeated warnings of the same kind
+#: ~/reset: reliable, keep-all request queue (a keep-last 10 queue drops calls in a flood).
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class SimNode(Node):
@@ -68,6 +71,7 @@ class SimNode(Node):
         self.lock = threading.Lock()
         self.skipped_ticks = 0  # ticks a driver skipped (diagnostics)
         self._last_warn: dict[str, float] = {}
+        self._last_info: dict[str, list] = {}  # kind -> [time logged, events not logged since]
         self.config: SimConfig = build_config(declare_all(self), self.get_namespace())
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         cfg = self.config
@@ -78,7 +82,8 @@ class SimNode(Node):
         self.world = WorldIO(self, cfg, self.engine)
         self.outputs = RobotOutputs(self, cfg)
         self.intake = CommandIntake(self, self.engine)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        # A queue for every request: a flood of calls is answered in full, none dropped.
+        self.create_service(Trigger, '~/reset', self._on_reset, qos_profile=SERVICE_QOS)
         self.add_pre_set_parameters_callback(coerce_to_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self)
@@ -140,7 +145,7 @@ class SimNode(Node):
             self.outputs.reset_wheels()
         response.success = True
         response.message = f'reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
-        self.get_logger().info(response.message)
+        self.info('resets', response.message)
         return response
 
     # --- the tick ----------------------------------------------------------------------------
@@ -186,6 +191,23 @@ class SimNode(Node):
         return True
 
     # --- what drivers and parts report -----------------------------------------------------
+
+    def info(self, kind: str, text: str) -> None:
+        """
+        Log an INFO line at most once per WARN_PERIOD_S per kind; the next says how many not.
+
+        For events a user may repeat at any rate (teleports, resets): a flood of them costs
+        one line per period, not one per event (each line is a write to the terminal).
+        """
+        now = time.monotonic()
+        last = self._last_info.get(kind)
+        if last is not None and now - last[0] < WARN_PERIOD_S:
+            last[1] += 1
+            return
+        if last is not None and last[1]:
+            text += f' ({last[1]} more {kind} in the {now - last[0]:.1f} s before, not logged)'
+        self._last_info[kind] = [now, 0]
+        self.get_logger().info(text)
 
     def warn(self, kind: str, text: str) -> None:
         """Log a warning at most once per WARN_PERIOD_S per kind."""
