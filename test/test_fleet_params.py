@@ -16,9 +16,10 @@ from robodyn_ros.node.params import (
     robot_specs, SPECS, split_robot_param)
 
 CONFIG = pathlib.Path(__file__).resolve().parent.parent / 'config'
-# The parameters that are the node's, not a robot's (one tick, one clock, one fleet).
+# The parameters that are the node's, not a robot's (one tick, one clock, one fleet, one map).
 NODE_LEVEL = {'publish_rate', 'tick_thread_priority', 'tick_spin', 'publish_clock',
-              'real_time_factor', 'step_mode', 'step_count', 'robots'}
+              'real_time_factor', 'step_mode', 'step_count', 'robots', 'map', 'map_frame_id',
+              'publish_map_odom_tf'}
 
 
 def fleet(robots, **node_values):
@@ -160,3 +161,14 @@ def test_the_shipped_fleet_config_is_a_mixed_fleet_on_a_grid():
         assert cfg.robot.base_frame_id == f'{name}/base_link'
     # Every per-robot key of the file is a per-robot form of a robot in the list.
     assert all(split_robot_param(k, configs) for k in robot_values)
+
+
+@pytest.mark.parametrize('node_values, overrides, reason', [
+    ({'map': 'config/sample_map.yaml'}, {}, "parameter 'map': the world"),
+    ({'publish_map_odom_tf': True}, {}, "parameter 'publish_map_odom_tf': the world"),
+    ({}, {'b.footprint_radius': 0.2}, "robot 'b': footprint_radius > 0"),
+])
+def test_the_world_is_refused_in_a_fleet_with_the_reason(node_values, overrides, reason):
+    with pytest.raises(ParamError, match=reason):
+        fleet_configs(fleet(['a', 'b'], **node_values), overrides)
+    build_config({**defaults(), **node_values})  # one robot: allowed

@@ -64,11 +64,14 @@ class Diagnostics:
                 values = _engine_values(node.engine)
                 steps = node.engine.counts.steps
                 timed_out = node.engine.timed_out
+                values['skipped ticks'] = node.skipped_ticks
+                values['collisions'] = node.engine.counts.collisions
+                values.update(node.world.diagnostics())
             else:  # the node's status counts its ticks; one status per robot follows
                 steps = fleet.ticks
-                values = {'robots': len(fleet.robots), 'ticks': steps}
+                values = {'robots': len(fleet.robots), 'ticks': steps,
+                          'skipped ticks': node.skipped_ticks}
                 robots = fleet.robot_statuses(node.get_name())
-            values['skipped ticks'] = node.skipped_ticks
             robot = node.config.robot
         lateness, self._lateness = self._lateness, []
         latency, self._latency = self._latency, []
