@@ -23,6 +23,7 @@ from robodyn_ros.bag.replay import (
 from robodyn_ros.bag.spacing import GAP_PERIODS
 from robodyn_ros.bag.synthetic import odometry_message, twist_message
 from robodyn_ros.bag.typestore import serialize
+from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, load_spec
 from robodyn_ros.core import RobotSpec
 
 REPO = Path(__file__).resolve().parent.parent
@@ -274,3 +275,17 @@ def test_small_cli_items(tmp_path):
         rec = load_recording(reader)
     with pytest.raises(ReplayError, match='at least 2'):
         compare(replay(rec, RobotSpec(model='unicycle')))
+
+
+@pytest.mark.parametrize('name', ['bicycle_circle', 'diff_drive_figure_eight',
+                                  'diff_drive_wheel_speeds', 'unicycle_limits'])
+def test_golden_recordings_are_consistent_odometry(name):
+    """Real sim_node recordings pass the odometry-only check, each within its own bound."""
+    bag = REPO / 'test' / 'data' / name
+    with BagReader(bag) as reader:
+        spec, _ = load_spec(None, (), reader.custom_data[EMBEDDED_PARAMS_KEY])
+        rec = load_odometry(reader)
+    spec = odometry_spec(spec)
+    comparison = compare(replay(rec, spec))
+    assert comparison.passed, comparison.lines()
+    assert 0.0 < comparison.max_position_error < comparison.tolerance_position
