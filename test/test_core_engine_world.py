@@ -153,3 +153,37 @@ def test_encoder_errors_are_fixed_and_the_radius_validated():
         TickEngine(RobotSpec(model='unicycle', footprint_radius=-1.0))
     with pytest.raises(CoreError, match='encoder std'):
         TickEngine(RobotSpec(model='unicycle', encoder_std=(0.1,)))
+
+
+def test_two_robots_of_a_fleet_driven_head_on_stop_at_their_footprints():
+    from robodyn_ros.core import FleetEngine
+    v, r = 0.5, 0.25
+    fleet = FleetEngine({
+        'a': RobotSpec(model='unicycle', cmd_vel_timeout=0.0, footprint_radius=r,
+                       x0=(0.0, 0.0, 0.0)),
+        'b': RobotSpec(model='unicycle', cmd_vel_timeout=0.0, footprint_radius=r,
+                       x0=(2.0, 0.0, math.pi))}, min_batch=1)
+    for name in fleet:
+        fleet[name].offer_twist(v, 0.0, T0)
+    for k in range(1, 200):
+        results = fleet.tick(T0 + k * DT_NS)
+    gap = results['b'].state[0] - results['a'].state[0]
+    # Each closes v dt per tick while the next step keeps them 2 r apart; then both stop.
+    assert 2 * r <= gap < 2 * r + 2 * v * DT
+    assert results['a'].blocked and results['b'].blocked
+    assert fleet['a'].counts.collisions > 100 and results['a'].twist == (0.0, 0.0, 0.0)
+    # One backs away: allowed; the other may follow it no closer than the footprints.
+    fleet['a'].offer_twist(-v, 0.0, T0 + 200 * DT_NS)
+    for k in range(200, 260):
+        results = fleet.tick(T0 + k * DT_NS)
+    assert not results['a'].blocked
+    assert results['b'].state[0] - results['a'].state[0] >= 2 * r
+    # Without footprints they pass through each other.
+    ghosts = FleetEngine({'a': RobotSpec(model='unicycle', cmd_vel_timeout=0.0),
+                          'b': RobotSpec(model='unicycle', cmd_vel_timeout=0.0,
+                                         x0=(2.0, 0.0, math.pi))})
+    for name in ghosts:
+        ghosts[name].offer_twist(v, 0.0, T0)
+    for k in range(1, 200):
+        results = ghosts.tick(T0 + k * DT_NS)
+    assert results['a'].state[0] == pytest.approx(199 * v * DT, abs=1e-12)

@@ -386,8 +386,8 @@ class TickEngine:
             self.counts.timeouts += 1
         self._timed_out = timed_out
         sim = self._sim
-        # Where the robot stays if the world refuses the step (only with collisions on).
-        self._before = sim.state if self._radius > 0.0 and self._grid is not None else None
+        # Where the robot stays if the world refuses the step (only with a footprint).
+        self._before = sim.state if self._radius > 0.0 else None
         if self._kind is _INPUT and not timed_out:
             return values, False, timed_out
         # A twist; or no command yet, or timed out: a zero twist.
@@ -397,18 +397,33 @@ class TickEngine:
             dt=self._dt if dt is None else dt)
         return u_cmd, twist_clipped, timed_out
 
-    def complete(self, step, refusal, twist_clipped: bool, timed_out: bool) -> TickResult:
+    @property
+    def footprint(self) -> tuple[list[float], list[float], float] | None:
+        """
+        Return (position before the step, after it, radius) between decide and complete.
+
+        None without a footprint. core.fleet gates the robots' steps against each other with it.
+        """
+        if self._before is None:
+            return None
+        return self._before[:2].tolist(), self._sim.state_list[:2], self._radius
+
+    def complete(self, step, refusal, twist_clipped: bool, timed_out: bool,
+                 refused_by_others: bool = False) -> TickResult:
         """
         Count and report a stepped tick: the part of ``tick`` after the step.
 
         :param step: the ``StepResult`` of the step (or hold) under the decided input.
         :param refusal: the CoreError that refused the decided input, or None.
+        :param refused_by_others: the step would take the footprint into another robot's
+            (``core.fleet``'s verdict): it is not taken, as one into the map.
         """
         counts = self.counts
         sim = self._sim
         blocked = False
-        if self._before is not None and not gate_steps(
-                self._grid, self._before[:2], sim.state[:2], self._radius)[0]:
+        if self._before is not None and (refused_by_others or (
+                self._grid is not None and not gate_steps(
+                    self._grid, self._before[:2], sim.state[:2], self._radius)[0])):
             # The footprint would reach into an occupied cell: the step is not taken; the
             # command and the applied input (rate limits) go on.
             sim.set_state(self._before)

@@ -18,6 +18,10 @@ libm's in the last bit). A robot whose batched step is refused (a non-finite res
 back, alone, to ``Simulator.hold_after_refusal``: the last applied input, else a hold, as
 ``step_or_hold`` does.
 
+Robots with a footprint (``RobotSpec.footprint_radius``) do not drive into each other: after
+the step, ``core.world.gate_steps`` over all of them refuses a step that would make two discs
+overlap deeper (each robot's ``complete`` then keeps it where it was, as a step into the map).
+
 Robots are added (at ``spec.x0`` or a given state, at rest) and removed between ticks; a robot
 is configured, commanded, reset or teleported through its engine (``fleet[name]``). Not
 thread-safe, like the engine.
@@ -34,6 +38,7 @@ from .engine import RobotSpec, TickEngine, TickResult
 from .errors import CoreError
 from .integrators import _advance
 from .models import arc_displacement, Model
+from .world import gate_steps
 
 __all__ = ['FleetEngine', 'batch_step']
 
@@ -162,18 +167,42 @@ class FleetEngine:
         :returns: robot name -> its TickResult, in the fleet's order.
         """
         results: dict[str, TickResult] = {}
+        pending: list = []  # (name, engine, step, refusal, twist_clipped, timed_out)
         for (_, method, dt), names in self.groups():
-            self._tick_group(names, method, dt, t_ns, results)
-        if len(self.groups()) == 1:
-            return results
+            self._tick_group(names, method, dt, t_ns, results, pending)
+        refused = self._refused_by_others(pending)
+        for item, other in zip(pending, refused):
+            name, engine, *rest = item
+            results[name] = engine.complete(*rest, refused_by_others=other)
         return {name: results[name] for name in self._engines}
 
+    @staticmethod
+    def _refused_by_others(pending: list) -> list[bool]:
+        """
+        Gate the stepped robots' footprints against each other (``core.world.gate_steps``).
+
+        Only robots with a footprint take part; without two of them nothing is refused.
+        """
+        prints = [item[1].footprint for item in pending]
+        index = [k for k, p in enumerate(prints) if p is not None]
+        refused = [False] * len(pending)
+        if len(index) < 2:
+            return refused
+        taken = gate_steps(None, [prints[k][0] for k in index], [prints[k][1] for k in index],
+                           [prints[k][2] for k in index])
+        for k, ok in zip(index, taken.tolist()):
+            refused[k] = not ok
+        return refused
+
     def _tick_group(self, names: list[str], method: str, dt: float, t_ns: int,
-                    results: dict) -> None:
+                    results: dict, pending: list) -> None:
         engines = self._engines
         if len(names) < self.min_batch:
-            for name in names:
-                results[name] = engines[name].tick(t_ns)
+            for name in names:  # TickEngine.tick up to its complete, which the fleet calls
+                engine = engines[name]
+                u_cmd, twist_clipped, timed_out = engine.decide(t_ns)
+                step, refusal = engine.simulator.step_or_hold(u_cmd, dt)
+                pending.append((name, engine, step, refusal, twist_clipped, timed_out))
             return
         prepared = []  # (name, engine, u, clipped, twist_clipped, timed_out)
         states = []
@@ -186,7 +215,7 @@ class FleetEngine:
                 u, clipped, _ = sim.prepare_step(u_cmd, dt)
             except CoreError as exc:
                 step, refusal = sim.hold_after_refusal(exc, dt)
-                results[name] = engine.complete(step, refusal, twist_clipped, timed_out)
+                pending.append((name, engine, step, refusal, twist_clipped, timed_out))
                 continue
             prepared.append((name, engine, u, clipped, twist_clipped, timed_out))
             states.append(sim.state_list)
@@ -202,7 +231,7 @@ class FleetEngine:
                 step, refusal = sim.finish_step(x, u, clipped, dt), None
             except CoreError as exc:
                 step, refusal = sim.hold_after_refusal(exc, dt)
-            results[name] = engine.complete(step, refusal, twist_clipped, timed_out)
+            pending.append((name, engine, step, refusal, twist_clipped, timed_out))
 
     @staticmethod
     def _params(model: Model, engines: list[TickEngine]) -> dict:
