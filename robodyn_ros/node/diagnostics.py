@@ -3,11 +3,12 @@ The node's 1 Hz diagnostics: what the tick engine decided, how the ticks kept ti
 
 ``Diagnostics`` publishes one ``diagnostic_msgs/DiagnosticArray`` per second (steady clock) on
 ``diagnostics``: the engine's counts (commands accepted / rejected / stale / clipped, ticks
-limited, timeouts, steps), the ticks drivers skipped, the achieved rate and real-time factor,
-and percentiles of tick lateness and period jitter (wall-clock drivers) and of the latency
-from a command's arrival to the first tick applying it (every driver). Drivers and the tick
+limited, timeouts, steps), the ticks whose publish drivers skipped, the achieved rate
+(published ticks per second; a wall-clock driver below 90 % of its target: level WARN) and
+real-time factor, and percentiles of tick lateness and period jitter (wall-clock drivers)
+and of the latency from a command's arrival to the first tick applying it (every driver). Drivers and the tick
 report into it (``record_lateness``, ``record_latency``); it reads the node's ``lock``,
-``engine``, ``skipped_ticks`` and ``config``.
+``engine``, ``skipped_ticks``, ``published_ticks`` and ``config``.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ from .outputs import QOS
 __all__ = ['Diagnostics', 'PERIOD_S']
 
 PERIOD_S = 1.0  # [s, steady clock] between two diagnostics messages
+#: Wall-clock drivers: below this fraction of the target rate (published ticks per second of
+#: the last window, e.g. across a stall) the status is WARN.
+MIN_RATE_FRACTION = 0.9
 
 
 def _percentiles(data: list[int]) -> str:
@@ -43,7 +47,8 @@ class Diagnostics:
         self._pub = node.create_publisher(DiagnosticArray, 'diagnostics', QOS)
         self._lateness: list[int] = []  # [ns] per tick since the last message
         self._latency: list[int] = []  # [ns] arrival -> first tick applying it
-        self._last = (time.monotonic(), 0)  # (when, steps) of the last message
+        self._last = (time.monotonic(), 0)  # (when, published ticks) of the last message
+        self._windows = 0  # messages so far (the first window includes the start-up)
         node.create_timer(PERIOD_S, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def record_lateness(self, late_ns: int) -> None:
@@ -61,6 +66,7 @@ class Diagnostics:
         with node.lock:
             c = node.engine.counts
             steps = c.steps
+            published = node.published_ticks
             values = {
                 'commands accepted': c.accepted, 'commands rejected': c.rejected,
                 'stale stamped commands': c.stale, 'commands clipped': c.clipped,
@@ -79,9 +85,12 @@ class Diagnostics:
             series.append(('command to tick latency', sorted(latency)))
         for label, data in series:
             values[f'{label} p50/p99/max [ms]'] = _percentiles(data)
-        t_last, steps_last = self._last
-        self._last = (now, steps)
-        rate = (steps - steps_last) / (now - t_last) if now > t_last else 0.0
+        t_last, published_last = self._last
+        self._last = (now, published)
+        rate = (published - published_last) / (now - t_last) if now > t_last else 0.0
+        self._windows += 1
+        cfg = node.config
+        wall_clock = not (cfg.publish_clock or cfg.step_mode or node.use_sim_time)
         status = DiagnosticStatus()
         status.name = f'{node.get_name()}: simulator'
         status.hardware_id = f'{robot.model} ({robot.method})'
@@ -89,6 +98,12 @@ class Diagnostics:
         status.message = 'running'
         if timed_out:
             status.message = 'running; command timed out, robot stopped'
+        if wall_clock and self._windows > 1 and \
+                rate < MIN_RATE_FRACTION * robot.publish_rate:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'achieved rate {rate:.1f} Hz below {MIN_RATE_FRACTION:.0%} of '
+                              f'{robot.publish_rate:g} Hz (a stall: missed ticks stepped, '
+                              'their publishes skipped)')
         values['achieved rate [Hz]'] = f'{rate:.2f}'
         values['target rate [Hz]'] = f'{robot.publish_rate:g}'
         values['real-time factor'] = f'{rate * robot.dt:.3f}'

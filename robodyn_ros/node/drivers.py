@@ -10,8 +10,13 @@ the one place that chooses one, from the node's typed ``SimConfig``:
 - ``WallRateDriver`` (the default): a dedicated thread sleeping to absolute deadlines
   ``m0 + k dt`` on the monotonic clock (a late wake-up does not shift later ticks: no drift,
   no dropped ticks); stamps are ``t0 + k * dt`` in the node's clock (t0 = start), so
-  consecutive stamps differ by exactly dt. More than ``MAX_LAG_TICKS`` behind (a suspended
-  process), it skips ahead instead of bursting and counts the skip (``node.count_skipped``).
+  consecutive stamps differ by exactly dt. A few ticks late, it ticks at once until on time.
+  More than ``MAX_LAG_TICKS`` behind (a stalled or suspended process), it catches up without a
+  burst of messages: the missed ticks are stepped unpublished (``node.step_unpublished``,
+  held command and timeout as usual), then the current tick publishes, so the state at every
+  published stamp is the model integrated over the stamps; the skipped publishes are counted
+  (``node.count_skipped``) and one throttled warning says so. A stall longer than
+  ``MAX_STALL_CATCH_UP_S`` is not stepped (the state holds over it, as for a seek).
   ``tick_thread_priority`` gives the thread SCHED_FIFO priority, ``tick_spin`` polls the clock
   for the last part of each wait.
 - ``TimerDriver`` (``ROBODYN_TICK_DRIVER=timer``): the same deadlines and stamps from a
@@ -64,7 +69,7 @@ from ..core.simulator import NS_PER_S, tick_period_ns
 __all__ = [
     'CLOCK_QOS', 'CLOCK_TOPIC', 'MAX_CATCH_UP_S', 'STEP_SERVICE', 'TickDriver', 'DrivenNode',
     'WallRateDriver', 'TimerDriver', 'ExternalClockDriver', 'OwnedClockDriver', 'grid_after',
-    'make_driver',
+    'make_driver', 'catch_up', 'MAX_STALL_CATCH_UP_S',
 ]
 
 CLOCK_TOPIC = '/clock'
@@ -93,6 +98,10 @@ MIN_TIMER_PERIOD_S = 0.001
 #: Owned clock: how far [s, wall] the ticks may fall behind the requested pace before the pace
 #: is re-anchored (no later burst to make up; a warning says what factor is achieved).
 MAX_LAG_S = 0.1
+
+#: Wall clock: the longest stall [s] whose missed ticks are stepped (at 1 kHz 60 000 steps,
+#: about a second of work); after a longer one the state holds over the gap.
+MAX_STALL_CATCH_UP_S = 60.0
 
 #: Minimum wall time [s] between two "falling behind" warnings.
 WARN_PERIOD_S = 10.0
@@ -126,7 +135,10 @@ class DrivenNode(Protocol):
         """Record how late [ns] a tick started after its deadline (diagnostics)."""
 
     def count_skipped(self, ticks: int) -> None:
-        """Record ticks skipped to catch up (diagnostics)."""
+        """Record ticks whose publish was skipped to catch up (diagnostics)."""
+
+    def step_unpublished(self, stamps_ns: Any) -> None:
+        """Step the robot at each stamp [ns] without publishing (a stall's missed ticks)."""
 
     def clock_jumped(self, delta_ns: int) -> None:
         """Shift remembered command times by a clock jump (no ticks between)."""
@@ -452,6 +464,25 @@ class ExternalClockDriver:
         'use_sim_time is read at start-up; restart the node to change it'))
 
 
+def catch_up(node: DrivenNode, t0_ns: int, k: int, behind: int, dt_ns: int) -> None:
+    """
+    After a stall, step ticks ``k .. k + behind - 1`` (stamps ``t0 + i dt``) unpublished.
+
+    Counts the ``behind`` skipped publishes and warns (throttled); a stall longer than
+    ``MAX_STALL_CATCH_UP_S`` is not stepped (too much work at once), only counted.
+    """
+    node.count_skipped(behind)
+    stalled_s = behind * dt_ns / NS_PER_S
+    if stalled_s <= MAX_STALL_CATCH_UP_S:
+        node.step_unpublished(t0_ns + i * dt_ns for i in range(k, k + behind))
+        done = f'{behind} tick(s) stepped without publishing'
+    else:
+        done = (f'{behind} tick(s) skipped, the state held over them (more than '
+                f'{MAX_STALL_CATCH_UP_S:g} s)')
+    node.warn('stall', f'the tick thread was {stalled_s:.3f} s behind (a stalled or suspended '
+              f'process?): {done}; publishing resumes on the dt grid')
+
+
 class WallRateDriver:
     """
     Tick at 1/dt on the wall clock from a dedicated thread with absolute deadlines.
@@ -513,9 +544,9 @@ class WallRateDriver:
                 while time.monotonic_ns() < deadline:
                     time.sleep(0)  # poll the clock, the GIL free for the executor meanwhile
             elif -remaining > self.MAX_LAG_TICKS * dt_ns:
-                behind = -remaining // dt_ns
-                node.count_skipped(int(behind))
-                k += int(behind)
+                behind = int(-remaining // dt_ns)
+                catch_up(node, t0_ns, k, behind, dt_ns)
+                k += behind
                 deadline = m0_ns + k * dt_ns
             node.record_lateness(time.monotonic_ns() - deadline)
             try:
@@ -557,7 +588,8 @@ class TimerDriver:
         now = time.monotonic_ns()
         due = (now - self._m0_ns) // self._dt_ns
         if due - self._k > self.MAX_LAG_TICKS:
-            node.count_skipped(int(due - self._k - 1))
+            behind = int(due - self._k - 1)
+            catch_up(node, self._t0_ns, self._k + 1, behind, self._dt_ns)
             self._k = due - 1
         while self._k < due:
             self._k += 1

@@ -68,7 +68,8 @@ class SimNode(Node):
         except ParameterException as exc:  # rclpy's own parameters (use_sim_time ...)
             raise rclpy_refusal(exc) from None
         self.lock = threading.Lock()
-        self.skipped_ticks = 0  # ticks a driver skipped (diagnostics)
+        self.skipped_ticks = 0  # ticks a driver skipped the publish of (diagnostics)
+        self.published_ticks = 0  # ticks that published (the achieved rate, diagnostics)
         self._last_warn: dict[str, float] = {}
         self._last_info: dict[str, list] = {}  # kind -> [time logged, events not logged since]
         self.config: SimConfig = build_config(declare_all(self), self.get_namespace())
@@ -160,6 +161,7 @@ class SimNode(Node):
             return
         with self.lock:
             result = self.engine.tick(stamp_ns)
+            self.published_ticks += 1
             if result.fresh:
                 self.diagnostics.record_latency(time.time_ns() - self.intake.arrival_ns)
             wheel = self.outputs.joint_state(result)
@@ -223,9 +225,21 @@ class SimNode(Node):
         self.diagnostics.record_lateness(late_ns)
 
     def count_skipped(self, ticks: int) -> None:
-        """Record ticks a driver skipped (reported on diagnostics)."""
+        """Record ticks whose publish a driver skipped (reported on diagnostics)."""
         with self.lock:
             self.skipped_ticks += ticks
+
+    def step_unpublished(self, stamps_ns: Any) -> None:
+        """
+        Step the robot at each stamp [ns] without taking commands or publishing.
+
+        A wall-clock driver's catch-up after a stall: the missed ticks are stepped with the
+        held command (its timeout evaluated at each stamp) and the wheel angles advance, so
+        the next published state is the model integrated over the stamps.
+        """
+        with self.lock:
+            for stamp_ns in stamps_ns:
+                self.outputs.joint_state(self.engine.tick(stamp_ns))
 
 
 def main(args: list[str] | None = None) -> int:
