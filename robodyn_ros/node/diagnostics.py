@@ -6,9 +6,9 @@ The node's 1 Hz diagnostics: what the tick engine decided, how the ticks kept ti
 limited, timeouts, steps), the ticks whose publish drivers skipped, the achieved rate
 (published ticks per second; a wall-clock driver below 90 % of its target: level WARN) and
 real-time factor, and percentiles of tick lateness and period jitter (wall-clock drivers)
-and of the latency from a command's arrival to the first tick applying it (every driver). Drivers and the tick
-report into it (``record_lateness``, ``record_latency``); it reads the node's ``lock``,
-``engine``, ``skipped_ticks``, ``published_ticks`` and ``config``.
+and of the latency from a command's arrival to the first tick applying it (every driver).
+Drivers and the tick report into it (``record_lateness``, ``record_latency``); it reads the
+node's ``lock``, ``engine``, ``skipped_ticks``, ``published_ticks`` and ``config``.
 """
 
 from __future__ import annotations
