@@ -662,7 +662,7 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
     intervals = np.zeros(n_ticks, dtype=np.int64)
     last_v, last_w = (rec.odom_twist[0] if start == 'bag' else (0.0, 0.0))
     last_v, last_w = float(last_v), float(last_w)
-    state, u_applied = engine.state, engine.u_applied
+    state, u_applied = engine.odom_state, engine.u_applied
     timed_out_ticks = 0
     steps = 0
     tick = engine.tick
@@ -679,11 +679,12 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
                 if feed.next_ns <= t_sub:
                     until(t_sub)
                 result = tick(t_sub, dt)
-                v, w = result.twist[0], result.twist[2]
+                # What the node publishes on odom: the truth unless the odometry errors are on.
+                v, w = result.odom_twist[0], result.odom_twist[2]
                 cv += dt * abs(v - last_v)
                 cw += dt * abs(w - last_w)
                 last_v, last_w = v, w
-                state, u_applied = result.state, result.u_applied
+                state, u_applied = result.odom, result.u_applied
                 if result.timed_out:
                     timed_out_ticks += 1
             steps += n
