@@ -166,9 +166,14 @@ def test_the_shipped_fleet_config_is_a_mixed_fleet_on_a_grid():
 @pytest.mark.parametrize('node_values, overrides, reason', [
     ({'map': 'config/sample_map.yaml'}, {}, "parameter 'map': the world"),
     ({'publish_map_odom_tf': True}, {}, "parameter 'publish_map_odom_tf': the world"),
-    ({}, {'b.footprint_radius': 0.2}, "robot 'b': footprint_radius > 0"),
 ])
 def test_the_world_is_refused_in_a_fleet_with_the_reason(node_values, overrides, reason):
     with pytest.raises(ParamError, match=reason):
         fleet_configs(fleet(['a', 'b'], **node_values), overrides)
     build_config({**defaults(), **node_values})  # one robot: allowed
+
+
+def test_robot_footprints_are_allowed_in_a_fleet():
+    # The fleet engine keeps robots with a footprint from driving into each other.
+    configs = fleet_configs(fleet(['a', 'b']), {'b.footprint_radius': 0.2})
+    assert configs['b'].robot.footprint_radius == 0.2

@@ -3,11 +3,12 @@ The node's 1 Hz diagnostics: what the tick engine decided, how the ticks kept ti
 
 ``Diagnostics`` publishes one ``diagnostic_msgs/DiagnosticArray`` per second (steady clock) on
 ``diagnostics``: the engine's counts (commands accepted / rejected / stale / clipped, ticks
-limited, timeouts, steps), the ticks drivers skipped, the achieved rate and real-time factor,
-and percentiles of tick lateness and period jitter (wall-clock drivers) and of the latency
-from a command's arrival to the first tick applying it (every driver). Drivers and the tick
-report into it (``record_lateness``, ``record_latency``); it reads the node's ``lock``,
-``engine``, ``skipped_ticks`` and ``config``.
+limited, timeouts, steps), the ticks whose publish drivers skipped, the achieved rate
+(published ticks per second; a wall-clock driver below 90 % of its target: level WARN) and
+real-time factor, and percentiles of tick lateness and period jitter (wall-clock drivers)
+and of the latency from a command's arrival to the first tick applying it (every driver).
+Drivers and the tick report into it (``record_lateness``, ``record_latency``); it reads the
+node's ``lock``, ``engine``, ``skipped_ticks``, ``published_ticks`` and ``config``.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ from .outputs import QOS
 __all__ = ['Diagnostics', 'PERIOD_S', 'robot_status']
 
 PERIOD_S = 1.0  # [s, steady clock] between two diagnostics messages
+#: Wall-clock drivers: below this fraction of the target rate (published ticks per second of
+#: the last window, e.g. across a stall) the status is WARN.
+MIN_RATE_FRACTION = 0.9
 
 
 def _percentiles(data: list[int]) -> str:
@@ -43,7 +47,8 @@ class Diagnostics:
         self._pub = node.create_publisher(DiagnosticArray, 'diagnostics', QOS)
         self._lateness: list[int] = []  # [ns] per tick since the last message
         self._latency: list[int] = []  # [ns] arrival -> first tick applying it
-        self._last = (time.monotonic(), 0)  # (when, steps) of the last message
+        self._last = (time.monotonic(), 0)  # (when, published ticks) of the last message
+        self._windows = 0  # messages so far (the first window includes the start-up)
         node.create_timer(PERIOD_S, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def record_lateness(self, late_ns: int) -> None:
@@ -60,16 +65,15 @@ class Diagnostics:
         now = time.monotonic()
         fleet = getattr(node, 'fleet', None)
         with node.lock:
+            published = node.published_ticks
             if fleet is None:
                 values = _engine_values(node.engine)
-                steps = node.engine.counts.steps
                 timed_out = node.engine.timed_out
                 values['skipped ticks'] = node.skipped_ticks
                 values['collisions'] = node.engine.counts.collisions
                 values.update(node.world.diagnostics())
             else:  # the node's status counts its ticks; one status per robot follows
-                steps = fleet.ticks
-                values = {'robots': len(fleet.robots), 'ticks': steps,
+                values = {'robots': len(fleet.robots), 'ticks': fleet.ticks,
                           'skipped ticks': node.skipped_ticks}
                 robots = fleet.robot_statuses(node.get_name())
             robot = node.config.robot
@@ -85,9 +89,12 @@ class Diagnostics:
             series += [(label, sorted(data)) for label, data in fleet.take_timings() if data]
         for label, data in series:
             values[f'{label} p50/p99/max [ms]'] = _percentiles(data)
-        t_last, steps_last = self._last
-        self._last = (now, steps)
-        rate = (steps - steps_last) / (now - t_last) if now > t_last else 0.0
+        t_last, published_last = self._last
+        self._last = (now, published)
+        rate = (published - published_last) / (now - t_last) if now > t_last else 0.0
+        self._windows += 1
+        cfg = node.config
+        wall_clock = not (cfg.publish_clock or cfg.step_mode or node.use_sim_time)
         status = DiagnosticStatus()
         status.name = f'{node.get_name()}: simulator'
         status.level = DiagnosticStatus.OK
@@ -98,6 +105,12 @@ class Diagnostics:
                 status.message = 'running; command timed out, robot stopped'
         else:
             status.hardware_id = 'fleet'
+        if wall_clock and self._windows > 1 and \
+                rate < MIN_RATE_FRACTION * robot.publish_rate:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'achieved rate {rate:.1f} Hz below {MIN_RATE_FRACTION:.0%} of '
+                              f'{robot.publish_rate:g} Hz (a stall: missed ticks stepped, '
+                              'their publishes skipped)')
         values['achieved rate [Hz]'] = f'{rate:.2f}'
         values['target rate [Hz]'] = f'{robot.publish_rate:g}'
         values['real-time factor'] = f'{rate * robot.dt:.3f}'
@@ -128,6 +141,7 @@ def robot_status(node_name: str, robot: str, engine: Any) -> DiagnosticStatus:
     status.message = 'running; command timed out, robot stopped' if engine.timed_out \
         else 'running'
     values = _engine_values(engine)
+    values['collisions'] = engine.counts.collisions
     values['frames'] = f'{spec.odom_frame_id} -> {spec.base_frame_id}'
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     return status

@@ -219,16 +219,30 @@ class NodeFleet:
                     node.diagnostics.record_latency(now_ns - robot.intake.arrival_ns)
                 out.append((robot, result, robot.outputs.joint_state(result)))
             self.ticks += 1
+            node.published_ticks += 1
             tf_batch = self._tf_batch
         t1 = time.perf_counter_ns()
         for robot, result, _ in out:
             if result.refusal is not None:
                 node.warn(f'step {robot.name}',
                           f'{robot.name}: command not applied: {result.refusal}')
+            if result.blocked:
+                node.warn(f'collision {robot.name}',
+                          f'{robot.name}: collision at x={result.state[0]:.3f} '
+                          f'y={result.state[1]:.3f}; step not taken '
+                          f'({robot.engine.counts.collisions} so far)')
         node.middleware_call(self._publish, stamp_ns, out, tf_batch)
         t2 = time.perf_counter_ns()
         self._step_ns.append(t1 - t0)
         self._publish_ns.append(t2 - t1)
+
+    def step_unpublished(self, stamps_ns: Any) -> None:
+        """Step the fleet at each stamp [ns], no commands taken, nothing published (a stall)."""
+        with self._node.lock:
+            for stamp_ns in stamps_ns:
+                results = self.engine.tick(stamp_ns)
+                for robot in self.robots.values():
+                    robot.outputs.joint_state(results[robot.name])
 
     def _publish(self, stamp_ns: int, out: list, tf_batch: Any) -> None:
         for robot, result, wheel in out:

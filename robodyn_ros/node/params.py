@@ -419,8 +419,8 @@ def fleet_configs(values: Mapping[str, Any], robot_values: Mapping[str, Any],
     robots = check_robot_names(values[ROBOTS])
     if robots and (values['map'] or values['publish_map_odom_tf']):
         name = 'map' if values['map'] else 'publish_map_odom_tf'
-        raise ParamError(f'parameter {name!r}: the world (map, scan, ground truth, map -> odom, '
-                         'collisions) is not simulated in a fleet yet; allowed with robots: '
+        raise ParamError(f'parameter {name!r}: the map world (map, scan, ground truth, map -> '
+                         'odom) is not simulated in a fleet yet; allowed with robots: '
                          "map '' and publish_map_odom_tf false")
     own: dict[str, dict[str, Any]] = {robot: {} for robot in robots}
     for name, value in robot_values.items():
@@ -428,10 +428,6 @@ def fleet_configs(values: Mapping[str, Any], robot_values: Mapping[str, Any],
         if split is not None and value is not None:
             own[split[0]][split[1]] = value
     configs = {robot: robot_config(values, own[robot], robot, namespace) for robot in robots}
-    for robot, cfg in configs.items():
-        if cfg.robot.footprint_radius > 0.0:
-            raise ParamError(f'robot {robot!r}: footprint_radius > 0 (collisions with a map) is '
-                             'not simulated in a fleet yet; allowed with robots: 0')
     owners: dict[str, str] = {}
     for robot, cfg in configs.items():
         frame = cfg.robot.base_frame_id
