@@ -164,8 +164,8 @@ def test_the_shipped_fleet_config_is_a_mixed_fleet_on_a_grid():
 
 
 @pytest.mark.parametrize('node_values, overrides, reason', [
-    ({'map': 'config/sample_map.yaml'}, {}, "parameter 'map': the world"),
-    ({'publish_map_odom_tf': True}, {}, "parameter 'publish_map_odom_tf': the world"),
+    ({'map': 'config/sample_map.yaml'}, {}, "parameter 'map': the map world"),
+    ({'publish_map_odom_tf': True}, {}, "parameter 'publish_map_odom_tf': the map world"),
 ])
 def test_the_world_is_refused_in_a_fleet_with_the_reason(node_values, overrides, reason):
     with pytest.raises(ParamError, match=reason):
