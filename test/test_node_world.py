@@ -317,3 +317,36 @@ def test_record_keeps_the_world_and_its_scans_are_reproduced_from_the_map(room_m
         assert np.array_equal(np.isinf(got), np.isinf(again))
         finite = np.isfinite(got)
         np.testing.assert_array_max_ulp(got[finite], again[finite], maxulp=1)
+
+
+def test_regress_replays_a_recorded_collision_with_the_map(room_map, tmp_path):
+    """The regress CLI with the node's map and footprint replays the stop at the wall."""
+    import subprocess
+    bag = tmp_path / 'bag'
+    params = tmp_path / 'params.yaml'
+    params.write_text('robodyn_sim:\n  ros__parameters:\n    model: diff_drive\n'
+                      f'    map: {room_map}\n    footprint_radius: 0.2\n    initial_pose.x: 4.0\n'
+                      '    cmd_vel_timeout: 0.0\n    publish_scan: false\n')
+    with allocate_domain() as lease, \
+            RosProcess(lease.domain_id, params_files=[str(params)]) as node, \
+            Probe(lease.domain_id, 'world_regress_probe') as probe:
+        probe.wait_for('odom', Odometry, timeout=20.0)
+        with RosProcess(lease.domain_id, exe_path('record'),
+                        args=['-o', str(bag), 'cmd_vel_applied', 'odom']) as rec:
+            rec.wait_for_output('recording')
+            probe.wait_until(lambda: probe.node.count_subscribers('cmd_vel_applied') > 0
+                             and probe.node.count_subscribers('odom') > 0, 10.0, 'recorder')
+            probe.wait_for_subscriber('cmd_vel', Twist)
+            pub = probe.publisher('cmd_vel', Twist)
+            pub.publish(twist(0.5))
+            deliver(pub)
+            probe.wait_for('diagnostics', DiagnosticArray,
+                           lambda d: int(diagnostic_values(d)['collisions']) > 20, 15.0)
+            assert rec.stop() == 0, rec.output()
+        assert 'collision' in node.output()
+    regress = [exe_path('regress'), str(bag), '--params-file', str(params)]
+    same = subprocess.run(regress, capture_output=True, text=True, timeout=120)
+    assert same.returncode == 0, same.stdout + same.stderr
+    through = subprocess.run(regress + ['-p', 'footprint_radius:=0.0'], capture_output=True,
+                             text=True, timeout=120)
+    assert through.returncode == 1, through.stdout + through.stderr

@@ -625,7 +625,7 @@ def _tick_times(rec: Recording, spec: RobotSpec, start: str) -> tuple[np.ndarray
 
 def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
            progress: Callable[[int, int], None] | None = None,
-           max_skip: int = 200_000) -> ReplayResult:
+           max_skip: int = 200_000, grid: Any = None) -> ReplayResult:
     """
     Step the core through the recorded ticks under the recorded commands.
 
@@ -643,11 +643,14 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
         ``max_skip`` ticks), so a recording started mid-run still replays exactly.
     :param progress: Called as ``progress(done, total)`` every ``PROGRESS_STEP`` ticks and
         once with ``done == total`` at the end.
+    :param grid: the map (a ``core.world.OccupancyGrid``) the node ran in: with the spec's
+        ``footprint_radius`` its collisions are replayed (None: no map).
     :raises ReplayError: the spec does not build a Simulator, a command does not map, or the
         bag's commands exist but none was applied.
     """
     start, model = _check(rec, spec, start)
     engine, noise_skip = _engine_at_start(rec, spec, model, start, max_skip)
+    engine.set_grid(grid)
     ticks, previous = _tick_times(rec, spec, start)
     feed = _Feed(rec, engine, spec.dt)
     if start == 'bag':  # commands up to the first recorded tick are already in the hold

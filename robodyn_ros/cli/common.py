@@ -22,7 +22,9 @@ from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.replay import (
     load_odometry, load_recording, odometry_spec, replay, ReplayResult)
 from robodyn_ros.core import CoreError, RobotSpec
-from robodyn_ros.node.params import build_config, check_type, defaults, ParamError, SPECS
+from robodyn_ros.maps import load_map, MapFileError
+from robodyn_ros.node.params import (
+    build_config, check_type, defaults, ParamError, SimConfig, SPECS)
 from robodyn_ros.node.sim_node import NODE_NAME
 import yaml
 
@@ -109,6 +111,17 @@ def load_spec(params_file: str | None, overrides: Sequence[str] = (),
     """
     Build the robot spec the node would run with, and say where the parameters came from.
 
+    ``load_config`` with the robot's part of the configuration.
+    """
+    config, source = load_config(params_file, overrides, embedded)
+    return config.robot, source
+
+
+def load_config(params_file: str | None, overrides: Sequence[str] = (),
+                embedded: str | None = None) -> tuple[SimConfig, str]:
+    """
+    Build the configuration the node would run with, and say where the parameters came from.
+
     :param params_file: A parameter YAML; None uses ``embedded`` or the table's defaults.
     :param overrides: ``NAME:=VALUE`` (or ``NAME=VALUE``) items applied last.
     :param embedded: Parameter YAML stored in the bag by ``record --params-file``.
@@ -143,8 +156,21 @@ def load_spec(params_file: str | None, overrides: Sequence[str] = (),
             check_type(SPECS[name], value)
             if isinstance(SPECS[name].default, float) and isinstance(value, int):
                 values[name] = float(value)
-    spec = build_config(values).robot
-    return spec, source
+    return build_config(values), source
+
+
+def load_grid(config: SimConfig) -> Any:
+    """
+    Return the map the node ran in (its ``map`` parameter) as a core grid, or None.
+
+    :raises CliError: the map file cannot be used (one line naming it).
+    """
+    if not config.world.map_path:
+        return None
+    try:
+        return load_map(config.world.map_path)[0]
+    except MapFileError as exc:
+        raise CliError(f"parameter 'map': {exc}") from None
 
 
 def _check_names(values: dict[str, Any], source: str) -> dict[str, Any]:
@@ -219,7 +245,9 @@ def run_replay(args: argparse.Namespace, *, label: str = 'replay',
         for warning in reader.warnings:
             print(f'{label}: warning: {warning}', file=sys.stderr)
         embedded = reader.custom_data.get(EMBEDDED_PARAMS_KEY)
-        spec, source = load_spec(args.params_file, args.overrides, embedded)
+        config, source = load_config(args.params_file, args.overrides, embedded)
+        spec = config.robot
+        grid = load_grid(config)
         if getattr(args, 'odometry_only', False):
             if args.command:
                 raise CliError('--odometry-only replays no command topic; drop --command')
@@ -234,7 +262,9 @@ def run_replay(args: argparse.Namespace, *, label: str = 'replay',
         print(f'{label}: note: {note}', file=sys.stderr)
     long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS
     bar = ProgressBar(label) if long else None
-    return replay(rec, spec, start=args.start, progress=bar)
+    if getattr(args, 'odometry_only', False):
+        grid = None
+    return replay(rec, spec, start=args.start, progress=bar, grid=grid)
 
 
 def describe(result: ReplayResult) -> list[str]:
