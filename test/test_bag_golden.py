@@ -3,9 +3,11 @@ The regression suite: golden bags recorded from real sim_node runs must replay.
 
 test/data holds bags made by ``tools/record_golden.sh`` (the project's record and drive
 against the installed sim_node, parameter file embedded in each bag). Replaying
-``cmd_vel_applied`` must reproduce the recorded odometry to 1e-9 m (the figure-eight runs
+``cmd_input_applied`` must reproduce the recorded odometry to 1e-9 m (the figure-eight runs
 with process noise: same seed); replaying the raw commands must stay within the one-tick
 quantisation bound. An independent reader (mcap + mcap-ros2-support) decodes them too.
+``legacy_unicycle_limits`` is a bag in the layout before ``cmd_input_applied`` (the applied
+input in ``cmd_vel_applied``'s angular.x / angular.y): it must still replay exactly.
 """
 
 from pathlib import Path
@@ -30,6 +32,7 @@ GOLDEN = {
     'diff_drive_wheel_speeds': ('diff_drive', '/wheel_speeds'),
     'bicycle_ackermann': ('bicycle', '/ackermann_cmd'),  # command_type: ackermann
 }
+LEGACY = 'legacy_unicycle_limits'  # recorded before cmd_input_applied (kept as it was)
 
 
 def _replay(name: str, command: str):
@@ -45,15 +48,17 @@ def _replay(name: str, command: str):
 
 def test_golden_bags_are_small():
     total = sum(f.stat().st_size for f in DATA.rglob('*') if f.is_file())
-    assert total < 600 * 1024
-    assert sorted(p.name for p in DATA.iterdir() if p.is_dir()) == sorted(GOLDEN)
+    # 800 KiB: each bag holds cmd_input_applied besides cmd_vel_applied, and the legacy bag.
+    assert total < 800 * 1024
+    assert sorted(p.name for p in DATA.iterdir() if p.is_dir()) == sorted([*GOLDEN, LEGACY])
 
 
 @pytest.mark.parametrize('name', sorted(GOLDEN))
 def test_applied_replay_is_exact(name):
-    spec, result = _replay(name, '/cmd_vel_applied')
+    spec, result = _replay(name, '/cmd_input_applied')
     assert spec.model == GOLDEN[name][0]
     comparison = compare(result)
+    assert comparison.tolerance_source == 'cmd_input_applied: exact'
     assert comparison.ticks > 300
     assert comparison.max_position_error <= 1e-9, comparison.lines()
     assert comparison.max_heading_error <= 1e-9, comparison.lines()
@@ -67,8 +72,45 @@ def test_noise_seed_matters():
     with BagReader(DATA / 'diff_drive_figure_eight') as reader:
         embedded = reader.custom_data[EMBEDDED_PARAMS_KEY]
         spec, _ = load_spec(None, ['process_noise_std:=[]'], embedded)
-        rec = load_recording(reader, command_topic='/cmd_vel_applied')
+        rec = load_recording(reader, command_topic='/cmd_input_applied')
     assert not compare(replay(rec, spec)).passed
+
+
+@pytest.mark.parametrize('name', sorted(GOLDEN))
+def test_cmd_vel_applied_is_the_body_twist_only(name):
+    """cmd_vel_applied is what its type says; asking to replay it replays the applied input."""
+    with BagReader(DATA / name) as reader:
+        odom = {(m.header.stamp.sec, m.header.stamp.nanosec): m.twist.twist for m in (
+            reader.decode('nav_msgs/msg/Odometry', d) for _, _, d in reader.messages(['/odom']))}
+        applied = [reader.decode('geometry_msgs/msg/TwistStamped', d)
+                   for _, _, d in reader.messages(['/cmd_vel_applied'])]
+        rec = load_recording(reader, command_topic='/cmd_vel_applied')
+    matched = [(a.twist, odom[(a.header.stamp.sec, a.header.stamp.nanosec)]) for a in applied
+               if (a.header.stamp.sec, a.header.stamp.nanosec) in odom]
+    assert len(matched) > 300
+    for twist, odom_twist in matched:
+        assert (twist.linear.x, twist.linear.y, twist.angular.z) == \
+            (odom_twist.linear.x, odom_twist.linear.y, odom_twist.angular.z)
+        assert (twist.linear.z, twist.angular.x, twist.angular.y) == (0.0, 0.0, 0.0)
+    assert rec.command_topic == '/cmd_input_applied'
+    assert any('body twist only' in note for note in rec.notes)
+
+
+def test_a_bag_in_the_layout_before_cmd_input_applied_still_replays_exactly():
+    with BagReader(DATA / LEGACY) as reader:
+        assert '/cmd_input_applied' not in reader.topics
+        inputs = [reader.decode('geometry_msgs/msg/TwistStamped', d).twist.angular
+                  for _, _, d in reader.messages(['/cmd_vel_applied'])]
+        spec, _ = load_spec(None, (), reader.custom_data[EMBEDDED_PARAMS_KEY])
+        rec = load_recording(reader, timeout=spec.cmd_vel_timeout)
+        raw = load_recording(reader, command_topic='/cmd_vel', timeout=spec.cmd_vel_timeout)
+    # The old layout: the unicycle's input (v, omega) in angular.x / angular.y.
+    assert max(abs(a.x) for a in inputs) > 0.5 and max(abs(a.y) for a in inputs) > 0.5
+    assert rec.command_topic == '/cmd_vel_applied' and rec.command_kind == 'applied'
+    comparison = compare(replay(rec, spec))
+    assert comparison.ticks > 300 and comparison.tolerance_source == 'cmd_vel_applied: exact'
+    assert comparison.max_position_error <= 1e-9 and comparison.max_heading_error <= 1e-9
+    assert compare(replay(raw, spec)).passed
 
 
 @pytest.mark.parametrize('name', sorted(GOLDEN))

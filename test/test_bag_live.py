@@ -1,7 +1,7 @@
 """
 Live pipeline: record a running sim_node, then regress the bag offline.
 
-Guards the node-replay contract (doc/NOTES-node.md) against the node as it is now, where the
+Guards the node-replay contract (doc/node.md, Timing) against the node as it is now, where the
 golden bags guard it against the node as it was when they were recorded.
 """
 
@@ -35,9 +35,10 @@ def test_record_sim_node_and_regress(tmp_path):
             probe.wait_for('/odom', Odometry, timeout=30.0, count=20)
             rec = rosproc.RosProcess(domain, rosproc.exe_path('record'), args=[
                 '-o', str(bag), '-s', 'sqlite3', '--params-file', str(params),
-                'cmd_vel', 'cmd_vel_applied', 'odom',
+                'cmd_vel', 'cmd_vel_applied', 'cmd_input_applied', 'odom',
                 '--type', 'cmd_vel:=geometry_msgs/msg/Twist',
                 '--type', 'cmd_vel_applied:=geometry_msgs/msg/TwistStamped',
+                '--type', 'cmd_input_applied:=std_msgs/msg/Float64MultiArray',
                 '--type', 'odom:=nav_msgs/msg/Odometry'])
             with rec:
                 rec.wait_for_output('recording', 30.0)
@@ -72,7 +73,7 @@ def test_record_sim_node_and_regress(tmp_path):
                     for _, _, data in reader.messages(['/cmd_vel'])]
     # The recorder heard the warm-up too, so its reader was matched before the run began.
     assert commands[0] == 0.0 and commands.count(1.0) == 30, commands
-    for command, expect in (('cmd_vel_applied', 'cmd_vel_applied: exact'),
+    for command, expect in (('cmd_input_applied', 'cmd_input_applied: exact'),
                             ('cmd_vel', 'one-tick quantisation bound')):
         run = subprocess.run([sys.executable, '-m', 'robodyn_ros.cli.regress', str(bag),
                               '--command', command], capture_output=True, text=True,

@@ -74,7 +74,7 @@ def test_raw_command_takes_effect_at_next_tick_and_times_out(tmp_path):
     A Twist received between ticks j-1 and j drives from tick j; 0.5 s later it stops.
 
     The node takes an unstamped command at the stamp of the tick that applies it, so the
-    timeout runs from that tick, not from the receive time (doc/NOTES-node.md).
+    timeout runs from that tick, not from the receive time (doc/node.md, Timing).
     """
     v, w, n = 0.4, 0.3, 80
     receive = [T0 + 2 * DT_NS + DT_NS // 2 + i * 100_000_000 for i in range(4)]  # 10 Hz, 4x

@@ -44,7 +44,8 @@ def probe(sim):
     _, probe = sim
     reset(probe)
     for topic, kind in (('odom', Odometry), ('joint_states', JointState),
-                        ('diagnostics', DiagnosticArray), ('cmd_vel_applied', TwistStamped)):
+                        ('diagnostics', DiagnosticArray),
+                        ('cmd_input_applied', Float64MultiArray)):
         probe.subscribe(f'{NS}/{topic}', kind)
     probe.wait_for_subscriber(f'{NS}/wheel_speeds', Float64MultiArray)
     probe.wait_for_subscriber(f'{NS}/cmd_vel', TwistStamped)
@@ -123,10 +124,9 @@ def test_wheel_speeds_drive_and_joint_states(probe):
         assert list(j.name) == ['left_j', 'right_j']
         assert list(j.velocity) == [left, right]
         assert list(j.position) == pytest.approx([left * n / RATE, right * n / RATE], abs=1e-9)
-    applied = [a for a in probe.messages[f'{NS}/cmd_vel_applied']
-               if a.twist.angular.x != 0.0]
-    assert applied and all((a.twist.angular.x, a.twist.angular.y) == (right, left)
-                           for a in applied)  # u = (omega_r, omega_l)
+    applied = [tuple(m.data[3:]) for m in probe.messages[f'{NS}/cmd_input_applied']
+               if m.data[3] != 0.0]
+    assert applied and all(u == (right, left) for u in applied)  # u = (omega_r, omega_l)
 
 
 def test_wrong_length_and_nan_wheels_rejected(probe):

@@ -16,6 +16,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, Twi
 from nav_msgs.msg import Odometry
 import pytest
 from rosproc import deliver, diagnostic_values, sim_session, stamp_nanoseconds
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.dds
@@ -66,7 +67,9 @@ def probe(sim):
     t_reset = time.time_ns()
     assert resp.success
     for topic, kind in (('odom', Odometry), ('pose', PoseStamped),
-                        ('cmd_vel_applied', TwistStamped), ('diagnostics', DiagnosticArray)):
+                        ('cmd_vel_applied', TwistStamped),
+                        ('cmd_input_applied', Float64MultiArray),
+                        ('diagnostics', DiagnosticArray)):
         probe.subscribe(topic, kind)
     probe.wait_for_subscriber('cmd_vel', Twist)
     wait_after_reset(probe, t_reset)
@@ -119,7 +122,8 @@ def test_twist_follows_exact_arc_then_times_out(probe):
     t_first, seg = moving_segment(odoms, v, w)
     assert len(seg) >= 40
     assert_on_arc(seg, t_first, X0, v, w)
-    # Pose topic and cmd_vel_applied carry the same tick's pose and applied input.
+    # Pose topic, cmd_vel_applied and cmd_input_applied carry the same tick's pose, applied body
+    # twist and applied input.
     by_stamp = {stamp_nanoseconds(m.header.stamp): m for m in seg}
     poses = [p for p in probe.messages['pose'] if stamp_nanoseconds(p.header.stamp) in by_stamp]
     assert len(poses) >= len(seg) - 2
@@ -129,10 +133,20 @@ def test_twist_follows_exact_arc_then_times_out(probe):
     applied = [a for a in probe.messages['cmd_vel_applied']
                if stamp_nanoseconds(a.header.stamp) in by_stamp]
     assert len(applied) >= len(seg) - 2
-    for a in applied:
-        assert (a.twist.angular.x, a.twist.angular.y) == (v, w)  # raw input u = (v, omega)
-        assert (a.twist.linear.x, a.twist.angular.z) == (v, w)
+    for a in applied:  # the body twist only (its type's meaning), nothing else
+        assert (a.twist.linear.x, a.twist.linear.y, a.twist.angular.z) == (v, 0.0, w)
+        assert (a.twist.linear.z, a.twist.angular.x, a.twist.angular.y) == (0.0, 0.0, 0.0)
         assert a.header.frame_id == 'base_footprint'
+    # [stamp_sec, stamp_nanosec, reset_epoch, u...], the entries named in the layout.
+    inputs = [m for m in probe.messages['cmd_input_applied']
+              if int(m.data[0]) * 10**9 + int(m.data[1]) in by_stamp]
+    assert len(inputs) >= len(seg) - 2
+    for m in inputs:
+        assert [(d.label, d.size, d.stride) for d in m.layout.dim] == [
+            ('stamp_sec,stamp_nanosec,reset_epoch,v,omega', 5, 5)]
+        assert list(m.data[3:]) == [v, w]  # raw input u = (v, omega)
+        # The fixture's ~/reset counted, the epoch constant since.
+        assert m.data[2] == inputs[0].data[2] >= 1.0 and m.data[2].is_integer()
     # Timeout: the first stopped tick is at least cmd_vel_timeout after the last command sent;
     # from then on the pose does not move and the twist is zero.
     stopped = [m for m in odoms if stamp_nanoseconds(m.header.stamp) > t_first and
@@ -154,10 +168,9 @@ def test_limits_clip_and_count(probe):
     probe.publish_for('cmd_vel', twist(v, w), duration=0.6)
     t_first, seg = moving_segment(probe.messages['odom'], V_MAX, -W_MAX)
     assert_on_arc(seg, t_first, X0, V_MAX, -W_MAX)
-    applied = probe.messages['cmd_vel_applied']
-    assert any((a.twist.angular.x, a.twist.angular.y) == (V_MAX, -W_MAX) for a in applied)
-    assert all(abs(a.twist.angular.x) <= V_MAX and abs(a.twist.angular.y) <= W_MAX
-               for a in applied)
+    applied = [tuple(m.data[3:]) for m in probe.messages['cmd_input_applied']]
+    assert any(u == (V_MAX, -W_MAX) for u in applied)
+    assert all(abs(u[0]) <= V_MAX and abs(u[1]) <= W_MAX for u in applied)
     diag = probe.wait_for('diagnostics', DiagnosticArray,
                           lambda d: int(diagnostic_values(d)['commands clipped']) > 0, 3.0)
     assert int(diagnostic_values(diag[-1])['ticks limited']) > 0

@@ -5,7 +5,7 @@ For each case: write the effective parameter file (a config/ file plus overrides
 project's ``record`` (types given, so it is subscribed before the node exists; the parameter
 file is embedded in the bag), start ``sim_node`` with that file, run ``drive`` with the case's
 profile until it ends, give the node time to time out and stop, end the recorder with SIGINT,
-then check the bag with ``regress`` (cmd_vel_applied exact, raw commands within the
+then check the bag with ``regress`` (cmd_input_applied exact, raw commands within the
 quantisation bound). Every process runs on its own ROS domain (test/rosproc.py leases).
 
     tools/record_golden.sh [CASE ...]      # default: all cases
@@ -83,8 +83,9 @@ def record_case(name: str, tmp: Path) -> None:
               + (f' with {overrides}' if overrides else '') + '\n')
     params.write_text(header + yaml.safe_dump(document, sort_keys=False))
     command_topic = COMMAND_TOPICS[cmd_type]
-    topics = [command_topic, 'cmd_vel_applied', 'odom']
+    topics = [command_topic, 'cmd_vel_applied', 'cmd_input_applied', 'odom']
     types = {command_topic: cmd_type, 'cmd_vel_applied': 'geometry_msgs/msg/TwistStamped',
+             'cmd_input_applied': 'std_msgs/msg/Float64MultiArray',
              'odom': 'nav_msgs/msg/Odometry'}
     bag = DATA / name
     with rosproc.allocate_domain() as lease:
@@ -109,12 +110,29 @@ def record_case(name: str, tmp: Path) -> None:
                     raise RuntimeError(f'record failed ({code}):\n{rec.output()}')
                 print(rec.output().strip().splitlines()[-1])
                 node.stop()
-    for command in ('cmd_vel_applied', command_topic):
+    _check_start(bag, command_topic)
+    for command in ('cmd_input_applied', command_topic):
         run = subprocess.run([sys.executable, '-m', 'robodyn_ros.cli.regress', str(bag),
                               '--command', command], capture_output=True, text=True)
         print(run.stdout.strip())
         if run.returncode != 0:
             raise RuntimeError(f'regress {command} failed on {bag}:\n{run.stdout}{run.stderr}')
+
+
+class LateStart(RuntimeError):
+    """The recording's odometry starts after the first command (a slow DDS match)."""
+
+
+def _check_start(bag: Path, command_topic: str) -> None:
+    """Refuse a bag whose odometry starts after its first command (the run's start is lost)."""
+    from robodyn_ros.bag import BagReader
+    with BagReader(bag) as reader:
+        first = {name: next((t for _, t, _ in reader.messages([name])), None)
+                 for name in ('/odom', '/' + command_topic)}
+    if first['/odom'] is None or first['/' + command_topic] is None \
+            or first['/odom'] > first['/' + command_topic]:
+        raise LateStart(f'{bag}: odom recorded from {first["/odom"]}, after the first command '
+                        f'({first["/" + command_topic]})')
 
 
 def main() -> int:
@@ -124,8 +142,15 @@ def main() -> int:
     cases = parser.parse_args().cases or list(CASES)
     with tempfile.TemporaryDirectory(prefix='robodyn-golden-') as tmp:
         for name in cases:
-            print(f'== {name}')
-            record_case(name, Path(tmp))
+            for attempt in range(1, 4):
+                print(f'== {name}' + (f' (attempt {attempt})' if attempt > 1 else ''))
+                try:
+                    record_case(name, Path(tmp))
+                    break
+                except LateStart as err:  # a loaded machine: the recorder matched odom late
+                    print(err)
+            else:
+                raise RuntimeError(f'{name}: the recording started late three times')
     total = sum(f.stat().st_size for f in DATA.rglob('*') if f.is_file())
     print(f'test/data: {total / 1024:.0f} KiB in total')
     return 0

@@ -123,7 +123,7 @@ def compare(result: ReplayResult, *, tolerance_position: float | None = None,
     """
     Compare replayed and recorded poses tick by tick.
 
-    Tolerances default to ``APPLIED_TOLERANCE`` for a ``cmd_vel_applied`` replay and to
+    Tolerances default to ``APPLIED_TOLERANCE`` for a replay of the applied input and to
     :func:`quantisation_tolerance` for raw commands; an explicit value overrides.
     """
     position, heading = errors(result)
@@ -132,7 +132,8 @@ def compare(result: ReplayResult, *, tolerance_position: float | None = None,
                           f'{len(position)} tick(s) to compare; a comparison needs at least '
                           f'{MIN_TICKS}')
     if result.recording.command_kind == 'applied':
-        tol_p, tol_h, source = APPLIED_TOLERANCE, APPLIED_TOLERANCE, 'cmd_vel_applied: exact'
+        tol_p, tol_h = APPLIED_TOLERANCE, APPLIED_TOLERANCE
+        source = f'{result.recording.command_topic.strip("/")}: exact'
     elif result.recording.command_kind == 'odometry':
         tol_p, tol_h = quantisation_tolerance(result)
         source = 'odometry only: one-interval bound of its twist changes'

@@ -19,9 +19,13 @@ Command topics:
   else accepted at min(stamp, t_k); an unstamped one is accepted at t_k (its timeout runs
   from there); non-finite ones are rejected; the engine limits (``RobotSpec.twist_limits``)
   and maps the twist at every tick.
-- ``cmd_vel_applied`` (TwistStamped stamped with the tick time): ``angular.x, angular.y``
-  carry the model input the node applied at that tick (doc/node.md); replaying it reproduces
-  the recorded odometry to rounding.
+- ``cmd_input_applied`` (Float64MultiArray, one row per tick, layout ``core.applied``): the
+  tick's stamp, the reset epoch and the model input the node applied at that tick; replaying
+  it reproduces the recorded odometry to rounding. Bags from before that topic carry the
+  same input in ``cmd_vel_applied`` (TwistStamped stamped with the tick time: u in
+  ``angular.x, angular.y``, the epoch in ``linear.z``), replayed the same way; in a bag that
+  has ``cmd_input_applied``, ``cmd_vel_applied`` is the applied body twist only, so asking for
+  it replays ``cmd_input_applied`` (a note says so).
 - ``wheel_speeds`` (Float64MultiArray ``[left, right]`` rad/s, diff_drive only), mapped on
   arrival.
 - ``ackermann_cmd`` (ackermann_msgs/AckermannDriveStamped, bicycle with ``command_type:
@@ -48,24 +52,27 @@ from robodyn_ros.bag.spacing import Spacing, substep_dt, substeps
 from robodyn_ros.core import (
     CoreError, get_model, RobotSpec, stamp_is_stale, tick_period_ns, TickEngine,
     wheel_speeds_to_input)
+from robodyn_ros.core.applied import APPLIED_INPUT_TOPIC, parse_applied_input
 from robodyn_ros.core.frames import quaternion_to_yaw
 
 TWIST = 'geometry_msgs/msg/Twist'
 TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
-WHEELS = 'std_msgs/msg/Float64MultiArray'
+FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'
+WHEELS = FLOAT64_ARRAY
 ACKERMANN = 'ackermann_msgs/msg/AckermannDriveStamped'
 ODOMETRY = 'nav_msgs/msg/Odometry'
 POSE_STAMPED = 'geometry_msgs/msg/PoseStamped'
 POSE_COV_STAMPED = 'geometry_msgs/msg/PoseWithCovarianceStamped'
 
-COMMAND_TOPICS = ('cmd_vel_applied', 'cmd_vel', 'wheel_speeds', 'ackermann_cmd')
+COMMAND_TOPICS = (APPLIED_INPUT_TOPIC, 'cmd_vel_applied', 'cmd_vel', 'wheel_speeds',
+                  'ackermann_cmd')
 """Command topics in the order ``regress`` picks the first one present."""
 
 AT_TICK = np.iinfo(np.int64).max
 """``Recording.accept_ns`` of an unstamped command: accepted at the tick that takes it."""
 
 APPLIED_TOLERANCE = 1e-9
-"""Position [m] and heading [rad] tolerance of a ``cmd_vel_applied`` replay."""
+"""Position [m] and heading [rad] tolerance of a replay of the applied input."""
 
 
 class ReplayError(BagError):
@@ -188,7 +195,15 @@ def command_note(topic: str) -> str | None:
             f'{topic} (--command TOPIC to choose another)')
 
 
+def _is_applied_input(topic: str) -> bool:
+    return topic.rstrip('/').endswith(APPLIED_INPUT_TOPIC)
+
+
 def _command_kind(topic: str, msgtype: str) -> str:
+    if _is_applied_input(topic):
+        if msgtype != FLOAT64_ARRAY:
+            raise TopicTypeError(f'{topic} holds {msgtype}, expected {FLOAT64_ARRAY}')
+        return 'applied'
     if msgtype == WHEELS:
         return 'wheels'
     if msgtype == ACKERMANN:
@@ -207,8 +222,9 @@ class _Sources:
     command: TopicInfo
     kind: str
     odom: TopicInfo | None
-    applied: TopicInfo | None
+    applied: TopicInfo | None  # the applied input beside raw commands (start, noise)
     teleport: TopicInfo | None
+    note: str | None = None  # a topic replaced by another, for the user
 
     def names(self) -> list[str]:
         """Return the topic names to read."""
@@ -238,16 +254,25 @@ def _sources(reader: BagReader, command_topic: str | None, odom_topic: str,
              require_odom: bool) -> _Sources:
     cmd_info = reader.topic(command_topic or pick_command_topic(reader),
                             (TWIST, TWIST_STAMPED, WHEELS, ACKERMANN))
+    inputs = _find(reader, APPLIED_INPUT_TOPIC)
+    if inputs is not None and inputs.msgtype != FLOAT64_ARRAY:
+        inputs = None
+    note = None
+    if inputs is not None and cmd_info.name.rstrip('/').endswith('cmd_vel_applied'):
+        note = (f'{cmd_info.name} holds the applied body twist only in this bag: replaying '
+                f'the applied input from {inputs.name}')
+        cmd_info = inputs
     try:
         odom_info: TopicInfo | None = reader.topic(odom_topic, (ODOMETRY,))
     except TopicNotFoundError:
         if require_odom:
             raise
         odom_info = None
-    applied_info = None
-    for candidate in ('/cmd_vel_applied', 'cmd_vel_applied'):
+    applied_info = inputs if inputs is not None and inputs.name != cmd_info.name else None
+    for candidate in ('/cmd_vel_applied', 'cmd_vel_applied'):  # before cmd_input_applied
         info = reader.topics.get(candidate)
-        if info is not None and info.msgtype == TWIST_STAMPED and info.name != cmd_info.name:
+        if inputs is None and info is not None and info.msgtype == TWIST_STAMPED \
+                and info.name != cmd_info.name:
             applied_info = info
     teleport_info = None
     for candidate in ('/initialpose', 'initialpose'):
@@ -255,7 +280,7 @@ def _sources(reader: BagReader, command_topic: str | None, odom_topic: str,
         if info is not None and info.msgtype == POSE_COV_STAMPED:
             teleport_info = info
     return _Sources(cmd_info, _command_kind(cmd_info.name, cmd_info.msgtype), odom_info,
-                    applied_info, teleport_info)
+                    applied_info, teleport_info, note)
 
 
 def _decode(reader: BagReader, src: _Sources, model: str,
@@ -283,9 +308,15 @@ def _decode(reader: BagReader, src: _Sources, model: str,
                 raw.teleport_ns.append(t_receive)
                 raw.teleports.append((values[0], values[1], yaw))
         elif src.applied is not None and topic == src.applied.name:
-            stamp, fields = _twist_stamped(reader, data)
+            stamp, _, u = _applied(reader, src.applied.name, data)
             raw.applied_ns.append(stamp)
-            raw.applied.append((fields[3], fields[4]))
+            raw.applied.append((u[0], u[1]))
+        elif src.kind == 'applied':  # taken at its tick stamp, in the odometry's clock
+            stamp, epoch, u = _applied(reader, src.command.name, data)
+            raw.cmd_receive.append(stamp)
+            raw.cmd_stamp.append(stamp)
+            raw.cmd.append((u[0], u[1]))
+            raw.epochs.append(epoch)
         elif src.kind == 'wheels':
             values = list(decode(WHEELS, data).data)
             if len(values) != 2 or not all(math.isfinite(v) for v in values):
@@ -312,12 +343,7 @@ def _decode(reader: BagReader, src: _Sources, model: str,
         else:
             stamp, fields = _twist_stamped(reader, data) if stamped \
                 else (0, _twist(reader, data))
-            if src.kind == 'applied':  # taken at its tick stamp, in the odometry's clock
-                raw.cmd_receive.append(stamp)
-                raw.cmd_stamp.append(stamp)
-                raw.cmd.append((fields[3], fields[4]))
-                raw.epochs.append(fields[2])
-            elif not all(math.isfinite(v) for v in fields):
+            if not all(math.isfinite(v) for v in fields):
                 raw.rejected += 1
             else:
                 raw.cmd_receive.append(t_receive)
@@ -390,9 +416,9 @@ def _assemble(raw: _Raw, src: _Sources, clock: clocks.ClockCheck) -> Recording:
         epoch=np.array(raw.epochs)[cmd_order] if src.kind == 'applied' else None,
         clock=clock,
     )
-    note = command_note(src.command.name)
-    if note:
-        rec.notes.append(note)
+    for note in (src.note, command_note(src.command.name)):
+        if note:
+            rec.notes.append(note)
     if raw.teleport_ns:
         rec.initialpose_ns = np.array(raw.teleport_ns, dtype=np.int64)
         rec.initialpose = np.array(raw.teleports, dtype=float).reshape(-1, 3)
@@ -487,6 +513,24 @@ def _twist_stamped(reader: BagReader, data: bytes) -> tuple[int, tuple[float, ..
     msg = reader.decode(TWIST_STAMPED, data)
     return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
             _twist_tuple(msg.twist))
+
+
+def _applied(reader: BagReader, topic: str, data: bytes) -> tuple[int, float, list[float]]:
+    """
+    Return (tick stamp [ns], reset epoch, applied input u) of one applied-input message.
+
+    ``cmd_input_applied`` rows (``core.applied``); in a bag from before that topic,
+    ``cmd_vel_applied`` (stamp in the header, epoch in linear.z, u in angular.x / angular.y).
+    """
+    if not _is_applied_input(topic):
+        stamp, fields = _twist_stamped(reader, data)
+        return stamp, fields[2], [fields[3], fields[4]]
+    msg = reader.decode(FLOAT64_ARRAY, data)
+    label = msg.layout.dim[0].label if len(msg.layout.dim) else ''
+    try:
+        return parse_applied_input(label, list(msg.data))
+    except CoreError as err:
+        raise BagFormatError(f'{topic}: {err}') from None
 
 
 def _twist(reader: BagReader, data: bytes) -> tuple[float, ...]:

@@ -163,9 +163,10 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('-p', '--param', dest='overrides', action='append', default=[],
                         metavar='NAME:=VALUE', help='override one parameter (repeatable)')
     parser.add_argument('--command', metavar='TOPIC',
-                        help='command topic to replay: cmd_vel_applied, cmd_vel, wheel_speeds '
-                             'or any Twist topic (default: the first of those three in the '
-                             'bag, else its only Twist topic)')
+                        help='command topic to replay: cmd_input_applied (cmd_vel_applied in '
+                             'older bags), cmd_vel, wheel_speeds, ackermann_cmd or any Twist '
+                             'topic (default: the first of those in the bag, else its only '
+                             'Twist topic)')
     parser.add_argument('--odom', default='odom', metavar='TOPIC',
                         help='recorded odometry; its stamps are the tick times (default: odom)')
     parser.add_argument('--odometry-only', action='store_true',

@@ -4,10 +4,11 @@
     record [-o BAG] [TOPIC ...] [--storage sqlite3] [--duration S] [--max-messages N]
            [--type TOPIC:=pkg/msg/Type] [--params-file config/x.yaml] [--overwrite]
 
-Default topics: cmd_vel, cmd_vel_applied, wheel_speeds, ackermann_cmd, odom, pose,
-joint_states, /tf and /tf_static (so a recording opens in tools that expect TF; /tf_static
-only when some node publishes it, recorded transient local so a static transform sent before
-the start is kept, and never warned about). Messages are taken raw (``raw=True``, serialised
+Default topics: cmd_vel, cmd_vel_applied, cmd_input_applied (the applied model input, what an
+exact replay needs), wheel_speeds, ackermann_cmd, odom, pose, joint_states, /tf and /tf_static
+(so a recording opens in tools that expect TF; /tf_static only when some node publishes it,
+recorded transient local so a static transform sent before the start is kept, and never
+warned about). Messages are taken raw (``raw=True``, serialised
 CDR bytes straight into the bag) with the rmw receive timestamp; each topic's offered QoS
 profiles (of the publishers present at its first message) and its Jazzy message definition
 and RIHS01 type hash go into the bag.
@@ -56,8 +57,8 @@ from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, EXIT_ERROR, EXIT_FAIL, E
 from robodyn_ros.node.cmdline import init_rclpy, split_ros_args, stop_on_signals, StopRequest
 
 PROG = 'record'
-DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'wheel_speeds', 'ackermann_cmd', 'odom', 'pose',
-                  'joint_states', '/tf', '/tf_static')
+DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'cmd_input_applied', 'wheel_speeds',
+                  'ackermann_cmd', 'odom', 'pose', 'joint_states', '/tf', '/tf_static')
 #: Topics recorded when present without a warning when absent (most graphs have no static TF).
 QUIET_WHEN_ABSENT = frozenset({'/tf_static'})
 GRAPH_POLL = 0.1  # [s]

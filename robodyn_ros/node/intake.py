@@ -21,7 +21,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from .convert import all_finite, pose_fields, twist_fields
+from .convert import all_finite, pose_values, twist_values
 from .outputs import QOS
 from .params import MAX_POSITION, ParamError
 from ..core.engine import Refusal, TickEngine
@@ -143,14 +143,14 @@ class CommandIntake:
     # --- messages ----------------------------------------------------------------------------
 
     def _on_twist(self, msg: Twist, now_ns: int) -> None:
-        if not all_finite(twist_fields(msg)):
-            self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_fields(msg)}')
+        if not all_finite(twist_values(msg)):
+            self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_values(msg)}')
             return
         self._offer('cmd_vel', self._engine.offer_twist, msg.linear.x, msg.angular.z, now_ns)
 
     def _on_twist_stamped(self, msg: TwistStamped, now_ns: int) -> None:
-        if not all_finite(twist_fields(msg.twist)):
-            self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_fields(msg.twist)}')
+        if not all_finite(twist_values(msg.twist)):
+            self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_values(msg.twist)}')
             return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self._offer('cmd_vel', self._engine.offer_twist, msg.twist.linear.x,
@@ -188,7 +188,7 @@ class CommandIntake:
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
         """Teleport to the pose at rest (RViz "2D Pose Estimate")."""
-        fields = pose_fields(msg.pose.pose)
+        fields = pose_values(msg.pose.pose)
         try:
             if not (all_finite(fields) and all_finite(msg.pose.covariance)):
                 raise ValueError('a NaN or Inf field')

@@ -1,5 +1,5 @@
 """
-What one robot publishes per tick: odom, pose, joint_states, cmd_vel_applied and the TF.
+What one robot publishes per tick: odom, pose, joint_states, the applied command and TF.
 
 ``RobotOutputs`` owns the publishers and the reused messages of one robot. ``configure(cfg)``
 writes a configuration's constant fields (frame ids, covariances, joint names) into message
@@ -12,9 +12,9 @@ wheel)`` sends everything stamped ``stamp_ns`` (outside the lock: it never block
 executor).
 
 Message layouts (doc/node.md): odom's twist is the body twist in the body frame (REP-105);
-cmd_vel_applied (TwistStamped, body frame) is the applied body twist in ``linear.x`` /
-``linear.y`` / ``angular.z``, the raw model input u in ``angular.x`` / ``angular.y`` and the
-reset epoch in ``linear.z``.
+cmd_vel_applied (TwistStamped, body frame) is the applied body twist only (``linear.x``,
+``linear.y``, ``angular.z``; the other fields zero); cmd_input_applied (Float64MultiArray) is
+the raw model input u and the reset epoch, laid out by ``core.applied`` (labelled, stamped).
 """
 
 from __future__ import annotations
@@ -24,10 +24,14 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from robodyn_ros.cdr_patch import PatchTemplate
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .params import SimConfig
 from .patched import PatchedMessage
+from ..core.applied import applied_input_label, applied_input_row, APPLIED_INPUT_TOPIC
 from ..core.commands import wheel_rates
 from ..core.engine import TickResult
 from ..core.frames import yaw_to_quaternion
@@ -58,8 +62,26 @@ ODOM_FIELDS = STAMP_FIELDS + pose_fields('pose.pose.') + (
     ('twist.twist.linear.x', 'd'), ('twist.twist.linear.y', 'd'), ('twist.twist.angular.z', 'd'))
 POSE_FIELDS = STAMP_FIELDS + pose_fields('pose.')
 APPLIED_FIELDS = STAMP_FIELDS + tuple(
-    (f'twist.{name}', 'd') for name in ('linear.x', 'linear.y', 'linear.z', 'angular.x',
-                                        'angular.y', 'angular.z'))
+    (f'twist.{name}', 'd') for name in ('linear.x', 'linear.y', 'angular.z'))
+
+
+class _PatchedArray:
+    """A Float64MultiArray of a fixed length, serialised once, its data rewritten per publish."""
+
+    def __init__(self, msg: Float64MultiArray, size: int) -> None:
+        self.message = msg
+        self._template = PatchTemplate(['d'] * size, self._serialise)
+
+    def _serialise(self, values: list[float]) -> bytes:
+        self.message.data = values
+        return serialize_message(self.message)
+
+    def with_values(self, values: list[float]) -> Any:
+        """Return what to publish: the bytes (or the message) with ``data = values``."""
+        if self._template.ready:
+            return self._template.render(*values)
+        self.message.data = values
+        return self.message
 
 
 class RobotOutputs:
@@ -76,6 +98,7 @@ class RobotOutputs:
         self._pose_pub = node.create_publisher(PoseStamped, 'pose', QOS)
         self._joint_pub = node.create_publisher(JointState, 'joint_states', QOS)
         self._applied_pub = node.create_publisher(TwistStamped, 'cmd_vel_applied', QOS)
+        self._input_pub = node.create_publisher(Float64MultiArray, APPLIED_INPUT_TOPIC, QOS)
         self._joints = JointState()
         # One stamp object shared by joint_states and TF (a message field holds a reference).
         self._stamp = self._joints.header.stamp
@@ -121,6 +144,11 @@ class RobotOutputs:
         self._odom = PatchedMessage(odom, ODOM_FIELDS)
         self._pose = PatchedMessage(pose, POSE_FIELDS)
         self._applied = PatchedMessage(applied, APPLIED_FIELDS)
+        label = applied_input_label(robot.model)
+        size = label.count(',') + 1
+        rows = Float64MultiArray()
+        rows.layout.dim = [MultiArrayDimension(label=label, size=size, stride=size)]
+        self._input = _PatchedArray(rows, size)
         self._joints.name = list(cfg.joint_names)
         self._set_tf_frames(cfg)
         self._model = robot.model
@@ -167,8 +195,9 @@ class RobotOutputs:
                                                       vx, vy, wz))
         if self._publish_pose:
             self._pose_pub.publish(self._pose.with_values(sec, nanosec, px, py, qx, qy, qz, qw))
-        self._applied_pub.publish(self._applied.with_values(
-            sec, nanosec, vx, vy, float(result.epoch), u[0], u[1], wz))
+        self._applied_pub.publish(self._applied.with_values(sec, nanosec, vx, vy, wz))
+        self._input_pub.publish(self._input.with_values(
+            applied_input_row(stamp_ns, result.epoch, u)))
         stamp = self._stamp  # of joint_states and TF
         stamp.sec = sec
         stamp.nanosec = nanosec

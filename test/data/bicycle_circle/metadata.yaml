@@ -10,23 +10,23 @@ rosbag2_bagfile_information:
       0.5\n    odom_frame_id: odom\n    base_frame_id: base_link\n    publish_joint_states:
       false\n"
   duration:
-    nanoseconds: 9298032939
+    nanoseconds: 10360174148
   files:
   - duration:
-      nanoseconds: 9298032939
-    message_count: 1963
+      nanoseconds: 10360174148
+    message_count: 3210
     path: bicycle_circle.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797156951561303764
-  message_count: 1963
+      nanoseconds_since_epoch: 1797297571511368947
+  message_count: 3210
   relative_file_paths:
   - bicycle_circle.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797156951561303764
+    nanoseconds_since_epoch: 1797297571511368947
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 931
+  - message_count: 1037
     topic_metadata:
       name: /cmd_vel_applied
       offered_qos_profiles:
@@ -49,7 +49,30 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/TwistStamped
       type_description_hash: 
         RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64
-  - message_count: 929
+  - message_count: 1037
+    topic_metadata:
+      name: /cmd_input_applied
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/Float64MultiArray
+      type_description_hash: 
+        RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+  - message_count: 1037
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -72,7 +95,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 103
+  - message_count: 99
     topic_metadata:
       name: /cmd_vel
       offered_qos_profiles:

@@ -10,23 +10,23 @@ rosbag2_bagfile_information:
       0.5\n    odom_frame_id: odom\n    base_frame_id: base_link\n    publish_joint_states:
       false\n"
   duration:
-    nanoseconds: 11019682812
+    nanoseconds: 8669680134
   files:
   - duration:
-      nanoseconds: 11019682812
-    message_count: 2327
+      nanoseconds: 8669680134
+    message_count: 2720
     path: bicycle_slalom.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797156962991977087
-  message_count: 2327
+      nanoseconds_since_epoch: 1797298017398594446
+  message_count: 2720
   relative_file_paths:
   - bicycle_slalom.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797156962991977087
+    nanoseconds_since_epoch: 1797298017398594446
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 1103
+  - message_count: 868
     topic_metadata:
       name: /cmd_vel_applied
       offered_qos_profiles:
@@ -49,7 +49,30 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/TwistStamped
       type_description_hash: 
         RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64
-  - message_count: 1102
+  - message_count: 868
+    topic_metadata:
+      name: /cmd_input_applied
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/Float64MultiArray
+      type_description_hash: 
+        RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+  - message_count: 868
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -72,7 +95,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 122
+  - message_count: 116
     topic_metadata:
       name: /cmd_vel
       offered_qos_profiles:

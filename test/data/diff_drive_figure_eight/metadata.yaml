@@ -14,23 +14,23 @@ rosbag2_bagfile_information:
       \    - 0.001\n    - 0.0\n    - 0.0\n    - 0.0\n    - 0.0\n    - 0.01\n    process_noise_std:\n\
       \    - 0.002\n    - 0.002\n    - 0.004\n    noise_seed: 7\n"
   duration:
-    nanoseconds: 17519826547
+    nanoseconds: 17462489491
   files:
   - duration:
-      nanoseconds: 17519826547
-    message_count: 2007
+      nanoseconds: 17462489491
+    message_count: 2866
     path: diff_drive_figure_eight.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797156932070457716
-  message_count: 2007
+      nanoseconds_since_epoch: 1797297983178817109
+  message_count: 2866
   relative_file_paths:
   - diff_drive_figure_eight.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797156932070457716
+    nanoseconds_since_epoch: 1797297983178817109
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 877
+  - message_count: 874
     topic_metadata:
       name: /cmd_vel_applied
       offered_qos_profiles:
@@ -53,7 +53,30 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/TwistStamped
       type_description_hash: 
         RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64
-  - message_count: 876
+  - message_count: 873
+    topic_metadata:
+      name: /cmd_input_applied
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/Float64MultiArray
+      type_description_hash: 
+        RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+  - message_count: 873
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -76,7 +99,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 254
+  - message_count: 246
     topic_metadata:
       name: /cmd_vel
       offered_qos_profiles:

@@ -13,23 +13,23 @@ rosbag2_bagfile_information:
       \ twist_covariance_diagonal:\n    - 0.001\n    - 0.0\n    - 0.0\n    - 0.0\n\
       \    - 0.0\n    - 0.01\n"
   duration:
-    nanoseconds: 10680023640
+    nanoseconds: 10386333551
   files:
   - duration:
-      nanoseconds: 10680023640
-    message_count: 1192
+      nanoseconds: 10386333551
+    message_count: 1669
     path: diff_drive_wheel_speeds.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797156989674921852
-  message_count: 1192
+      nanoseconds_since_epoch: 1797297924586872457
+  message_count: 1669
   relative_file_paths:
   - diff_drive_wheel_speeds.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797156989674921852
+    nanoseconds_since_epoch: 1797297924586872457
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 535
+  - message_count: 516
     topic_metadata:
       name: /cmd_vel_applied
       offered_qos_profiles:
@@ -52,7 +52,30 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/TwistStamped
       type_description_hash: 
         RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64
-  - message_count: 534
+  - message_count: 516
+    topic_metadata:
+      name: /cmd_input_applied
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/Float64MultiArray
+      type_description_hash: 
+        RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+  - message_count: 516
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -75,7 +98,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 123
+  - message_count: 121
     topic_metadata:
       name: /wheel_speeds
       offered_qos_profiles:

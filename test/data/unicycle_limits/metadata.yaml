@@ -8,23 +8,23 @@ rosbag2_bagfile_information:
       1.0\n    cmd_vel_timeout: 0.5\n    odom_frame_id: odom\n    base_frame_id: base_link\n\
       \    publish_joint_states: false\n"
   duration:
-    nanoseconds: 10680316274
+    nanoseconds: 10940404164
   files:
   - duration:
-      nanoseconds: 10680316274
-    message_count: 1190
+      nanoseconds: 10940404164
+    message_count: 1764
     path: unicycle_limits.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797156976417346031
-  message_count: 1190
+      nanoseconds_since_epoch: 1797298031205795575
+  message_count: 1764
   relative_file_paths:
   - unicycle_limits.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797156976417346031
+    nanoseconds_since_epoch: 1797298031205795575
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 535
+  - message_count: 548
     topic_metadata:
       name: /cmd_vel_applied
       offered_qos_profiles:
@@ -47,7 +47,30 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/TwistStamped
       type_description_hash: 
         RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64
-  - message_count: 534
+  - message_count: 547
+    topic_metadata:
+      name: /cmd_input_applied
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/Float64MultiArray
+      type_description_hash: 
+        RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+  - message_count: 548
     topic_metadata:
       name: /odom
       offered_qos_profiles:
