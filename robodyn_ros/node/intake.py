@@ -172,8 +172,8 @@ class CommandIntake:
             self._reject('nan', f'ackermann_cmd with a NaN or Inf field: {fields}')
             return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._offer('ackermann_cmd', self._engine.offer_input,
-                    (drive.speed, drive.steering_angle), now_ns, stamp_ns)
+        self._offer('ackermann_cmd', self._engine.offer_ackermann, drive.speed,
+                    drive.steering_angle, now_ns, stamp_ns)
 
     def _on_wheels(self, msg: Float64MultiArray, now_ns: int) -> None:
         data = list(msg.data)
@@ -207,5 +207,5 @@ class CommandIntake:
         with self._node.lock:
             self._engine.teleport(fields[0], fields[1], yaw)
             self.mark_reset()
-        self._node.get_logger().info(f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
-                                     f'yaw={yaw:.6g} at rest')
+        self._node.info('teleports', f'teleported to x={fields[0]:.6g} y={fields[1]:.6g} '
+                        f'yaw={yaw:.6g} at rest')
