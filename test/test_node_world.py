@@ -332,9 +332,9 @@ def test_regress_replays_a_recorded_collision_with_the_map(room_map, tmp_path):
             Probe(lease.domain_id, 'world_regress_probe') as probe:
         probe.wait_for('odom', Odometry, timeout=20.0)
         with RosProcess(lease.domain_id, exe_path('record'),
-                        args=['-o', str(bag), 'cmd_vel_applied', 'odom']) as rec:
+                        args=['-o', str(bag), 'cmd_input_applied', 'odom']) as rec:
             rec.wait_for_output('recording')
-            probe.wait_until(lambda: probe.node.count_subscribers('cmd_vel_applied') > 0
+            probe.wait_until(lambda: probe.node.count_subscribers('cmd_input_applied') > 0
                              and probe.node.count_subscribers('odom') > 0, 10.0, 'recorder')
             probe.wait_for_subscriber('cmd_vel', Twist)
             pub = probe.publisher('cmd_vel', Twist)
