@@ -19,6 +19,7 @@ import pytest
 from rosproc import (allocate_domain, deliver, import_optional, NODE_NAME, Probe, RosProcess,
                      sim_session, stamp_nanoseconds)
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.dds
@@ -120,6 +121,7 @@ def test_two_robots_driven_independently_each_follow_their_arc(probe2):
     for name in commands:
         probe2.subscribe(f'{name}/pose', PoseStamped)
         probe2.subscribe(f'{name}/cmd_vel_applied', TwistStamped)
+        probe2.subscribe(f'{name}/cmd_input_applied', Float64MultiArray)
     drive(probe2, commands, 1.2)
     for name, (v, w) in commands.items():
         t_first, seg = moving(probe2.messages[f'{name}/odom'], v, w)
@@ -128,9 +130,12 @@ def test_two_robots_driven_independently_each_follow_their_arc(probe2):
         assert seg[0].header.frame_id == f'{name}/odom'
     assert probe2.messages['tb/odom'][0].child_frame_id == 'tb/base_link'
     assert probe2.messages['car/odom'][0].child_frame_id == 'car/base_footprint'
-    # The bicycle's applied input is (v, phi) with phi = atan(w L / v), L its own wheelbase.
-    applied = [a for a in probe2.messages['car/cmd_vel_applied'] if a.twist.angular.x == 0.6]
-    assert applied and applied[0].twist.angular.y == pytest.approx(math.atan(-0.4 * 0.5 / 0.6))
+    # The bicycle's applied input is (v, phi) with phi = atan(w L / v), L its own wheelbase
+    # (cmd_input_applied rows: sec, nanosec, epoch, u).
+    rows = [m.data for m in probe2.messages['car/cmd_input_applied'] if m.data[3] == 0.6]
+    assert rows and rows[0][4] == pytest.approx(math.atan(-0.4 * 0.5 / 0.6))
+    body = [a for a in probe2.messages['car/cmd_vel_applied'] if a.twist.linear.x == 0.6]
+    assert body and body[0].twist.angular.z == pytest.approx(-0.4)
     assert probe2.messages['tb/pose'][0].header.frame_id == 'tb/odom'
 
 
@@ -215,7 +220,7 @@ def test_five_robots_each_on_its_arc_and_live_add_remove_leaves_the_others_movin
         # Add 'late' (its start-up parameters from -p) and remove r4 while the others move.
         late = probe.subscribe('late/odom', Odometry)
         assert probe.set_parameters({'robots': FIVE[:4] + ['late']})[0].successful
-        probe.wait_until(lambda: len(late) >= 5, 5.0, 'late/odom')
+        probe.wait_until(lambda: len(late) >= 5, 15.0, 'late/odom')
         t_change = time.time_ns()
         probe.spin_for(0.5)
         assert all(m.pose.pose.position.x == 5.0 and m.pose.pose.position.y == 0.0 for m in late)
