@@ -17,31 +17,11 @@ import os
 import platform
 import time
 
+from benchtools import best_time, table
 import numpy as np
 from robodyn_ros.core import InputLimits, INTEGRATORS, MODELS, rollout, Simulator, step
 
 T_END = 10.0  # [s], textbook IVP horizon
-
-
-def table(title, header, rows):
-    """Print a plain-text table."""
-    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
-    print(f'\n{title}')
-    print('  '.join(str(h).rjust(w) for h, w in zip(header, widths)))
-    print('  '.join('-' * w for w in widths))
-    for row in rows:
-        print('  '.join(str(c).rjust(w) for c, w in zip(row, widths)))
-
-
-def best_time(fn, repeats=5):
-    """Best wall time of fn() over a few repeats [s]."""
-    fn()  # warm-up (caches, first-touch memory)
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 # --- 1. textbook IVP -------------------------------------------------------------------------

@@ -22,21 +22,12 @@ import os
 import platform
 import time
 
+from benchtools import table
 import numpy as np
 from robodyn_ros.core import batch_step, FleetEngine, get_model, RobotSpec, TickEngine
 
 T0 = 1_000_000_000_000  # [ns]
 DT_NS = 20_000_000  # 50 Hz
-
-
-def table(title, header, rows):
-    """Print a plain-text table."""
-    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
-    print(f'\n{title}')
-    print('  '.join(str(h).rjust(w) for h, w in zip(header, widths)))
-    print('  '.join('-' * w for w in widths))
-    for row in rows:
-        print('  '.join(str(c).rjust(w) for c, w in zip(row, widths)))
 
 
 def per_tick(fn, budget):

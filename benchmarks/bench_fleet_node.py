@@ -35,6 +35,7 @@ import sys
 import tempfile
 import time
 
+from benchtools import cpu_ns
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TransformStamped, TwistStamped
 from nav_msgs.msg import Odometry
@@ -44,17 +45,6 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / 'test'))
 import rosproc  # noqa: E402, I100
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def cpu_ns(pid: int) -> int:
-    """Return CPU time [ns] of every thread of a process so far."""
-    total = 0
-    for task in pathlib.Path(f'/proc/{pid}/task').iterdir():
-        try:
-            total += int((task / 'schedstat').read_text().split()[0])
-        except (OSError, ValueError):
-            pass
-    return total
 
 
 def fleet_yaml(n: int, rate: float) -> str:

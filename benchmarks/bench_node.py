@@ -36,6 +36,7 @@ import subprocess
 import sys
 import time
 
+from benchtools import cpu_ns
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -50,17 +51,6 @@ FLOOD_HZ = 5000.0
 DRIVER = ''  # '' = the node's default; 'timer' = the executor-timer driver (comparison)
 PRIORITY = 0  # the node's tick_thread_priority (SCHED_FIFO; 0 = normal scheduling)
 SPIN = None  # the node's tick_spin [s] (None: its default)
-
-
-def cpu_ns(pid: int) -> int:
-    """Return CPU time [ns] of every thread of a process so far."""
-    total = 0
-    for task in pathlib.Path(f'/proc/{pid}/task').iterdir():
-        try:
-            total += int((task / 'schedstat').read_text().split()[0])
-        except (OSError, ValueError):
-            pass
-    return total
 
 
 def pct(values: list[float], q: float) -> float:

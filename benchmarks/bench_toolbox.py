@@ -20,34 +20,13 @@ import dataclasses
 import math
 import os
 import platform
-import time
 
+from benchtools import best_time, table
 import numpy as np
 from robodyn_ros.core import ADAPTIVE_METHODS, get_model, rollout, Simulator, step
 
 MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic', 'double_integrator')
 BATCH = 10_000
-
-
-def table(title, header, rows):
-    """Print a plain-text table."""
-    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
-    print(f'\n{title}')
-    print('  '.join(str(h).rjust(w) for h, w in zip(header, widths)))
-    print('  '.join('-' * w for w in widths))
-    for row in rows:
-        print('  '.join(str(c).rjust(w) for c, w in zip(row, widths)))
-
-
-def best_time(fn, repeats=5):
-    """Return the best wall time of fn() over a few repeats [s]."""
-    fn()
-    best = math.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def random_inputs(name, rng, shape):
