@@ -368,16 +368,19 @@ class Probe:
             self.executor.spin_once(timeout_sec=min(0.01, max(0.0, end - time.monotonic())))
 
     def wait_until(self, condition: Callable[[], bool], timeout: float,
-                   what: str = 'condition') -> None:
+                   what: str = 'condition', detail: Callable[[], str] | None = None) -> None:
         """
         Spin until ``condition()`` is true.
 
+        :param detail: called on a timeout, its text appended to the message (e.g. a node
+            process's ``output``, as it is then).
         :raises TimeoutError: ``timeout`` seconds passed first (the message names ``what``).
         """
         end = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > end:
-                raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+                extra = f':\n{detail()}' if detail is not None else ''
+                raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}{extra}')
             self.executor.spin_once(timeout_sec=0.01)
 
     def wait_for(self, topic: str, msg_type: Any, predicate: Callable[[Any], bool] | None = None,

@@ -26,6 +26,7 @@ RATE = 50.0  # [Hz]
 DT_NS = 20_000_000
 R, L = 0.05, 0.4  # wheel radius, separation [m]
 TIMEOUT = 0.5  # [s]
+DEADLINE = 30.0  # [s] to wait for an event that must come (returns as soon as it does)
 
 
 @pytest.fixture(scope='module')
@@ -77,6 +78,21 @@ def wheels(*values):
     return Float64MultiArray(data=[float(v) for v in values])
 
 
+def publish_until_stopped(probe, topic, msg, duration):
+    """
+    Publish ``msg`` for ``duration`` s, then wait for the timeout's zero-twist tick.
+
+    Every tick before it has then arrived (one writer delivers in order), so a check of the
+    moving ticks sees them all however late the probe's reader runs.
+    """
+    probe.publish_for(topic, msg, duration=duration)
+    t_last = time.time_ns()
+    odoms = probe.messages[f'{NS}/odom']
+    probe.wait_until(lambda: any(m.twist.twist.linear.x == 0.0 and m.twist.twist.angular.z == 0.0
+                                 and stamp_nanoseconds(m.header.stamp) > t_last
+                                 for m in odoms), DEADLINE, 'the timeout stop')
+
+
 def check_arc(odoms, v, w, tol=1e-9):
     """Every tick applying (v, w) lies on the arc; returns the number of such ticks."""
     seg = [m for m in odoms if m.twist.twist.linear.x != 0.0 or m.twist.twist.angular.z != 0.0]
@@ -99,10 +115,13 @@ def test_frames_compose_with_namespace_and_prefix(probe):
     assert (odom.header.frame_id, odom.child_frame_id) == ('robot1/odom', 'robot1/base_link')
     results = probe.set_parameters({'tf_frame_prefix': '/fleet/a/', 'base_frame_id': '/base'},
                                    node=f'{NS}/robodyn_sim')
+    t_set = time.time_ns()  # the change was applied before the node answered
     try:
         assert all(r.successful for r in results)
-        probe.clear()
-        odom = probe.wait_for(f'{NS}/odom', Odometry, count=2)[-1]
+        # Odoms queued before the change still arrive: only one stamped after the answer
+        # (a tick that started after the change) proves the new frames.
+        odom = probe.wait_for(f'{NS}/odom', Odometry,
+                              lambda m: stamp_nanoseconds(m.header.stamp) > t_set)[0]
         assert (odom.header.frame_id, odom.child_frame_id) == ('fleet/a/odom', 'fleet/a/base')
     finally:
         probe.set_parameters({'tf_frame_prefix': '', 'base_frame_id': 'base_link'},
@@ -111,7 +130,7 @@ def test_frames_compose_with_namespace_and_prefix(probe):
 
 def test_wheel_speeds_drive_and_joint_states(probe):
     left, right = 2.0, 5.0  # [rad/s]
-    probe.publish_for(f'{NS}/wheel_speeds', wheels(left, right), duration=0.8)
+    publish_until_stopped(probe, f'{NS}/wheel_speeds', wheels(left, right), 0.8)
     v, w = R * (right + left) / 2, R * (right - left) / L
     seg = check_arc(probe.messages[f'{NS}/odom'], v, w)
     t_first = stamp_nanoseconds(seg[0].header.stamp)
@@ -136,7 +155,8 @@ def test_wrong_length_and_nan_wheels_rejected(probe):
                 wheels(1.0, -math.inf)):
         probe.publish(f'{NS}/wheel_speeds', msg)
     probe.wait_for(f'{NS}/diagnostics', DiagnosticArray,
-                   lambda d: int(diagnostic_values(d)['commands rejected']) >= before + 5, 3.0)
+                   lambda d: int(diagnostic_values(d)['commands rejected']) >= before + 5,
+                   DEADLINE)
     for m in probe.messages[f'{NS}/odom']:
         p = m.pose.pose.position
         assert (p.x, p.y, m.twist.twist.linear.x) == (0.0, 0.0, 0.0)
@@ -150,10 +170,10 @@ def test_wrong_length_and_nan_wheels_rejected(probe):
 
 def test_twist_stamped_zero_and_fresh_stamps_drive(probe):
     v, w = 0.2, -0.5
-    probe.publish_for(f'{NS}/cmd_vel', stamped(probe, v, w), duration=0.5)  # zero stamp
+    publish_until_stopped(probe, f'{NS}/cmd_vel', stamped(probe, v, w), 0.5)  # zero stamp
     check_arc(probe.messages[f'{NS}/odom'], v, w)
     reset(probe)
-    probe.publish_for(f'{NS}/cmd_vel', stamped(probe, v, w, age=0.0), duration=0.5)
+    publish_until_stopped(probe, f'{NS}/cmd_vel', stamped(probe, v, w, age=0.0), 0.5)
     check_arc(probe.messages[f'{NS}/odom'], v, w)
 
 
@@ -165,7 +185,7 @@ def test_stale_twist_stamped_dropped(probe):
         probe.spin_for(0.05)
     probe.wait_for(f'{NS}/diagnostics', DiagnosticArray,
                    lambda d: int(diagnostic_values(d)['stale stamped commands']) >= before + 5,
-                   3.0)
+                   DEADLINE)
     assert all(m.twist.twist.linear.x == 0.0 and m.pose.pose.position.x == 0.0
                for m in probe.messages[f'{NS}/odom'])
 
@@ -179,7 +199,7 @@ def test_live_timeout_counts_from_the_command_stamp(probe):
         probe.publish(f'{NS}/cmd_vel', msg)
         odoms = probe.messages[f'{NS}/odom']
         probe.wait_until(lambda: any(stamp_nanoseconds(m.header.stamp) > t_cmd + 0.3e9
-                                     for m in odoms), 3.0, 'ticks past the timeout')
+                                     for m in odoms), DEADLINE, 'ticks past the timeout')
         moving = [stamp_nanoseconds(m.header.stamp) for m in odoms
                   if m.twist.twist.linear.x != 0.0]
         assert moving, 'the command was not applied'
@@ -232,7 +252,8 @@ def test_nan_and_inf_twist_stamped_rejected_state_untouched(probe):
     for msg in bad:
         probe.publish(f'{NS}/cmd_vel', msg)
     probe.wait_for(f'{NS}/diagnostics', DiagnosticArray,
-                   lambda d: int(diagnostic_values(d)['commands rejected']) >= before + 5, 3.0)
+                   lambda d: int(diagnostic_values(d)['commands rejected']) >= before + 5,
+                   DEADLINE)
     # The held command stays the last valid one; poses stay finite and on the arc.
     odoms = probe.messages[f'{NS}/odom']
     after = [m for m in odoms if stamp_nanoseconds(m.header.stamp) > t_bad]
@@ -253,7 +274,7 @@ def test_live_linear_acceleration_ramps_a_step_per_tick(probe):
         assert result.successful, result.reason
         probe.publish_for(f'{NS}/cmd_vel', stamped(probe, v_cmd, 0.0), duration=0.8)
         seg = probe.wait_for(f'{NS}/odom', Odometry, lambda m: m.twist.twist.linear.x != 0.0,
-                             timeout=5.0, count=30)
+                             timeout=DEADLINE, count=30)
         t_first = stamp_nanoseconds(seg[0].header.stamp)
         for m in seg:
             n = (stamp_nanoseconds(m.header.stamp) - t_first) // DT_NS + 1
@@ -262,7 +283,8 @@ def test_live_linear_acceleration_ramps_a_step_per_tick(probe):
         assert n >= 25  # the cruise phase was reached
         # The 19 ramp ticks are counted as limited, like the other limits' ticks.
         probe.wait_for(f'{NS}/diagnostics', DiagnosticArray,
-                       lambda d: int(diagnostic_values(d)['ticks limited']) >= before + 19, 3.0)
+                       lambda d: int(diagnostic_values(d)['ticks limited']) >= before + 19,
+                       DEADLINE)
     finally:
         (result,) = probe.set_parameters({'linear.x.max_acceleration': math.nan}, node=node)
     assert result.successful, result.reason

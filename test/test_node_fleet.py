@@ -11,7 +11,7 @@ import math
 import time
 import zlib
 
-from closed_forms import arc, yaw_of
+from closed_forms import assert_on_arc
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -27,6 +27,7 @@ pytestmark = pytest.mark.dds
 RATE = 50.0  # [Hz]
 DT_NS = 20_000_000
 TIMEOUT = 0.5  # [s]
+DEADLINE = 60.0  # [s] to wait for an event that must come (returns as soon as it does)
 
 
 def twist(v, w):
@@ -35,11 +36,6 @@ def twist(v, w):
     msg.linear.x = float(v)
     msg.angular.z = float(w)
     return msg
-
-
-def angle_diff(a, b):
-    """Smallest signed difference of two angles."""
-    return math.atan2(math.sin(a - b), math.cos(a - b))
 
 
 def moving(odoms, v, w, contiguous=True):
@@ -59,17 +55,6 @@ def moving(odoms, v, w, contiguous=True):
     else:
         assert all(d > 0 and d % DT_NS == 0 for d in steps), 'stamps off the tick grid'
     return stamps[0], seg
-
-
-def assert_on_arc(seg, t_first, start, v, w, tol=1e-9):
-    """Each pose equals the arc from ``start`` after (ticks since the first + 1) * dt."""
-    for m in seg:
-        n = (stamp_nanoseconds(m.header.stamp) - t_first) // DT_NS + 1
-        ex, ey, eth = arc(start, v, w, n / RATE)
-        p = m.pose.pose
-        assert p.position.x == pytest.approx(ex, abs=tol)
-        assert p.position.y == pytest.approx(ey, abs=tol)
-        assert abs(angle_diff(yaw_of(p.orientation), eth)) < tol
 
 
 def drive(probe, commands, duration):
@@ -123,10 +108,14 @@ def test_two_robots_driven_independently_each_follow_their_arc(probe2):
         probe2.subscribe(f'{name}/cmd_vel_applied', TwistStamped)
         probe2.subscribe(f'{name}/cmd_input_applied', Float64MultiArray)
     drive(probe2, commands, 1.2)
+    t_last = time.time_ns()
     for name, (v, w) in commands.items():
+        # The timeout's stop tick: every tick before it has arrived (one writer, in order).
+        probe2.wait_for(f'{name}/odom', Odometry, lambda m: m.twist.twist.linear.x == 0.0 and
+                        stamp_nanoseconds(m.header.stamp) > t_last, timeout=DEADLINE)
         t_first, seg = moving(probe2.messages[f'{name}/odom'], v, w)
         assert len(seg) >= 40
-        assert_on_arc(seg, t_first, TWO_X0[name], v, w)
+        assert_on_arc(seg, t_first, TWO_X0[name], v, w, RATE)
         assert seg[0].header.frame_id == f'{name}/odom'
     assert probe2.messages['tb/odom'][0].child_frame_id == 'tb/base_link'
     assert probe2.messages['car/odom'][0].child_frame_id == 'car/base_footprint'
@@ -142,7 +131,7 @@ def test_two_robots_driven_independently_each_follow_their_arc(probe2):
 def test_one_tf_message_per_tick_carries_every_robot(probe2):
     tf2_msgs = import_optional('tf2_msgs.msg', 'tf2_msgs')
     msgs = probe2.subscribe('/tf', tf2_msgs.TFMessage)
-    probe2.wait_until(lambda: len(msgs) >= 5, 5.0, '/tf messages')
+    probe2.wait_until(lambda: len(msgs) >= 5, DEADLINE, '/tf messages')
     for msg in msgs:
         pairs = [(t.header.frame_id, t.child_frame_id) for t in msg.transforms]
         assert pairs == [('tb/odom', 'tb/base_link'), ('car/odom', 'car/base_footprint')]
@@ -155,14 +144,14 @@ def test_reset_one_robot_leaves_the_other_moving(probe2):
     drive(probe2, {'tb': (0.3, 0.0), 'car': (0.3, 0.0)}, 0.6)
     assert probe2.call(Trigger, '/tb/reset', Trigger.Request()).success
     t_reset = time.time_ns()
-    probe2.spin_for(0.2)
-    after = [m for m in probe2.messages['tb/odom']
-             if stamp_nanoseconds(m.header.stamp) > t_reset + 2 * DT_NS]
-    assert after and after[-1].pose.pose.position.x == TWO_X0['tb'][0]
-    car = probe2.messages['car/odom'][-1].pose.pose.position.x
+    after = probe2.wait_for('tb/odom', Odometry, lambda m: stamp_nanoseconds(m.header.stamp) >
+                            t_reset + 2 * DT_NS, timeout=DEADLINE)
+    assert after[-1].pose.pose.position.x == TWO_X0['tb'][0]
+    car = probe2.wait_for('car/odom', Odometry, lambda m: stamp_nanoseconds(m.header.stamp) >
+                          t_reset + 2 * DT_NS, timeout=DEADLINE)[0].pose.pose.position.x
     assert car > TWO_X0['car'][0] + 0.1  # not reset (it stops on its own timeout later)
     probe2.wait_until(lambda: probe2.messages['car/odom'][-1].twist.twist.linear.x == 0.0,
-                      3.0, 'the car to time out')
+                      DEADLINE, 'the car to time out')
     assert probe2.call(Trigger, '/robodyn_sim/reset', Trigger.Request()).success
     t_reset = time.time_ns()
     probe2.wait_for('car/odom', Odometry, lambda m: stamp_nanoseconds(m.header.stamp) >
@@ -171,7 +160,7 @@ def test_reset_one_robot_leaves_the_other_moving(probe2):
 
 
 def test_diagnostics_one_status_per_robot_and_one_for_the_node(probe2):
-    array = probe2.wait_for('diagnostics', DiagnosticArray, timeout=5.0)[-1]
+    array = probe2.wait_for('diagnostics', DiagnosticArray, timeout=DEADLINE)[-1]
     names = [s.name for s in array.status]
     assert names == ['robodyn_sim: simulator', 'robodyn_sim: tb', 'robodyn_sim: car']
     node = {kv.key: kv.value for kv in array.status[0].values}
@@ -189,7 +178,7 @@ def test_per_robot_parameters_live_and_refusals_naming_them(probe2):
     # A valid live change of one robot takes effect: the bicycle's joint_states switched on.
     joints = probe2.subscribe('car/joint_states', JointState)
     assert probe2.set_parameters({'car.publish_joint_states': True})[0].successful
-    probe2.wait_until(lambda: len(joints) >= 3, 5.0, 'car/joint_states')
+    probe2.wait_until(lambda: len(joints) >= 3, DEADLINE, 'car/joint_states')
     for params, reason in [
             ({'car.wheelbase': -1.0}, 'car.wheelbase out of range'),  # the descriptor's range
             ({'car.model': 'unicycle'}, 'read-only'),
@@ -212,35 +201,49 @@ FIVE_PARAMS = {'robots': FIVE, 'model': 'unicycle', 'cmd_vel_timeout': 0.0,
 
 
 def test_five_robots_each_on_its_arc_and_live_add_remove_leaves_the_others_moving():
-    with sim_session(FIVE_PARAMS, ready_topic='r4/odom') as (_, probe):
+    with sim_session(FIVE_PARAMS, ready_topic='r4/odom') as (proc, probe):
         commands = {r: (0.1 * (i + 1), 0.2 * (i - 2)) for i, r in enumerate(FIVE)}
         for r in FIVE:
             probe.subscribe(f'{r}/odom', Odometry)
         drive(probe, commands, 1.0)  # timeout 0: they keep moving after this
         # Add 'late' (its start-up parameters from -p) and remove r4 while the others move.
+        # Each step waits on its own event (deadlines are generous: they cost nothing when
+        # the event comes, and a loaded machine makes declaring, discovery and delivery slow):
+        # the node's log line once the fleet changed, late's publisher in the graph, then
+        # its messages.
         late = probe.subscribe('late/odom', Odometry)
         assert probe.set_parameters({'robots': FIVE[:4] + ['late']})[0].successful
-        probe.wait_until(lambda: len(late) >= 5, 15.0, 'late/odom')
-        t_change = time.time_ns()
-        probe.spin_for(0.5)
+        proc.wait_for_output('fleet: r0, r1, r2, r3, late', DEADLINE)
+        probe.wait_until(lambda: probe.node.count_publishers('/late/odom') > 0, DEADLINE,
+                         'late/odom in the graph', proc.output)
+        probe.wait_until(lambda: len(late) >= 5, DEADLINE, 'late/odom messages', proc.output)
+        # r4 left before late's first tick: nothing of r4 may be stamped after this, and the
+        # others' odoms stamped after it prove their readers caught up (no fixed wait).
+        t_change = stamp_nanoseconds(late[0].header.stamp)
+        probe.wait_until(lambda: all(
+            any(stamp_nanoseconds(m.header.stamp) > t_change + 5 * DT_NS
+                for m in probe.messages[f'{r}/odom']) for r in FIVE[:4]), DEADLINE,
+            'odoms of r0..r3 after the change')
         assert all(m.pose.pose.position.x == 5.0 and m.pose.pose.position.y == 0.0 for m in late)
         assert late[0].child_frame_id == 'late/base_link'
         assert probe.get_parameters(['late.model']) == ['diff_drive']
         gone = [m for m in probe.messages['r4/odom']
-                if stamp_nanoseconds(m.header.stamp) > t_change]
+                if stamp_nanoseconds(m.header.stamp) >= t_change]
         assert not gone
         probe.wait_until(lambda: probe.node.count_publishers('/r4/odom') == 0 and
-                         probe.node.count_subscribers('/r4/cmd_vel') == 0, 10.0,
+                         probe.node.count_subscribers('/r4/cmd_vel') == 0, DEADLINE,
                          "r4's publishers and subscriptions gone from the graph")
         for i, r in enumerate(FIVE[:4]):  # undisturbed: one arc across the change
             v, w = commands[r]
             t_first, seg = moving(probe.messages[f'{r}/odom'], v, w, contiguous=False)
             assert stamp_nanoseconds(seg[-1].header.stamp) > t_change
-            assert_on_arc(seg, t_first, (0.0, 2.0 * i, 0.0), v, w)
+            assert_on_arc(seg, t_first, (0.0, 2.0 * i, 0.0), v, w, RATE)
         # The added robot is driven like the others.
-        drive(probe, {'late': (0.4, 0.0)}, 0.6)
+        drive(probe, {'late': (0.4, 0.0)}, 0.6)  # it keeps moving (timeout 0)
+        probe.wait_until(lambda: sum(m.twist.twist.linear.x == 0.4 for m in late) >= 10,
+                         DEADLINE, '10 moving ticks of late')
         t_first, seg = moving(late, 0.4, 0.0, contiguous=False)
-        assert_on_arc(seg, t_first, (5.0, 0.0, 0.0), 0.4, 0.0)
+        assert_on_arc(seg, t_first, (5.0, 0.0, 0.0), 0.4, 0.0, RATE)
 
 
 def test_namespaced_fleet_composes_namespace_robot_and_frame():

@@ -10,7 +10,7 @@ import math
 import pathlib
 import time
 
-from closed_forms import arc, yaw_of
+from closed_forms import arc, assert_on_arc, yaw_of
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -29,11 +29,7 @@ TIMEOUT = 0.5  # [s]
 POSE_COV = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
 TWIST_COV = [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
 V_MAX, W_MAX = 0.75, 1.0  # unicycle.yaml limits
-
-
-def angle_diff(a, b):
-    """Smallest signed difference of two angles."""
-    return math.atan2(math.sin(a - b), math.cos(a - b))
+DEADLINE = 30.0  # [s] to wait for an event that must come (returns as soon as it does)
 
 
 def twist(v, w, **extra):
@@ -91,26 +87,25 @@ def moving_segment(odoms, v, w):
     return stamps[0], seg
 
 
-def assert_on_arc(seg, t_first, start, v, w, tol=1e-9):
-    """Each odom pose equals the arc after (ticks since the first moving tick + 1) * dt."""
-    for m in seg:
-        n = (stamp_nanoseconds(m.header.stamp) - t_first) // DT_NS + 1
-        ex, ey, eth = arc(start, v, w, n / RATE)
-        p = m.pose.pose
-        assert p.position.x == pytest.approx(ex, abs=tol)
-        assert p.position.y == pytest.approx(ey, abs=tol)
-        assert abs(angle_diff(yaw_of(p.orientation), eth)) < tol
-
-
 def drive_until_timeout_stop(probe, v, w, duration):
-    """Send (v, w) for ``duration`` s, then wait for the timeout's zero-twist tick."""
+    """
+    Send (v, w) for ``duration`` s, then wait for the timeout's zero-twist tick.
+
+    Every tick before it has then arrived (one writer delivers in order), so a check of the
+    moving ticks sees them all however late the probe's reader runs.
+    """
     probe.publish_for('cmd_vel', twist(v, w), duration=duration)
     t_last_sent = time.time_ns()
+    wait_for_stop(probe, t_last_sent)
+    return t_last_sent
+
+
+def wait_for_stop(probe, after_ns):
+    """Wait for an odom at rest stamped after ``after_ns`` (the last command's timeout)."""
     odoms = probe.messages['odom']
     probe.wait_until(lambda: any(m.twist.twist.linear.x == 0.0 and
-                                 stamp_nanoseconds(m.header.stamp) > t_last_sent
-                                 for m in odoms), 5.0, 'the timeout stop')
-    return t_last_sent
+                                 stamp_nanoseconds(m.header.stamp) > after_ns
+                                 for m in odoms), DEADLINE, 'the timeout stop')
 
 
 def test_twist_follows_exact_arc_then_times_out(probe):
@@ -121,7 +116,7 @@ def test_twist_follows_exact_arc_then_times_out(probe):
     probe.wait_for('odom', Odometry, count=len(odoms) + 5)
     t_first, seg = moving_segment(odoms, v, w)
     assert len(seg) >= 40
-    assert_on_arc(seg, t_first, X0, v, w)
+    assert_on_arc(seg, t_first, X0, v, w, RATE)
     # Pose topic, cmd_vel_applied and cmd_input_applied carry the same tick's pose, applied body
     # twist and applied input.
     by_stamp = {stamp_nanoseconds(m.header.stamp): m for m in seg}
@@ -160,19 +155,20 @@ def test_twist_follows_exact_arc_then_times_out(probe):
     last_moving = seg[-1].pose.pose
     assert rest == last_moving  # the stopping tick applied zero input
     probe.wait_for('diagnostics', DiagnosticArray,
-                   lambda d: int(diagnostic_values(d)['timeouts']) >= 1, 3.0)
+                   lambda d: int(diagnostic_values(d)['timeouts']) >= 1, DEADLINE)
 
 
 def test_limits_clip_and_count(probe):
     v, w = 2.0, -3.0  # beyond |v| <= 0.75, |w| <= 1.0
-    probe.publish_for('cmd_vel', twist(v, w), duration=0.6)
+    drive_until_timeout_stop(probe, v, w, 0.6)
     t_first, seg = moving_segment(probe.messages['odom'], V_MAX, -W_MAX)
-    assert_on_arc(seg, t_first, X0, V_MAX, -W_MAX)
+    assert_on_arc(seg, t_first, X0, V_MAX, -W_MAX, RATE)
     applied = [tuple(m.data[3:]) for m in probe.messages['cmd_input_applied']]
     assert any(u == (V_MAX, -W_MAX) for u in applied)
     assert all(abs(u[0]) <= V_MAX and abs(u[1]) <= W_MAX for u in applied)
     diag = probe.wait_for('diagnostics', DiagnosticArray,
-                          lambda d: int(diagnostic_values(d)['commands clipped']) > 0, 3.0)
+                          lambda d: int(diagnostic_values(d)['commands clipped']) > 0,
+                          DEADLINE)
     assert int(diagnostic_values(diag[-1])['ticks limited']) > 0
 
 
@@ -186,7 +182,7 @@ def test_nan_and_inf_rejected_state_untouched(probe):
     t_bad = time.time_ns()
     for msg in bad:
         probe.publish('cmd_vel', msg)
-    probe.spin_for(0.2)
+    wait_for_stop(probe, t_bad)  # every tick up to the timeout has arrived
     # The held command stays the last valid one; poses stay finite and on the arc.
     odoms = probe.messages['odom']
     after = [m for m in odoms if stamp_nanoseconds(m.header.stamp) > t_bad]
@@ -194,9 +190,10 @@ def test_nan_and_inf_rejected_state_untouched(probe):
     t_first, seg = moving_segment(odoms, v, w)
     assert all(m.twist.twist.linear.x == v for m in after
                if stamp_nanoseconds(m.header.stamp) < t_bad + 0.4e9)
-    assert_on_arc(seg, t_first, X0, v, w)
+    assert_on_arc(seg, t_first, X0, v, w, RATE)
     probe.wait_for('diagnostics', DiagnosticArray,
-                   lambda d: int(diagnostic_values(d)['commands rejected']) >= before + 4, 3.0)
+                   lambda d: int(diagnostic_values(d)['commands rejected']) >= before + 4,
+                   DEADLINE)
 
 
 def test_reset_and_initialpose(probe):
@@ -246,7 +243,7 @@ def test_reset_and_initialpose(probe):
         probe.publish('initialpose', msg)
         odoms = probe.messages['odom']
         probe.wait_until(lambda: any(abs(m.pose.pose.position.x - 3.0) < 1e-12 for m in odoms),
-                         3.0, 'the teleport')
+                         DEADLINE, 'the teleport')
         t_pose = next(stamp_nanoseconds(m.header.stamp) for m in odoms
                       if abs(m.pose.pose.position.x - 3.0) < 1e-12)
         after = probe.wait_for('odom', Odometry,
@@ -260,9 +257,9 @@ def test_reset_and_initialpose(probe):
         probe.set_parameters({'cmd_vel_timeout': TIMEOUT})
     probe.clear()
     v, w = 0.3, -0.6
-    probe.publish_for('cmd_vel', twist(v, w), duration=0.5)
+    drive_until_timeout_stop(probe, v, w, 0.5)
     t_first, seg = moving_segment(probe.messages['odom'], v, w)
-    assert_on_arc(seg, t_first, target, v, w)
+    assert_on_arc(seg, t_first, target, v, w, RATE)
 
 
 def test_frames_covariance_diagnostics(sim, probe):
@@ -275,7 +272,7 @@ def test_frames_covariance_diagnostics(sim, probe):
         for i, value in enumerate(diag):
             expected[7 * i] = value
         assert list(cov) == expected
-    diag = probe.wait_for('diagnostics', DiagnosticArray, timeout=3.0)[-1]
+    diag = probe.wait_for('diagnostics', DiagnosticArray, timeout=DEADLINE)[-1]
     values = diagnostic_values(diag)
     for key in ('commands accepted', 'commands rejected', 'commands clipped', 'timeouts',
                 'steps', 'achieved rate [Hz]'):
@@ -295,9 +292,9 @@ def test_live_parameters_take_effect_or_are_refused(probe):
     assert all(r.successful for r in results)
     try:
         probe.clear()
-        probe.publish_for('cmd_vel', twist(0.5, 0.0), duration=0.4)
+        drive_until_timeout_stop(probe, 0.5, 0.0, 0.4)
         t_first, seg = moving_segment(probe.messages['odom'], 0.3, 0.0)
-        assert_on_arc(seg, t_first, X0, 0.3, 0.0)
+        assert_on_arc(seg, t_first, X0, 0.3, 0.0, RATE)
         assert seg[-1].pose.covariance[0] == 1.0
         refused = {
             'linear.x.min_velocity': 0.5,     # above max_velocity (0.3)
@@ -339,7 +336,7 @@ def test_live_noise(probe):
     assert all(r.successful for r in results)
     try:
         v, w = 0.4, 0.0
-        probe.publish_for('cmd_vel', twist(v, w), duration=0.5)
+        drive_until_timeout_stop(probe, v, w, 0.5)
         moving = [m for m in probe.messages['odom'] if m.twist.twist.linear.x == v]
         assert len(moving) >= 15
         t_first = stamp_nanoseconds(moving[0].header.stamp)
@@ -379,9 +376,11 @@ def test_timed_out_robot_stays_stopped_when_the_timeout_changes(probe):
         # A new command drives again, from where the robot stopped.
         start = (rest.position.x, rest.position.y, yaw_of(rest.orientation))
         probe.clear()
-        probe.publish_for('cmd_vel', twist(v, 0.4), duration=0.4)
+        probe.publish_for('cmd_vel', twist(v, 0.4), duration=0.4)  # held (timeout 100 s)
+        probe.wait_for('odom', Odometry, lambda m: m.twist.twist.angular.z == 0.4, count=10,
+                       timeout=DEADLINE)
         t_first, seg = moving_segment(probe.messages['odom'], v, 0.4)
-        assert_on_arc(seg, t_first, start, v, 0.4)
+        assert_on_arc(seg, t_first, start, v, 0.4, RATE)
     finally:
         probe.set_parameters({'cmd_vel_timeout': TIMEOUT})
 
