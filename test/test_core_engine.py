@@ -231,6 +231,25 @@ def test_reconfigure_changes_live_values_and_refuses_fixed_ones():
     assert engine.spec.cmd_vel_timeout == 0.0 and engine.tick(tick_ns(41)).u_applied[0] == 0.25
 
 
+def test_a_timed_out_robot_stays_stopped_when_the_timeout_is_reconfigured():
+    """Disabling or raising cmd_vel_timeout live does not revive the old command (#9)."""
+    v, w = 0.3, 0.4
+    engine = TickEngine(RobotSpec(model='unicycle', cmd_vel_timeout=0.5))
+    engine.offer_twist(v, 0.0, tick_ns(1))
+    results = run(engine, 30)  # accepted at tick 1: ticks 1..26 move (age 0.5 s is not more)
+    assert [r.u_applied[0] for r in results] == [v] * 26 + [0.0] * 4
+    rest = results[-1].state
+    assert rest == pytest.approx(arc((0.0, 0.0, 0.0), v, 0.0, 26 * DT), abs=1e-12)
+    for k, timeout in ((31, 0.0), (41, 100.0)):  # disabled, then longer than the age
+        engine.reconfigure(RobotSpec(model='unicycle', cmd_vel_timeout=timeout))
+        for r in run(engine, 10, first=k):
+            assert r.state == rest and r.u_applied == [0.0, 0.0] and r.twist == (0.0, 0.0, 0.0)
+    # A new command drives again, from where the robot stopped (timeout now 100 s).
+    engine.offer_twist(v, w, tick_ns(51))
+    results = run(engine, 20, first=51)
+    assert results[-1].state == pytest.approx(arc(tuple(rest), v, w, 20 * DT), abs=1e-12)
+
+
 def test_same_seed_same_commands_bit_identical_and_noise_draws_skip():
     spec = RobotSpec(model='diff_drive', noise_std=(0.01, 0.01, 0.02), noise_seed=11,
                      cmd_vel_timeout=0.0)

@@ -26,6 +26,7 @@ pytestmark = pytest.mark.dds
 
 RATE = 50.0  # [Hz]
 DT_NS = int(1e9 / RATE)
+DEADLINE = 30.0  # [s] to wait for an event that must come (returns as soon as it does)
 L = 0.5  # [m] wheelbase
 V_MAX, PHI_MAX = 1.0, 0.5  # [m/s], [rad]
 PARAMS = {'model': 'bicycle', 'command_type': 'ackermann', 'publish_rate': RATE,
@@ -83,7 +84,7 @@ def rejected(probe):
     """Return the node's 'commands rejected' count from a diagnostics message sent after now."""
     probe.subscribe('diagnostics', DiagnosticArray)
     probe.clear('diagnostics')
-    diag = probe.wait_for('diagnostics', DiagnosticArray, timeout=3.0)[-1]
+    diag = probe.wait_for('diagnostics', DiagnosticArray, timeout=DEADLINE)[-1]
     return int(diagnostic_values(diag)['commands rejected'])
 
 
@@ -99,7 +100,10 @@ def test_ackermann_arcs_limits_rejections_and_timeout():
                                            ((3.0, -0.9), (V_MAX, -PHI_MAX))):
             n0 = len(odoms) - 1  # from the last tick before the command
             probe.publish_for('ackermann_cmd', ackermann(msgs, speed, steering), 0.5)
-            probe.spin_for(0.1)
+            t_sent = probe.node.get_clock().now().nanoseconds
+            # Every tick up to one stamped after the last command has then arrived.
+            probe.wait_until(lambda: any(stamp_nanoseconds(m.header.stamp) > t_sent
+                                         for m in odoms), DEADLINE, 'the ticks of the command')
             assert_on_bicycle_arc(odoms[n0:], *applied)
 
         # NaN in any field, or a speed beyond the sanity bound, is rejected and counted; the
@@ -123,7 +127,7 @@ def test_ackermann_arcs_limits_rejections_and_timeout():
         # Silence: after cmd_vel_timeout (0.5 s) the robot stops.
         probe.wait_until(lambda: any(m.twist.twist.linear.x == 0.0
                                      and stamp_nanoseconds(m.header.stamp) > t_last
-                                     for m in odoms), 5.0, 'the timeout stop')
+                                     for m in odoms), DEADLINE, 'the timeout stop')
         stop = next(m for m in odoms if m.twist.twist.linear.x == 0.0
                     and stamp_nanoseconds(m.header.stamp) > t_last)
         # Not before the timeout (minus the tick that took the last command, at most dt late).

@@ -353,38 +353,6 @@ def test_live_noise(probe):
         probe.set_parameters({'process_noise_std': [0.0, 0.0, 0.0]})
 
 
-def test_timed_out_robot_stays_stopped_when_the_timeout_changes(probe):
-    v, w = 0.3, 0.0
-    t_last_sent = drive_until_timeout_stop(probe, v, w, 0.3)
-    odoms = probe.messages['odom']
-    t_stop, rest = next((stamp_nanoseconds(m.header.stamp), m.pose.pose) for m in odoms
-                        if m.twist.twist.linear.x == 0.0 and
-                        stamp_nanoseconds(m.header.stamp) > t_last_sent)
-    try:
-        # Disabled, then longer than the old command's age: the stopped robot stays put.
-        for timeout in (0.0, 100.0):
-            (result,) = probe.set_parameters({'cmd_vel_timeout': timeout})
-            assert result.successful, result.reason
-            t_set = time.time_ns()
-            probe.wait_for('odom', Odometry, lambda m: stamp_nanoseconds(m.header.stamp) > t_set,
-                           count=10)
-        stopped = [m for m in odoms if stamp_nanoseconds(m.header.stamp) >= t_stop]
-        assert len(stopped) >= 20
-        for m in stopped:
-            assert m.pose.pose == rest
-            assert (m.twist.twist.linear.x, m.twist.twist.angular.z) == (0.0, 0.0)
-        # A new command drives again, from where the robot stopped.
-        start = (rest.position.x, rest.position.y, yaw_of(rest.orientation))
-        probe.clear()
-        probe.publish_for('cmd_vel', twist(v, 0.4), duration=0.4)  # held (timeout 100 s)
-        probe.wait_for('odom', Odometry, lambda m: m.twist.twist.angular.z == 0.4, count=10,
-                       timeout=DEADLINE)
-        t_first, seg = moving_segment(probe.messages['odom'], v, 0.4)
-        assert_on_arc(seg, t_first, start, v, 0.4, RATE)
-    finally:
-        probe.set_parameters({'cmd_vel_timeout': TIMEOUT})
-
-
 def test_live_use_sim_time_is_refused_on_the_wall_clock(probe):
     (result,) = probe.set_parameters({'use_sim_time': True})
     assert not result.successful

@@ -27,23 +27,18 @@ def domain():
         yield lease.domain_id
 
 
+# One case per path to the refusal (a table value, a type rclpy refuses at declaration): what
+# only a process shows, the exit code and one line; the values themselves are checked
+# in-process, node object and message, in test_node_startup.py.
 @pytest.mark.parametrize('params, name', [
     ({'model': 'tricycle'}, 'model'),
-    ({'wheel_radius': -0.033}, 'wheel_radius'),
-    ({'publish_rate': 5000.0}, 'publish_rate'),
     ({'publish_rate': 'fast'}, 'publish_rate'),
-    ({'linear.x.max_velocity': 1.0, 'linear.x.min_velocity': 2.0}, 'linear.x.min_velocity'),
-    ({'linear.x.max_acceleration': 0.0}, 'linear.x.max_acceleration'),
-    ({'model': 'unicycle', 'process_noise_std': [0.1, 0.1]}, 'process_noise_std'),
-    ({'model': 'bicycle', 'max_steering_angle': 2.0}, 'max_steering_angle'),
-    ({'model': 'unicycle', 'integrator': 'rk45'}, 'integrator'),  # adaptive: not offered
-    ({'pose_covariance_diagonal': [0.1, -1.0, 0.0, 0.0, 0.0, 0.0]}, 'pose_covariance_diagonal'),
 ])
 def test_bad_parameters_refused_at_start(domain, params, name):
     with RosProcess(domain, params=params) as proc:
         rc = proc.wait(timeout=20.0)
         out = proc.output()
-    assert rc != 0
+    assert rc == 2
     assert 'Traceback' not in out
     lines = [line for line in out.splitlines() if 'invalid parameter' in line]
     assert len(lines) == 1, out

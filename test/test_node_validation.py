@@ -2,8 +2,9 @@
 sim_node over DDS against the validation gaps of issue 9: start-up types, live bounds, reads.
 
 Start-up: a wrong type for a parameter rclpy itself declares (``use_sim_time``,
-``start_type_description_service``), on the command line or in a params file, and an
-unparsable params file, are one line of output and exit 2. Live (one node for the module):
+``start_type_description_service``) in a params file (on the command line: once here, every
+case in-process in test_node_startup.py, with the integer refusal), and an unparsable params
+file, are one line of output and exit 2. Live (one node for the module):
 a positive min_velocity is refused with the reason and the robot, given no command, stays
 exactly where it was; an undeclared parameter is refused naming it; process_noise_std reads
 back at its default (empty); an initialpose with a valid unnormalised quaternion of huge or
@@ -54,7 +55,12 @@ def _one_line_exit_2(proc):
 def test_wrong_type_of_an_rclpy_parameter_is_one_line(domain, tmp_path, name, value, allowed):
     path = tmp_path / 'p.yaml'
     path.write_text(f'robodyn_sim:\n  ros__parameters:\n    {name}: {value}\n')
-    for kwargs in ({'params': {name: value}}, {'params_files': [str(path)]}):
+    # From a params file (the -p form of each, node object and message, is in-process in
+    # test_node_startup.py; the first case keeps it here too, as a process).
+    runs = [{'params_files': [str(path)]}]
+    if (name, value) == ('use_sim_time', 1):
+        runs.append({'params': {name: value}})
+    for kwargs in runs:
         with RosProcess(domain, **kwargs) as proc:
             line = _one_line_exit_2(proc)
         assert line == (f'[robodyn_sim] invalid parameter: parameter {name!r}: {value} has the '
@@ -67,12 +73,6 @@ def test_unparsable_params_file_is_one_line(domain, tmp_path):
     with RosProcess(domain, params_files=[str(bad)]) as proc:
         line = _one_line_exit_2(proc)
     assert line.startswith('[robodyn_sim] invalid arguments: ') and str(bad) in line
-
-
-def test_integer_refusal_prints_an_integer(domain):
-    with RosProcess(domain, params={'noise_seed': -1}) as proc:
-        line = _one_line_exit_2(proc)
-    assert "'noise_seed': -1 is out of range; allowed: [0, 4611686018427387904]" in line
 
 
 @pytest.fixture(scope='module')
