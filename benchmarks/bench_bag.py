@@ -33,7 +33,8 @@ sys.path.insert(0, str(REPO / 'test'))
 from robodyn_ros.bag.compare import compare  # noqa: E402
 from robodyn_ros.bag.output import write_replay  # noqa: E402
 from robodyn_ros.bag.reader import BagReader  # noqa: E402
-from robodyn_ros.bag.replay import load_recording, replay  # noqa: E402
+from robodyn_ros.bag.recording import load_recording  # noqa: E402
+from robodyn_ros.bag.replay import replay  # noqa: E402
 from robodyn_ros.bag.synthetic import odometry_message, twist_message  # noqa: E402
 from robodyn_ros.bag.typestore import message_class, serialize  # noqa: E402
 from robodyn_ros.bag.writer import BagWriter  # noqa: E402

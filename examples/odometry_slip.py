@@ -16,7 +16,7 @@ from common import parse_args, plt, print_table, save
 import numpy as np
 from robodyn_ros.bag.errors import BagError, one_line
 from robodyn_ros.bag.reader import BagReader
-from robodyn_ros.bag.replay import load_odometry
+from robodyn_ros.bag.recording import load_odometry
 from robodyn_ros.core import CoreError, detect_slip
 
 

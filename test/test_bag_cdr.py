@@ -7,8 +7,11 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from robodyn_ros.bag import BagReader
-from robodyn_ros.bag.cdr import odometry_fields, twist_fields, twist_stamped_fields
+from robodyn_ros.bag.cdr import (
+    applied_input_fields, odometry_fields, twist_fields, twist_stamped_fields)
 from robodyn_ros.bag.typestore import TYPESTORE
+
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 DATA = Path(__file__).resolve().parent / 'data'
 
@@ -70,3 +73,38 @@ def test_golden_odometry_matches_rosbags():
             _, pose, twist = odometry_fields(data)
             assert pose[:2] == (ref.pose.pose.position.x, ref.pose.pose.position.y)
             assert twist[5] == ref.twist.twist.angular.z
+
+
+def _array(label, data, dims=1):
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(data), stride=len(data))
+                      for _ in range(dims)]
+    msg.data = list(data)
+    return serialize_message(msg)
+
+
+def test_applied_input_rows_match_rosbags():
+    rng = random.Random(5)
+    for _ in range(300):
+        label = ','.join('n' * rng.randrange(1, 9) for _ in range(rng.randrange(1, 7)))
+        data = [rng.uniform(-1e9, 1e9) for _ in range(rng.randrange(1, 9))]
+        raw = _array(label, data)
+        ref = TYPESTORE.deserialize_cdr(raw, 'std_msgs/msg/Float64MultiArray')
+        assert applied_input_fields(raw) == (ref.layout.dim[0].label, tuple(ref.data))
+    assert applied_input_fields(_array('a,b', [1.0, 2.0], dims=0)) is None  # not one dim
+    assert applied_input_fields(_array('a,b', [1.0, 2.0], dims=2)) is None
+    raw = _array('stamp_sec,stamp_nanosec,reset_epoch,v,omega', [1.0, 2.0, 0.0, 0.5, 0.1])
+    assert applied_input_fields(b'\x00\x00' + raw[2:]) is None  # big endian: rosbags decodes
+    for cut in (10, 20, len(raw) - 1):
+        assert applied_input_fields(raw[:cut]) is None
+
+
+def test_golden_applied_inputs_match_rosbags():
+    for bag in ('diff_drive_figure_eight', 'bicycle_slalom'):
+        with BagReader(DATA / bag) as reader:
+            rows = 0
+            for _, _, data in reader.messages(['/cmd_input_applied']):
+                ref = reader.decode('std_msgs/msg/Float64MultiArray', data)
+                assert applied_input_fields(data) == (ref.layout.dim[0].label, tuple(ref.data))
+                rows += 1
+            assert rows > 100

@@ -17,7 +17,9 @@ import sys
 import pytest
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.compare import compare, path_length
-from robodyn_ros.bag.replay import ACKERMANN, load_recording, replay
+from robodyn_ros.bag.recording import load_recording
+from robodyn_ros.bag.replay import replay
+from robodyn_ros.bag.topics import ACKERMANN
 from robodyn_ros.bag.typestore import knows_type, type_hash
 from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, load_spec
 from rosproc import import_optional

@@ -17,11 +17,13 @@ import numpy as np
 import pytest
 from robodyn_ros.bag import BagReader, BagWriter, TopicNotFoundError
 from robodyn_ros.bag.compare import compare, FLOOR, quantisation_tolerance
+from robodyn_ros.bag.errors import ReplayError
 from robodyn_ros.bag.qos import RELIABLE_10
-from robodyn_ros.bag.replay import (
-    load_odometry, load_recording, odometry_spec, replay, ReplayError, TWIST)
+from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec
+from robodyn_ros.bag.replay import replay
 from robodyn_ros.bag.spacing import GAP_PERIODS
 from robodyn_ros.bag.synthetic import odometry_message, twist_message
+from robodyn_ros.bag.topics import TWIST
 from robodyn_ros.bag.typestore import serialize
 from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, load_spec
 from robodyn_ros.core import RobotSpec

@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 from robodyn_ros.bag import BagReader, TopicNotFoundError
 from robodyn_ros.bag.compare import compare, quantisation_tolerance
-from robodyn_ros.bag.replay import load_recording, Recording, replay, ReplayError
+from robodyn_ros.bag.errors import ReplayError
+from robodyn_ros.bag.recording import load_recording, Recording
+from robodyn_ros.bag.replay import replay
 from robodyn_ros.bag.synthetic import write_bag
 from robodyn_ros.cli.common import CliError, EXIT_ERROR, load_spec
 from robodyn_ros.core import InputLimits, RobotSpec, Simulator

@@ -73,3 +73,31 @@ def twist_fields(data: bytes) -> tuple[float, ...] | None:
     if len(data) < 52 or (data[0], data[1]) != _CDR_LE:
         return None
     return _TWIST6.unpack_from(data, 4)
+
+
+def applied_input_fields(data: bytes) -> tuple[str, tuple[float, ...]] | None:
+    """
+    Return (label of the one dimension, data) of a ``cmd_input_applied`` Float64MultiArray.
+
+    None when the bytes are not plain little-endian CDR of a Float64MultiArray with exactly
+    one dimension (``core.applied``'s layout), or are short.
+    """
+    if len(data) < 16 or (data[0], data[1]) != _CDR_LE:
+        return None
+    try:
+        (dims,) = _U32.unpack_from(data, 4)
+        if dims != 1:
+            return None
+        (length,) = _U32.unpack_from(data, 8)  # label, its terminating NUL included
+        if length == 0 or 12 + length > len(data):
+            return None
+        label = data[12:11 + length].decode('utf-8')
+        offset = _align(12 + length, 4)
+        (count,) = _U32.unpack_from(data, offset + 12)  # after size, stride, data_offset
+        start = _align(offset + 16, 8)
+        if start + 8 * count > len(data):
+            return None
+        values = struct.unpack_from(f'<{count}d', data, start)
+    except (struct.error, UnicodeDecodeError):
+        return None
+    return label, values

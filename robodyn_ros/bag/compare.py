@@ -21,7 +21,9 @@ import math
 
 import numpy as np
 
-from robodyn_ros.bag.replay import APPLIED_TOLERANCE, ReplayError, ReplayResult
+from robodyn_ros.bag.errors import ReplayError
+from robodyn_ros.bag.recording import APPLIED_TOLERANCE
+from robodyn_ros.bag.replay import ReplayResult
 
 FLOOR = 1e-9
 """Rounding floor added to every tolerance [m] / [rad]."""

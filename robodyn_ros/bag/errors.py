@@ -37,6 +37,10 @@ class BagWriteError(BagError):
     """The bag cannot be written (unwritable path, full disk, closed writer)."""
 
 
+class ReplayError(BagError):
+    """The replay cannot run (bad parameters for the core, no ticks, wrong model)."""
+
+
 def one_line(err: BaseException) -> str:
     """Return the first line of an exception's message (a KeyError's key quoted)."""
     text = str(err).strip()

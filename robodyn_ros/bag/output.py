@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from robodyn_ros.bag.qos import RELIABLE_10
-from robodyn_ros.bag.replay import ODOMETRY, POSE_STAMPED, ReplayResult
+from robodyn_ros.bag.replay import ReplayResult
+from robodyn_ros.bag.topics import ODOMETRY, POSE_STAMPED
 from robodyn_ros.bag.typestore import message_class, serialize
 from robodyn_ros.bag.writer import BagWriter
 from robodyn_ros.cdr_patch import PatchTemplate

@@ -19,8 +19,8 @@ from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
 from robodyn_ros.bag.reader import BagReader
-from robodyn_ros.bag.replay import (
-    load_odometry, load_recording, odometry_spec, replay, ReplayResult)
+from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec
+from robodyn_ros.bag.replay import replay, ReplayResult
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
 from robodyn_ros.node.params import (
@@ -249,15 +249,16 @@ def run_replay(args: argparse.Namespace, *, label: str = 'replay',
         config, source = load_config(args.params_file, args.overrides, embedded)
         spec = config.robot
         grid = load_grid(config)
+        robot = getattr(args, 'robot', None) or ''  # a fleet robot's topics: <robot>/...
         if getattr(args, 'odometry_only', False):
             if args.command:
                 raise CliError('--odometry-only replays no command topic; drop --command')
-            rec = load_odometry(reader, odom_topic=args.odom)
+            rec = load_odometry(reader, odom_topic=args.odom, robot=robot)
             spec = odometry_spec(spec)
         else:
             rec = load_recording(reader, command_topic=args.command, odom_topic=args.odom,
                                  timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
-                                 model=spec.model, require_odom=require_odom)
+                                 model=spec.model, require_odom=require_odom, robot=robot)
     args.params_source = source
     for note in rec.notes:
         print(f'{label}: note: {note}', file=sys.stderr)

@@ -1,0 +1,100 @@
+"""
+Feeding a recording's commands to the engine in receive order (a step of ``bag.replay``).
+
+``Feed`` offers each recorded command to the core's ``TickEngine`` the way the node's intake
+does: a raw twist through ``offer_twist`` (the engine limits and maps it at each tick), an
+Ackermann command through ``offer_ackermann``, an applied input or mapped wheel speeds
+through ``offer_input``. A change of the recorded reset epoch is the node's ``~/reset`` or an
+``initialpose`` teleport just before that tick's step, followed as ``reset`` / ``teleport``.
+No rule lives here: what is accepted, held or timed out is the engine's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from robodyn_ros.bag.recording import AT_TICK, Recording
+from robodyn_ros.core import TickEngine
+
+NEVER = np.iinfo(np.int64).max
+"""``Feed.next_ns`` once every command was offered."""
+
+
+class Feed:
+    """Hands the recorded commands to the engine in receive order, following resets."""
+
+    def __init__(self, rec: Recording, engine: TickEngine, dt: float) -> None:
+        """Prepare the recorded commands of ``rec`` for ``engine`` ticking every ``dt`` [s]."""
+        self.rec = rec
+        self.engine = engine
+        self.dt = dt
+        # Raw twists are limited and mapped by the engine at each tick; applied inputs and wheel
+        # speeds (mapped on arrival by load_recording) are model inputs, held as they are.
+        if rec.command_kind in ('twist', 'odometry'):
+            self.offer = engine.offer_twist
+        elif rec.command_kind == 'ackermann':
+            self.offer = engine.offer_ackermann
+        else:
+            self.offer = _input_offer(engine)
+        self.cmd_ns = rec.command_ns.tolist()
+        self.stamps = [0 if stamp == AT_TICK else stamp for stamp in rec.accept_ns.tolist()]
+        self.cmd = rec.command.tolist()
+        self.epochs = rec.epoch.tolist() if rec.epoch is not None else [0.0] * len(self.cmd_ns)
+        self.epoch = self.epochs[0] if self.epochs else 0.0
+        self.j = 0
+        self.resets = 0
+        self.next_ns = self.cmd_ns[0] if self.cmd_ns else NEVER  # receive time of the next
+
+    def _advance(self, j: int) -> None:
+        self.j = j
+        self.next_ns = self.cmd_ns[j] if j < len(self.cmd_ns) else NEVER
+
+    def before_start(self, t_first: int) -> None:
+        """Offer the commands received up to the first recorded tick (already in the hold)."""
+        cmd_ns, j = self.cmd_ns, self.j
+        while j < len(cmd_ns) and cmd_ns[j] <= t_first:
+            self.offer(*self.cmd[j], t_first, self.stamps[j])
+            self.epoch = self.epochs[j]
+            j += 1
+        self._advance(j)
+
+    def until(self, t_ns: int) -> None:
+        """Offer every command received up to ``t_ns``, as the node's tick at ``t_ns`` takes."""
+        cmd_ns, j, n = self.cmd_ns, self.j, len(self.cmd_ns)
+        while j < n and cmd_ns[j] <= t_ns:
+            if self.epochs[j] != self.epoch:  # the node was reset just before this tick's step
+                self.epoch = self.epochs[j]
+                pose = reset_pose(self.rec, t_ns, self.dt)
+                if pose is None:
+                    self.engine.reset()
+                else:
+                    self.engine.teleport(*pose)
+                self.resets += 1
+            self.offer(*self.cmd[j], t_ns, self.stamps[j])  # refused when stale at this tick
+            j += 1
+        self._advance(j)
+
+
+def reset_pose(rec: Recording, t_ns: int, dt: float) -> list[float] | None:
+    """
+    Return the pose (x, y, yaw) the node was teleported to just before the tick at ``t_ns``.
+
+    An ``initialpose`` received within two ticks before it (receive times jitter against the
+    tick) is a teleport to that pose at rest; None: it was ``~/reset`` (the initial pose).
+    """
+    if rec.initialpose_ns is not None and rec.initialpose is not None:
+        window = int(2 * dt * 1e9)
+        index = int(np.searchsorted(rec.initialpose_ns, t_ns + window // 4, side='right')) - 1
+        if index >= 0 and rec.initialpose_ns[index] > t_ns - window:
+            return rec.initialpose[index].tolist()
+    return None
+
+
+def _input_offer(engine: TickEngine) -> Callable[[float, float, int, int], Any]:
+    """Return ``offer(u0, u1, now_ns, stamp_ns)`` handing a recorded model input to the engine."""
+    def offer(u0: float, u1: float, now_ns: int, stamp_ns: int) -> Any:
+        return engine.offer_input((u0, u1), now_ns, stamp_ns)
+    return offer

@@ -1,0 +1,116 @@
+"""
+The engine at a replay's start (a step of ``bag.replay``): state, applied input, noise stream.
+
+From the bag (``start='bag'``): the state of the first recorded odometry (pose, and speed for
+unicycle_dynamic), the input the node applied at that tick (rate limits are relative to it),
+and with process noise the number of draws the node made before the second recorded tick, so
+that a recording started mid-run still replays exactly (``align_noise``). From the
+configuration (``start='config'``): the configured initial pose, a fresh noise generator.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from robodyn_ros.bag.errors import ReplayError
+from robodyn_ros.bag.recording import APPLIED_TOLERANCE, Recording
+from robodyn_ros.core import CoreError, RobotSpec, TickEngine
+
+
+def engine_at_start(rec: Recording, spec: RobotSpec, model: Any, start: str,
+                    max_skip: int) -> tuple[TickEngine, int]:
+    """
+    Return the engine at the replay's start state (noise aligned) and its noise skip.
+
+    :raises ReplayError: the spec does not build the simulator, the model has no pose to
+        start from a bag, or the noise stream cannot be aligned.
+    """
+    if start == 'bag':
+        x0 = state_from_odom(model, rec.odom_pose[0], rec.odom_twist[0])
+    else:
+        x0 = list(spec.x0) if spec.x0 is not None else None
+    try:
+        engine = TickEngine(spec, x0=x0)
+    except (CoreError, ValueError, TypeError) as err:
+        raise ReplayError(f'parameters do not build the simulator: {err}') from None
+    noise_skip = 0
+    if start == 'bag':
+        u0 = applied_at(rec, rec.odom_ns[0])
+        if spec.noisy:
+            noise_skip = align_noise(rec, spec, x0, u0, spec.dt, max_skip)
+            engine.skip_noise_draws(noise_skip)  # one draw per step the node made before
+        if u0 is not None:
+            engine.set_u_applied(u0)
+    return engine, noise_skip
+
+
+def state_from_odom(model: Any, pose: np.ndarray, twist: np.ndarray) -> list[float]:
+    """Return the model state of a recorded odometry (x, y, theta and v for a dynamic model)."""
+    names = model.state_names
+    if names[:3] == ('x', 'y', 'theta'):
+        state = [float(pose[0]), float(pose[1]), float(pose[2])]
+        if len(names) == 4 and names[3] == 'v':
+            state.append(float(twist[0]))
+        return state
+    raise ReplayError(f'model {model.name} has no pose state to start from a bag; use '
+                      '--start config')
+
+
+def _applied_series(rec: Recording) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return (stamps, inputs) of the applied input the bag holds, or None."""
+    if rec.command_kind == 'applied':
+        return rec.command_ns, rec.command
+    if rec.applied_ns is not None and rec.applied is not None:
+        return rec.applied_ns, rec.applied
+    return None
+
+
+def applied_at(rec: Recording, t_ns: int) -> np.ndarray | None:
+    """Return the input the node applied at the recorded tick ``t_ns``, when the bag has it."""
+    series = _applied_series(rec)
+    if series is None:
+        return None
+    stamps, values = series
+    index = int(np.searchsorted(stamps, t_ns))
+    if index >= len(stamps) or stamps[index] != t_ns:
+        return None
+    return np.array(values[index], dtype=float)
+
+
+def align_noise(rec: Recording, spec: RobotSpec, x0: list[float], u0: np.ndarray | None,
+                dt: float, max_skip: int) -> int:
+    """
+    Return the number of noise draws the node made before the second recorded tick's.
+
+    Each candidate steps the first recorded interval under the applied input with the noise
+    stream started ``skip`` draws later, until it lands on the second recorded pose within
+    ``APPLIED_TOLERANCE``.
+
+    :raises ReplayError: the bag has no applied input there, or no skip up to ``max_skip``
+        matches (wrong seed or noise std).
+    """
+    if _applied_series(rec) is None:
+        raise ReplayError('a recording with process noise replays from the bag only when it '
+                          'holds cmd_vel_applied; otherwise use --start config')
+    u1 = applied_at(rec, rec.odom_ns[1])
+    if u1 is None:
+        raise ReplayError('no cmd_vel_applied at the second recorded tick to align the noise '
+                          'stream; use --start config')
+    target = rec.odom_pose[1]
+    sim = spec.simulator(x0)
+    hi = sim.model.heading_index
+    for skip in range(max_skip + 1):
+        sim.reset(x0)
+        if u0 is not None:
+            sim.set_u_applied(u0)
+        state = sim.step(u1, dt).state  # draws once: the next candidate starts one later
+        dyaw = math.remainder(float(state[hi]) - float(target[2]), 2.0 * math.pi) \
+            if hi is not None else 0.0
+        if math.hypot(state[0] - target[0], state[1] - target[1]) <= APPLIED_TOLERANCE \
+                and abs(dyaw) <= APPLIED_TOLERANCE:
+            return skip
+    raise ReplayError(f'the first recorded step matches none of the first {max_skip} draws of '
+                      f'noise_seed {spec.noise_seed}; wrong seed or noise std?')
