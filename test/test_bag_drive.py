@@ -77,7 +77,10 @@ def test_drive_publishes_each_kind(tmp_path):
                     '0.6', '--rate', '50', '--duration', '1.0') as proc:
             probe.wait_until(lambda: proc.returncode is not None, 30.0, 'drive to finish')
             assert proc.returncode == 0, proc.output()
-        probe.spin_for(0.2)
+        # drive ends with a zero command, acknowledged before it exits: once that is taken,
+        # every earlier one is too.
+        probe.wait_until(lambda: twists and (twists[-1].linear.x, twists[-1].angular.z) ==
+                         (0.0, 0.0), 30.0, 'the final stop on /cmd_vel')
         assert len(twists) >= 40
         assert all((m.linear.x, m.angular.z) == (0.3, 0.5) for m in twists[:-1])
         assert (twists[-1].linear.x, twists[-1].angular.z) == (0.0, 0.0)  # the final stop
@@ -87,7 +90,8 @@ def test_drive_publishes_each_kind(tmp_path):
                     '0.2', '--angular', '1.0', '--wheel-radius', str(r), '--wheel-separation',
                     str(sep), '--duration', '0.5') as proc:
             probe.wait_until(lambda: proc.returncode is not None, 30.0, 'drive to finish')
-        probe.spin_for(0.2)
+        probe.wait_until(lambda: wheels and list(wheels[-1].data) == [0.0, 0.0], 30.0,
+                         'the final stop on /wheel_speeds')
         left, right = (0.2 - 1.0 * sep / 2) / r, (0.2 + 1.0 * sep / 2) / r
         assert wheels and all(list(m.data) == pytest.approx([left, right])
                               for m in wheels[:-1])
@@ -99,7 +103,9 @@ def test_drive_publishes_each_kind(tmp_path):
         with _drive(lease.domain_id, '--type', 'stamped', '--topic', 'cmd_vel_stamped',
                     '--file', str(path), '--duration', '0.8') as proc:
             probe.wait_until(lambda: proc.returncode is not None, 30.0, 'drive to finish')
-        probe.spin_for(0.2)
+        probe.wait_until(lambda: stamped and (stamped[-1].twist.linear.x,
+                                              stamped[-1].twist.angular.z) == (0.0, 0.0), 30.0,
+                         'the final stop on /cmd_vel_stamped')
         values = [(m.twist.linear.x, m.twist.angular.z) for m in stamped]
         assert values[0] == (0.1, 0.0) and (0.2, 0.4) in values and values[-1] == (0.0, 0.0)
         assert values.index((0.2, 0.4)) >= 10  # 0.3 s at 50 Hz

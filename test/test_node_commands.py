@@ -3,12 +3,17 @@ How the node holds and filters commands, without DDS: CommandHold and the ~/rese
 
 The hold is the core's ``CommandHold`` (the node and the offline replay share it); the filter
 is ``CommandIntake.take`` run on stand-in subscriptions that hand out (message, info)
-pairs as rclpy's ``take_message`` does.
+pairs as rclpy's ``take_message`` does; the message checks are ``CommandIntake``'s handlers
+fed real messages, in front of a real ``TickEngine``.
 """
 
+import math
+import threading
 import types
 
-from robodyn_ros.core import CommandHold
+from geometry_msgs.msg import Twist
+import pytest
+from robodyn_ros.core import CommandHold, RobotSpec, TickEngine
 from robodyn_ros.node.intake import CommandIntake
 
 NS_PER_S = 1_000_000_000
@@ -83,3 +88,43 @@ def test_reset_filter_uses_the_local_receive_time_not_the_senders_clock():
     CommandIntake.take(node, 42)
     assert handled == [('behind', 42), ('in sync', 42)]
     assert node._received_ns == reset_ns + 2_000_000  # the last taken command's receive time
+
+
+def _intake(engine):
+    """A CommandIntake in front of ``engine``, its node a stand-in collecting warnings."""
+    intake = CommandIntake.__new__(CommandIntake)
+    warnings = []
+    intake._node = types.SimpleNamespace(lock=threading.Lock(),
+                                         warn=lambda kind, text: warnings.append((kind, text)))
+    intake._engine = engine
+    intake._received_ns = intake.arrival_ns = intake._reset_wall_ns = 0
+    return intake, warnings
+
+
+def _twist(v, w, **extra):
+    msg = Twist()
+    msg.linear.x, msg.angular.z = float(v), float(w)
+    for key, value in extra.items():
+        part, axis = key.split('_')
+        setattr(getattr(msg, part), axis, float(value))
+    return msg
+
+
+@pytest.mark.parametrize('bad', [
+    _twist(math.nan, 0.0), _twist(0.1, math.inf), _twist(0.1, 0.0, linear_y=math.nan),
+    _twist(0.1, 0.0, angular_x=-math.inf), _twist(0.1, 0.0, linear_z=math.nan),
+    _twist(0.1, 0.0, angular_y=math.inf)])
+def test_a_twist_with_nan_or_inf_in_any_field_is_rejected_and_the_held_one_drives_on(bad):
+    """Was test_node_motion's DDS case (the stamped path keeps one in test_node_diff_drive)."""
+    engine = TickEngine(RobotSpec(model='unicycle', cmd_vel_timeout=0.5))
+    intake, warnings = _intake(engine)
+    t0 = 10 * NS_PER_S
+    intake._on_twist(_twist(0.2, 0.0), t0)
+    assert engine.tick(t0).u_applied == [0.2, 0.0]
+    intake._on_twist(bad, t0 + 20_000_000)
+    result = engine.tick(t0 + 20_000_000)
+    assert result.u_applied == [0.2, 0.0] and all(map(math.isfinite, result.state))
+    assert result.state == pytest.approx([0.2 * 0.04, 0.0, 0.0], abs=1e-15)  # two steps
+    assert (engine.counts.accepted, engine.counts.rejected) == (1, 1)
+    assert [kind for kind, _ in warnings] == ['nan']
+    assert 'NaN or Inf' in warnings[0][1] and '(rejected; 1 so far)' in warnings[0][1]

@@ -2,8 +2,10 @@
 sim_node over real DDS, unicycle from config/unicycle.yaml: Twist in, odom / pose out.
 
 One node process for the module (the installed executable); every test starts with ~/reset.
-Expected poses are the unicycle's closed-form arc written out below (not the core's code),
-evaluated at the tick count read from the stamps.
+Expected poses are the unicycle's closed-form arc (closed_forms.assert_on_arc, not the core's
+code), evaluated at the tick count read from the stamps. The rules themselves (timeout and a
+live timeout change, limits, refusals, reset) are the tick engine's and tested in-process in
+test_core_engine.py and test_node_commands.py; these tests prove the node wires them to DDS.
 """
 
 import math
@@ -170,30 +172,6 @@ def test_limits_clip_and_count(probe):
                           lambda d: int(diagnostic_values(d)['commands clipped']) > 0,
                           DEADLINE)
     assert int(diagnostic_values(diag[-1])['ticks limited']) > 0
-
-
-def test_nan_and_inf_rejected_state_untouched(probe):
-    v, w = 0.2, 0.0
-    before = int(diagnostic_values(probe.wait_for('diagnostics', DiagnosticArray)[-1])
-                 ['commands rejected'])
-    probe.publish_for('cmd_vel', twist(v, w), duration=0.3)
-    bad = [twist(math.nan, 0.0), twist(0.1, math.inf), twist(0.1, 0.0, linear_y=math.nan),
-           twist(0.1, 0.0, angular_x=-math.inf)]
-    t_bad = time.time_ns()
-    for msg in bad:
-        probe.publish('cmd_vel', msg)
-    wait_for_stop(probe, t_bad)  # every tick up to the timeout has arrived
-    # The held command stays the last valid one; poses stay finite and on the arc.
-    odoms = probe.messages['odom']
-    after = [m for m in odoms if stamp_nanoseconds(m.header.stamp) > t_bad]
-    assert after
-    t_first, seg = moving_segment(odoms, v, w)
-    assert all(m.twist.twist.linear.x == v for m in after
-               if stamp_nanoseconds(m.header.stamp) < t_bad + 0.4e9)
-    assert_on_arc(seg, t_first, X0, v, w, RATE)
-    probe.wait_for('diagnostics', DiagnosticArray,
-                   lambda d: int(diagnostic_values(d)['commands rejected']) >= before + 4,
-                   DEADLINE)
 
 
 def test_reset_and_initialpose(probe):
