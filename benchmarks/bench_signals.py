@@ -3,23 +3,28 @@ Stop signals at any moment (issue 9): trials and clean exits per case, per execu
 
     ./robodyn bench bench_signals [--exe sim_node,drive,record] [--trials 20]
                                   [--gaps 0,10,50,100,150,300] [--delays 0,50,100,200,400,700,1000]
-                                  [--exec-delays 0,20,50,100] [--exe-dir DIR]
+                                  [--exec-delays 0,20,50,100] [--exe-dir DIR | --robodyn]
 
 Two kinds of case, each run ``--trials`` times per executable, every process on its own
 domain-isolated ROS_DOMAIN_ID:
 
 - pair, gap G ms: once the process printed its running line, a stop signal, then a second one
   G ms later (the ordered pairs of SIGINT / SIGTERM / SIGHUP in turn);
-- single, delay D ms: one stop signal D ms after the process blocked the stop signals (its
-  own first statement; then come the imports, rclpy's start, the node's construction),
-  SIGINT / SIGTERM / SIGHUP in turn;
-- exec, delay D ms: the same D ms after ``Popen`` returned (the process exists): a signal
-  before the interpreter ran the executable's first statement meets Python's defaults
-  (SIGINT: KeyboardInterrupt, SIGTERM / SIGHUP: killed), which is the residual window.
+- single, delay D ms: one stop signal D ms after the process blocked the stop signals (with
+  the installed launchers, robodyn_ros/cli/launchers.py: ``env --block-signal`` before the
+  interpreter starts; with a plain console script: the executable's first statement; then
+  come the imports, rclpy's start, the node's construction), SIGINT / SIGTERM / SIGHUP in turn;
+- exec, delay D ms: the same D ms after ``Popen`` returned (the process exists). With a plain
+  console script a signal before the interpreter ran the executable's first statement meets
+  Python's defaults (SIGINT: KeyboardInterrupt, SIGTERM / SIGHUP: killed); with the launchers
+  only one before ``env`` blocked them does (the new process has not run yet: on a loaded
+  machine it may wait for a CPU for milliseconds).
 
 A trial is clean when the exit code is 0, no traceback was printed and (record) the bag opens.
-``--exe-dir`` runs another checkout's executables (e.g. ``/work/main/.venv/lib/robodyn_ros``)
-for a before / after comparison. Prints a table; asserts nothing.
+``--exe-dir`` runs another checkout's executables (e.g. ``/work/main/.venv/lib/robodyn_ros``, or
+a colcon workspace's ``install/robodyn_ros/lib/robodyn_ros`` with its setup.bash sourced) for a
+before / after comparison; ``--robodyn`` starts them as ``./robodyn run EXE`` (the PyPI route's
+own launcher, its set-up check included). Prints a table; asserts nothing.
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / 'test'))
 import rosproc  # noqa: E402, I100
 from signal_trials import run_trial, signal_pairs, SIGNALS  # noqa: E402
 
+ROBODYN = pathlib.Path(__file__).resolve().parent.parent / 'robodyn'
+
 
 def _floats(text: str) -> list[float]:
     return [float(v) for v in text.split(',') if v]
@@ -47,7 +54,9 @@ def main() -> None:
     parser.add_argument('--gaps', type=_floats, default=[0, 10, 50, 100, 150, 300])
     parser.add_argument('--delays', type=_floats, default=[0, 50, 100, 200, 400, 700, 1000])
     parser.add_argument('--exec-delays', type=_floats, default=[0, 20, 50, 100, 150])
-    parser.add_argument('--exe-dir', default=None)
+    route = parser.add_mutually_exclusive_group()
+    route.add_argument('--exe-dir', default=None)
+    route.add_argument('--robodyn', action='store_true')
     opts = parser.parse_args()
     print(f'{"exe":9s} {"case":18s} {"trials":>6s} {"clean":>6s}  not clean (count x outcome)')
     with rosproc.allocate_domain() as lease:
@@ -63,7 +72,8 @@ def main() -> None:
                 for _, signals in zip(range(opts.trials), sigs):
                     out = run_trial(exe, lease.domain_id, signals, origin=origins[kind],
                                     delay=0.0 if kind == 'pair' else ms * 1e-3,
-                                    gap=ms * 1e-3, exe_dir=opts.exe_dir)
+                                    gap=ms * 1e-3, exe_dir=opts.exe_dir,
+                                    command=[str(ROBODYN), 'run', exe] if opts.robodyn else None)
                     if out.clean:
                         clean += 1
                     else:

@@ -4,18 +4,25 @@ Signal trials: start an executable, send stop signals at set moments, classify h
 Shared by test_signals.py (a few trials per case) and benchmarks/bench_signals.py (many, a
 table of counts). A trial is clean when the process exits with code 0, printed no traceback
 and, for ``record``, left a bag that opens (its metadata written).
+
+The installed sim_node, drive and record block the stop signals before their interpreter
+starts (their launchers, robodyn_ros/cli/launchers.py), ``./robodyn`` from its ``#!`` line:
+``startup_signals`` makes the interpreter send itself signals from its ``site`` start-up, the
+earliest Python there is, which is a signal before the executable's first statement that no
+timing can aim at reliably.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
+import os
 import pathlib
 import signal
 import subprocess
 import tempfile
 import time
-from typing import Iterator, Sequence
+from typing import Iterator, Mapping, Sequence
 
 from rosproc import exe_path, RosProcess
 
@@ -74,8 +81,51 @@ def signals_blocked(pid: int) -> bool:
         status = pathlib.Path(f'/proc/{pid}/status').read_text()
     except OSError:
         return False
-    mask = int(status.split('SigBlk:', 1)[1].split()[0], 16)
+    return mask_blocks_stop_signals(int(status.split('SigBlk:', 1)[1].split()[0], 16))
+
+
+def mask_blocks_stop_signals(mask: int) -> bool:
+    """Return whether a signal mask (a /proc SigBlk value) blocks every stop signal."""
     return all(mask >> (sig - 1) & 1 for sig in SIGNALS)
+
+
+#: The sitecustomize of ``startup_signals``: in the named executable's interpreter only, note
+#: the signal mask (/proc SigBlk, hex), then send the signals to the process itself.
+_SITECUSTOMIZE = """\
+import os
+import sys
+
+_exe, _, _signals = os.environ.get('ROBODYN_TRIAL_STARTUP_SIGNALS', '').partition(':')
+if sys.argv and os.path.basename(sys.argv[0]) == _exe:
+    with open('/proc/self/status') as _status:
+        _mask = _status.read().split('SigBlk:')[1].split()[0]
+    with open(os.environ['ROBODYN_TRIAL_STARTUP_NOTE'], 'a') as _note:
+        _note.write(_mask + '\\n')
+    for _signum in filter(None, _signals.split(',')):
+        os.kill(os.getpid(), int(_signum))
+"""
+
+
+def startup_signals(folder: pathlib.Path, exe: str, signals: Sequence[int]) -> dict[str, str]:
+    """
+    Return environment variables under which ``exe`` sends itself ``signals`` in its start-up.
+
+    A ``sitecustomize`` (written into ``folder``, first on PYTHONPATH) runs while the
+    interpreter imports ``site``, before the executable's script: in the process whose
+    ``argv[0]`` is ``exe`` it notes the signal mask in ``folder / 'startup-mask'`` (one line
+    per start, ``startup_masks`` reads them) and sends the signals.
+    """
+    (folder / 'sitecustomize.py').write_text(_SITECUSTOMIZE)
+    paths = (str(folder), os.environ.get('PYTHONPATH'))
+    return {'PYTHONPATH': os.pathsep.join(p for p in paths if p),
+            'ROBODYN_TRIAL_STARTUP_SIGNALS': f'{exe}:{",".join(str(int(s)) for s in signals)}',
+            'ROBODYN_TRIAL_STARTUP_NOTE': str(folder / 'startup-mask')}
+
+
+def startup_masks(folder: pathlib.Path) -> list[int]:
+    """Return the signal masks ``startup_signals``'s sitecustomize noted, one per start."""
+    note = folder / 'startup-mask'
+    return [int(line, 16) for line in note.read_text().split()] if note.exists() else []
 
 
 def wait_signals_blocked(proc: RosProcess, timeout: float) -> None:
@@ -98,23 +148,27 @@ def _pause(proc: RosProcess, seconds: float) -> None:
 
 def run_trial(exe: str, domain: int, signals: Sequence[int], *, origin: str,
               delay: float = 0.0, gap: float = 0.0, timeout: float = 30.0,
-              exe_dir: str | None = None) -> Outcome:
+              exe_dir: str | None = None, command: Sequence[str] | None = None,
+              env: Mapping[str, str] | None = None) -> Outcome:
     """
     Start ``exe``, send ``signals`` (``gap`` s apart), wait for the exit, classify it.
 
     :param origin: the first signal goes ``delay`` s after this moment: ``'exec'`` the
-        process was started (``Popen`` returned), ``'blocked'`` its code blocked the stop
-        signals (its first statement, ``cmdline.stop_on_signals``: before that the
-        interpreter's own start-up decides), ``'ready'`` it printed its running line.
+        process was started (``Popen`` returned), ``'blocked'`` it blocks the stop signals
+        (with the launchers: before its interpreter starts; with a plain console script:
+        at its first statement, ``cmdline.stop_on_signals``), ``'ready'`` it printed its
+        running line. No signal at all with ``signals=()`` (``startup_signals`` sends them).
     :param exe_dir: where the executables are (default: this checkout's, ``exe_path``).
+    :param command: the words that start ``exe`` instead of its path (``./robodyn run exe``).
+    :param env: extra environment variables for the process.
     """
-    args, ready = EXECUTABLES[exe]
+    args, ready = EXECUTABLES.get(exe, ((), ''))  # another executable: ``command`` names it
     with tempfile.TemporaryDirectory(prefix='signal-trial-') as tmp:
         bag = pathlib.Path(tmp) / 'bag'
         if exe == 'record':
             args = (*args, '-o', str(bag))
-        path = str(pathlib.Path(exe_dir) / exe) if exe_dir else exe_path(exe)
-        with RosProcess(domain, path, args=args) as proc:
+        words = list(command or [str(pathlib.Path(exe_dir) / exe) if exe_dir else exe_path(exe)])
+        with RosProcess(domain, words[0], args=(*words[1:], *args), env=env) as proc:
             if origin == 'ready':
                 proc.wait_for_output(ready, timeout=timeout)
             elif origin == 'blocked':

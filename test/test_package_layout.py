@@ -5,7 +5,9 @@ There is no `ros2` CLI here, so the test does what `ros2 run robodyn_ros sim_nod
 build the package with colcon into a temporary workspace, source its `install/setup.bash`,
 find the package prefix through `ament_index_python` and start
 `<prefix>/lib/robodyn_ros/sim_node`, which must then publish odometry on DDS and end cleanly
-on Ctrl-C.
+on Ctrl-C. Both colcon installs (``setup.py install``; ``--symlink-install``: ``setup.py
+develop``) write sim_node, drive and record as launchers that block the stop signals before
+the interpreter starts (robodyn_ros/cli/launchers.py), with the interpreter setuptools chose.
 """
 
 import ast
@@ -22,6 +24,7 @@ import xml.etree.ElementTree as ET
 from nav_msgs.msg import Odometry
 import pytest
 from rosproc import allocate_domain, Probe, ros_env
+from signal_trials import mask_blocks_stop_signals, SIGNALS, startup_masks, startup_signals
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 EXECUTABLES = ('sim_node', 'drive', 'record', 'replay', 'regress', 'plot')
@@ -29,17 +32,27 @@ IGNORED = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__
                                  '*.egg-info', '.pytest_cache')
 
 
-@pytest.fixture(scope='module')
-def workspace(tmp_path_factory):
-    """Copy the working tree into a fresh workspace and `colcon build` it."""
-    ws = tmp_path_factory.mktemp('ws')
+def _colcon_build(ws: pathlib.Path, *options: str) -> pathlib.Path:
+    """Copy the working tree into the fresh workspace ``ws`` and `colcon build` it."""
     shutil.copytree(REPO, ws / 'src' / 'robodyn_ros', ignore=IGNORED)
     colcon = pathlib.Path(sys.executable).parent / 'colcon'
     result = subprocess.run(
-        [str(colcon), 'build', '--event-handlers', 'console_direct-'],
+        [str(colcon), 'build', '--event-handlers', 'console_direct-', *options],
         cwd=ws, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     return ws
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    """Build the package in a workspace with `colcon build` (``setup.py install``)."""
+    return _colcon_build(tmp_path_factory.mktemp('ws'))
+
+
+@pytest.fixture(scope='module')
+def symlink_workspace(tmp_path_factory):
+    """Build it in another with `colcon build --symlink-install` (``setup.py develop``)."""
+    return _colcon_build(tmp_path_factory.mktemp('ws_symlink'), '--symlink-install')
 
 
 def sourced(ws: pathlib.Path, command: str, env: dict | None = None) -> subprocess.Popen:
@@ -216,3 +229,35 @@ def test_colcon_test_runs_the_package_tests(workspace):
                for prop in case.iter('property') if prop.get('name') == 'started_executable']
     assert started == [str(workspace / 'install' / 'robodyn_ros' / 'lib' / 'robodyn_ros'
                            / 'sim_node')], ET.tostring(report, encoding='unicode')
+
+
+@pytest.mark.parametrize('ws_fixture', ['workspace', 'symlink_workspace'])
+def test_colcon_installs_the_signal_launchers(ws_fixture, request):
+    """sim_node, drive, record: ``env --block-signal`` and setuptools' interpreter; not others."""
+    lib = request.getfixturevalue(ws_fixture) / 'install' / 'robodyn_ros' / 'lib' / 'robodyn_ros'
+    first_lines = {exe: (lib / exe).read_text().split('\n', 1)[0] for exe in EXECUTABLES}
+    interpreter = first_lines['replay'][len('#!'):]  # setuptools' own console script
+    assert pathlib.Path(interpreter).is_file(), first_lines
+    for exe in ('sim_node', 'drive', 'record'):
+        assert first_lines[exe] == f'#!/usr/bin/env -S --block-signal=INT,TERM,HUP {interpreter}'
+    for exe in ('regress', 'plot'):
+        assert first_lines[exe] == first_lines['replay']
+
+
+@pytest.mark.parametrize('ws_fixture', ['workspace', 'symlink_workspace'])
+def test_colcon_installed_node_stops_cleanly_on_signals_in_its_start_up(ws_fixture, request,
+                                                                        tmp_path):
+    """Signals in the interpreter's start-up (``site``) are the colcon-installed node's stop."""
+    ws = request.getfixturevalue(ws_fixture)
+    int_, term, hup = SIGNALS
+    with allocate_domain() as lease:
+        for index, signals in enumerate(((term,), (int_, hup))):
+            folder = tmp_path / str(index)
+            folder.mkdir()
+            env = ros_env(lease.domain_id, startup_signals(folder, 'sim_node', signals))
+            proc = sourced(ws, 'exec install/robodyn_ros/lib/robodyn_ros/sim_node', env=env)
+            out, _ = proc.communicate(timeout=60)
+            assert proc.returncode == 0, out
+            assert 'Traceback' not in out, out
+            masks = startup_masks(folder)
+            assert len(masks) == 1 and mask_blocks_stop_signals(masks[0]), masks
