@@ -163,14 +163,24 @@ def test_the_shipped_fleet_config_is_a_mixed_fleet_on_a_grid():
     assert all(split_robot_param(k, configs) for k in robot_values)
 
 
-@pytest.mark.parametrize('node_values, overrides, reason', [
-    ({'map': 'config/sample_map.yaml'}, {}, "parameter 'map': the map world"),
-    ({'publish_map_odom_tf': True}, {}, "parameter 'publish_map_odom_tf': the map world"),
-])
-def test_the_world_is_refused_in_a_fleet_with_the_reason(node_values, overrides, reason):
-    with pytest.raises(ParamError, match=reason):
-        fleet_configs(fleet(['a', 'b'], **node_values), overrides)
-    build_config({**defaults(), **node_values})  # one robot: allowed
+def test_a_fleet_has_one_map_and_a_world_per_robot():
+    # map, map_frame_id and publish_map_odom_tf are the node's; the scan, its frame and the
+    # world's seeds are per robot (frames composed like odom and base_link).
+    configs = fleet_configs(fleet(['a', 'b'], map='config/sample_map.yaml',
+                                  publish_map_odom_tf=True, **{'scan.noise_seed': 5}),
+                            {'b.scan_frame_id': 'laser', 'b.scan.x': 0.1,
+                             'a.publish_scan_tf': False})
+    for name, cfg in configs.items():
+        assert cfg.world.map_path == 'config/sample_map.yaml'
+        assert cfg.world.map_frame_id == 'map' and cfg.world.publish_map_odom_tf
+        assert cfg.world.scan_noise_seed == (5 + zlib.crc32(name.encode())) % 2**62
+    assert configs['a'].world.scan_frame_id == 'a/base_scan'
+    assert configs['b'].world.scan_frame_id == 'b/laser'
+    assert configs['b'].world.laser.mount == (0.1, 0.0, 0.0)
+    assert configs['a'].world.laser.mount == (0.0, 0.0, 0.0)
+    assert not configs['a'].world.publish_scan_tf and configs['b'].world.publish_scan_tf
+    assert split_robot_param('b.map', configs) is None  # the node's one map: no b.map
+    assert split_robot_param('b.scan.range_max', configs) == ('b', 'scan.range_max')
 
 
 def test_robot_footprints_are_allowed_in_a_fleet():

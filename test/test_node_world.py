@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosproc import (
-    allocate_domain, deliver, diagnostic_values, exe_path, NODE_NAME, Probe, RosProcess,
-    sim_session, stamp_nanoseconds)
+    allocate_domain, deliver, diagnostic_values, exe_path, import_optional, NODE_NAME, Probe,
+    RosProcess, sim_session, stamp_nanoseconds)
 import scenes
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Trigger
@@ -85,15 +85,26 @@ def test_scan_is_the_analytic_room_and_a_late_subscriber_gets_the_map(room_map):
         expected = np.where(scenes.room_mask(), 100, 0).reshape(-1)
         np.testing.assert_array_equal(np.array(grid.data, dtype=np.int8), expected)
         probe.node.destroy_subscription(late)
+        # The base -> scanner transform on /tf_static (transient local), the mount pose.
+        tf2_msgs = import_optional('tf2_msgs.msg', 'tf2_msgs (./robodyn setup builds it)')
+        static = probe.subscribe('/tf_static', tf2_msgs.TFMessage, LATE)
+        probe.wait_until(lambda: static, 10.0, 'the /tf_static message')
+        (mount_tf,) = static[0].transforms
+        assert (mount_tf.header.frame_id, mount_tf.child_frame_id) == ('base_link', 'laser')
+        t = mount_tf.transform
+        assert (t.translation.x, t.translation.y, t.translation.z) == (0.1, 0.05, 0.0)
+        assert (t.rotation.z, t.rotation.w) == pytest.approx(
+            (math.sin(mount[2] / 2), math.cos(mount[2] / 2)), abs=1e-15)
 
 
 def test_noisy_scan_in_range_max_mode(room_map):
     sigma = 0.02
     params = {'model': 'unicycle', 'map': room_map, 'scan.noise_std': sigma,
               'scan.noise_seed': 3, 'scan.no_return': 'range_max', 'scan.range_max': 5.5,
-              'scan.rate': 50.0}
+              'scan.rate': 50.0, 'publish_scan_tf': False}
     with sim_session(params) as (proc, probe):
         scans = probe.wait_for('scan', LaserScan, count=20, timeout=10.0)
+        assert probe.node.count_publishers('/tf_static') == 0  # off: a URDF gives it
         truth = np.array([scenes.room_distance(0.0, 0.0, -math.pi + k * math.pi / 180)
                           for k in range(360)])
         ranges = np.array([m.ranges for m in scans])

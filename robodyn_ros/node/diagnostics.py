@@ -71,10 +71,11 @@ class Diagnostics:
                 timed_out = node.engine.timed_out
                 values['skipped ticks'] = node.skipped_ticks
                 values['collisions'] = node.engine.counts.collisions
+                values.update(node.maps.diagnostics())
                 values.update(node.world.diagnostics())
             else:  # the node's status counts its ticks; one status per robot follows
                 values = {'robots': len(fleet.robots), 'ticks': fleet.ticks,
-                          'skipped ticks': node.skipped_ticks}
+                          'skipped ticks': node.skipped_ticks, **fleet.maps.diagnostics()}
                 robots = fleet.robot_statuses(node.get_name())
             robot = node.config.robot
         lateness, self._lateness = self._lateness, []
@@ -131,8 +132,9 @@ def _engine_values(engine: Any) -> dict[str, Any]:
     }
 
 
-def robot_status(node_name: str, robot: str, engine: Any) -> DiagnosticStatus:
-    """Return the status of one robot of a fleet (call under the node's lock)."""
+def robot_status(node_name: str, robot: str, engine: Any,
+                 extra: dict[str, Any] | None = None) -> DiagnosticStatus:
+    """Return the status of one robot of a fleet, with ``extra`` values (under the lock)."""
     spec = engine.spec
     status = DiagnosticStatus()
     status.name = f'{node_name}: {robot}'
@@ -143,5 +145,6 @@ def robot_status(node_name: str, robot: str, engine: Any) -> DiagnosticStatus:
     values = _engine_values(engine)
     values['collisions'] = engine.counts.collisions
     values['frames'] = f'{spec.odom_frame_id} -> {spec.base_frame_id}'
+    values.update(extra or {})
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     return status

@@ -10,6 +10,14 @@ service. What the fleet shares: one tick (the FleetEngine integrates the robots 
 and method in one batch), one TFMessage per tick with every robot's transform, ``~/reset`` for
 all, and the diagnostics (one status per robot, the node's with stepping and publishing times).
 
+The world (node/world.py): ONE map for the node (``MapIO``: the ``map`` file published, or the
+map topic taken), given to every robot's engine for its collisions; per robot a ``WorldIO``
+(``<name>/scan`` in ``<name>/<scan_frame_id>``, ``<name>/ground_truth``) and, in the one
+TFMessage, its map -> ``<name>/odom`` transform. Each robot's scan sees the other robots with a
+footprint as discs of their ``footprint_radius`` at their true poses of the tick; the robots'
+scans are staggered over the ticks between two scans. Every robot's base -> scanner
+transform is in the node's one /tf_static message (``StaticTransforms``).
+
 Live changes: a change of an existing robot's parameters (or of the node's, which every robot
 not setting its own follows) is applied at once under the lock, as for one robot; robots added
 to or removed from ``robots`` are added (at their initial pose, at rest; their per-robot
@@ -23,6 +31,7 @@ from dataclasses import dataclass
 import time
 from typing import Any
 
+import numpy as np
 from std_srvs.srv import Trigger
 
 from .diagnostics import robot_status
@@ -30,6 +39,7 @@ from .intake import CommandIntake, make_command_node
 from .outputs import RobotOutputs, tf_message_type, TF_QOS
 from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
                      SimConfig, split_robot_param, start_up_robot_values)
+from .world import MapIO, StaticTransforms, WorldIO
 from ..core.engine import TickEngine
 from ..core.errors import CoreError
 from ..core.fleet import FleetEngine
@@ -47,6 +57,7 @@ class FleetRobot:
     intake: CommandIntake
     outputs: RobotOutputs
     reset_service: Any
+    world: WorldIO
 
 
 class NodeFleet:
@@ -68,6 +79,9 @@ class NodeFleet:
         configs = fleet_configs(values, self.robot_values, node.get_namespace())
         self.engine = FleetEngine()
         self.robots: dict[str, FleetRobot] = {}
+        self._added = 0  # robots added so far (staggers their scans)
+        self.maps = MapIO(node, node.config.world, self._set_grid)
+        self.static_tf = StaticTransforms(node)
         self.ticks = 0
         self._pending: dict[str, SimConfig] | None = None
         self._step_ns: list[int] = []
@@ -105,21 +119,32 @@ class NodeFleet:
         service = node.create_service(
             Trigger, prefix + 'reset',
             lambda request, response, name=name: self._on_reset(name, response), **self._qos())
-        self.robots[name] = FleetRobot(name, cfg, engine, intake, outputs, service)
+        engine.set_grid(self.maps.grid)
+        world = WorldIO(node, cfg, self.maps, prefix=prefix,
+                        first_scan=self._added % cfg.world.scan_every)
+        self._added += 1
+        self.robots[name] = FleetRobot(name, cfg, engine, intake, outputs, service, world)
+
+    def _set_grid(self, grid: Any) -> None:
+        """Give a new map to every robot's engine (its collisions)."""
+        for robot in self.robots.values():
+            robot.engine.set_grid(grid)
 
     def _remove(self, name: str) -> None:
         robot = self.robots.pop(name)
         robot.intake.remove()
         robot.outputs.remove()
+        robot.world.remove()
         self._node.destroy_service(robot.reset_service)
         self.engine.remove(name)
 
     def _rebuild_tf(self) -> None:
-        """One TFMessage holding every robot's reused transform (its references)."""
+        """One TFMessage holding every robot's reused transforms; /tf_static again if new."""
+        self.static_tf.publish([r.world.scan_transform for r in self.robots.values()])
         if self._tf_message is None:
             return
-        transforms = [r.outputs.transform for r in self.robots.values()
-                      if r.cfg.enable_odom_tf and r.outputs.transform is not None]
+        transforms = [t for r in self.robots.values() if r.cfg.enable_odom_tf
+                      for t in r.outputs.transforms]
         self._tf_batch = self._tf_message(transforms=transforms) if transforms else None
 
     # --- live changes ------------------------------------------------------------------------
@@ -167,6 +192,7 @@ class NodeFleet:
             if robot is not None and cfg != robot.cfg:
                 robot.cfg = cfg
                 robot.outputs.configure(cfg)
+                robot.world.configure(cfg)
         self.robot_values = robot_values
         if list(configs) != list(self.robots) or self._pending is not None:
             self._pending = configs
@@ -228,9 +254,9 @@ class NodeFleet:
                           f'{robot.name}: command not applied: {result.refusal}')
             if result.blocked:
                 node.warn(f'collision {robot.name}',
-                          f'{robot.name}: collision at x={result.state[0]:.3f} '
-                          f'y={result.state[1]:.3f}; step not taken '
-                          f'({robot.engine.counts.collisions} so far)')
+                          f'{robot.name}: collision: the footprint would hit the map or another '
+                          f'robot at x={result.state[0]:.3f} y={result.state[1]:.3f}; step not '
+                          f'taken ({robot.engine.counts.collisions} so far)')
         node.middleware_call(self._publish, stamp_ns, out, tf_batch)
         t2 = time.perf_counter_ns()
         self._step_ns.append(t1 - t0)
@@ -245,10 +271,29 @@ class NodeFleet:
                     robot.outputs.joint_state(results[robot.name])
 
     def _publish(self, stamp_ns: int, out: list, tf_batch: Any) -> None:
+        discs, rows = self._bodies(out)
         for robot, result, wheel in out:
             robot.outputs.publish(stamp_ns, result, wheel)
+            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1))
         if tf_batch is not None:
             self._tf_pub.publish(tf_batch)
+
+    def _bodies(self, out: list) -> tuple[Any, dict[str, int]]:
+        """
+        Return the bodies the scans see: (K, 3) discs (x, y, footprint_radius), robot -> row.
+
+        The robots with a footprint, at their true poses of the tick; (None, {}) without a map.
+        """
+        if self.maps.grid is None:
+            return None, {}
+        rows: dict[str, int] = {}
+        discs = []
+        for robot, result, _ in out:
+            radius = robot.cfg.robot.footprint_radius
+            if radius > 0.0:
+                rows[robot.name] = len(discs)
+                discs.append((result.state[0], result.state[1], radius))
+        return (np.array(discs) if discs else None), rows
 
     def take_timings(self) -> list[tuple[str, list[int]]]:
         """Return and clear the per-tick stepping and publishing times [ns] (diagnostics)."""
@@ -258,7 +303,8 @@ class NodeFleet:
 
     def robot_statuses(self, node_name: str) -> list:
         """Return one DiagnosticStatus per robot (call under the node's lock)."""
-        return [robot_status(node_name, r.name, r.engine) for r in self.robots.values()]
+        return [robot_status(node_name, r.name, r.engine, r.world.diagnostics())
+                for r in self.robots.values()]
 
     def shift_clock(self, delta_ns: int) -> None:
         """Shift every robot's held command by a clock jump (call under the lock)."""

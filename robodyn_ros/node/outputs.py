@@ -105,8 +105,9 @@ class RobotOutputs:
     :param node: the rclpy node the publishers are created on (topic names relative to it).
     :param cfg: the node's configuration (frames, covariances, joints, which outputs).
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
-    :param shared_tf: the node publishes this robot's transform (``transform``) in one
-        TFMessage with the other robots' (a fleet); else this robot publishes its own on /tf.
+    :param shared_tf: the node publishes this robot's transforms (``transforms``: odom ->
+        base and map -> odom) in one TFMessage with the other robots' (a fleet); else this
+        robot publishes its own on /tf.
     """
 
     def __init__(self, node: Any, cfg: SimConfig, *, prefix: str = '',
@@ -135,6 +136,11 @@ class RobotOutputs:
         """Return the reused TransformStamped a tick writes (None without TF)."""
         return self._tf_msg
 
+    @property
+    def transforms(self) -> list:
+        """Return the reused transforms a tick writes: odom -> base, then map -> odom if on."""
+        return [t for t in (self._tf_msg, self._map_tf) if t is not None]
+
     def remove(self) -> None:
         """Destroy this robot's publishers (a fleet's robot removed)."""
         for pub in (self._odom_pub, self._pose_pub, self._joint_pub, self._applied_pub,
@@ -152,7 +158,7 @@ class RobotOutputs:
         self._tf_msg = TransformStamped()
         self._tf_msg.header.stamp = self._stamp
         self._tf_msg.transform.rotation.w = 1.0
-        if cfg.world.publish_map_odom_tf and not self._shared_tf:
+        if cfg.world.publish_map_odom_tf:
             # map -> odom, the second transform of the same message, with the same stamp.
             self._map_tf = TransformStamped()
             self._map_tf.header.stamp = self._stamp
@@ -160,10 +166,8 @@ class RobotOutputs:
         self._set_tf_frames(cfg)
         if self._shared_tf:
             return
-        # The message holds a reference to the reused transform: a tick writes the transform.
-        self._tf_batch = tf_message(transforms=[self._tf_msg])
-        if self._map_tf is not None:
-            self._tf_batch.transforms = [self._tf_msg, self._map_tf]
+        # The message holds references to the reused transforms: a tick writes them.
+        self._tf_batch = tf_message(transforms=self.transforms)
         self._tf = self._node.create_publisher(tf_message, '/tf', TF_QOS)
 
     def configure(self, cfg: SimConfig) -> None:

@@ -277,6 +277,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('scan_frame_id', _STR, 'base_scan',
               'Scanner frame (header.frame_id of scan; prefixed like base_frame_id).',
               read_only=True),
+    ParamSpec('publish_scan_tf', _BOOL, True,
+              'Publish the base -> scan frame transform (scan.x, scan.y, scan.yaw) on '
+              '/tf_static (transient local), as robot_state_publisher would from a URDF; off '
+              'when a URDF of the robot gives it.', read_only=True),
     ParamSpec('scan.x', _DOUBLE, 0.0, 'Scanner position on the robot, x in the base frame [m].',
               read_only=True),
     ParamSpec('scan.y', _DOUBLE, 0.0, 'Scanner position on the robot, y in the base frame [m].',
@@ -417,11 +421,6 @@ def fleet_configs(values: Mapping[str, Any], robot_values: Mapping[str, Any],
     :raises ParamError: an invalid name or value, or two robots with the same body frame.
     """
     robots = check_robot_names(values[ROBOTS])
-    if robots and (values['map'] or values['publish_map_odom_tf']):
-        name = 'map' if values['map'] else 'publish_map_odom_tf'
-        raise ParamError(f'parameter {name!r}: the map world (map, scan, ground truth, map -> '
-                         'odom) is not simulated in a fleet yet; allowed with robots: '
-                         "map '' and publish_map_odom_tf false")
     own: dict[str, dict[str, Any]] = {robot: {} for robot in robots}
     for name, value in robot_values.items():
         split = split_robot_param(name, own)
@@ -456,6 +455,7 @@ class WorldConfig:
     scan_every: int  # ticks per scan
     scan_frame_id: str
     scan_noise_seed: int
+    publish_scan_tf: bool  # base -> scan frame on /tf_static
 
 
 @dataclass(frozen=True)
@@ -739,7 +739,8 @@ def _world_config(values: Mapping[str, Any], prefix: str) -> WorldConfig:
         publish_map_odom_tf=bool(values['publish_map_odom_tf']),
         publish_ground_truth=bool(values['publish_ground_truth']), laser=laser,
         scan_every=scan_every, scan_frame_id=scan_frame,
-        scan_noise_seed=int(values['scan.noise_seed']))
+        scan_noise_seed=int(values['scan.noise_seed']),
+        publish_scan_tf=bool(values['publish_scan_tf']))
 
 
 def _diag36(diag: Any) -> tuple:

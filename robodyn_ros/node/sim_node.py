@@ -46,7 +46,7 @@ from .intake import CommandIntake
 from .outputs import RobotOutputs
 from .params import (build_config, coerce_to_declared_types, declare_all, ParamError,
                      rclpy_refusal, SimConfig, SPECS)
-from .world import WorldIO
+from .world import MapIO, StaticTransforms, WorldIO
 from ..core.engine import TickEngine
 from ..core.errors import CoreError
 
@@ -86,7 +86,10 @@ class SimNode(Node):
                 self.engine = TickEngine(cfg.robot)
             except CoreError as exc:
                 raise ParamError(str(exc)) from None
-            self.world = WorldIO(self, cfg, self.engine)
+            self.maps = MapIO(self, cfg.world, self.engine.set_grid)
+            self.world = WorldIO(self, cfg, self.maps)
+            self.static_tf = StaticTransforms(self)
+            self.static_tf.publish([self.world.scan_transform])
             self.outputs = RobotOutputs(self, cfg)
             self.intake = CommandIntake(self, self.engine)
             # A queue for every request: a flood of calls is answered in full, none dropped.
@@ -167,6 +170,7 @@ class SimNode(Node):
             self.config = cfg
             self.outputs.configure(cfg)
             self.world.configure(cfg)
+            self.static_tf.publish([self.world.scan_transform])
         return SetParametersResult(successful=True)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response

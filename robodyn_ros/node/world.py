@@ -2,40 +2,50 @@
 sim_node's world: the map in and out, the laser scan, ground truth and map -> odom.
 
 Geometry is ``robodyn_ros.core.world`` (grid, ray casting, collisions), the map file is read
-by ``robodyn_ros.maps``; this module converts messages and publishes:
+by ``robodyn_ros.maps``; this module converts messages and publishes. The node has ONE map
+(``MapIO``, also for a fleet); each robot has its ``WorldIO``:
 
 - ``map`` (nav_msgs/OccupancyGrid, reliable, transient local, depth 1, as map_server): the
   map loaded from the ``map`` parameter, published once (a late subscriber still gets it).
   Without a map file the node subscribes to ``map`` instead (transient local, so it gets the
   map of a map_server started before or after it) and takes every new map.
 - ``scan`` (sensor_msgs/LaserScan): every ``scan_every``-th tick, stamped with the tick,
-  ray-cast from the true pose through the scanner mount, in ``scan_frame_id``.
+  ray-cast from the true pose through the scanner mount, in ``scan_frame_id``; in a fleet the
+  other robots with a footprint are in it as discs (``discs=``).
 - ``ground_truth`` (nav_msgs/Odometry): the true state each tick, in ``map_frame_id``.
-- the map -> odom transform (for the node's /tf), with the tick stamp.
+- the base -> scanner transform (``scan_transform``), which ``StaticTransforms`` publishes on
+  /tf_static as robot_state_publisher would from a URDF (``publish_scan_tf``).
+- the map -> odom transform is the node's /tf (node/outputs.py), with the tick stamp.
 """
 
 from __future__ import annotations
 
 from array import array
-from typing import Any
+from typing import Any, Callable
 
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg, Odometry
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
-from .outputs import ODOM_FIELDS
-from .params import ParamError, SimConfig
+from .outputs import ODOM_FIELDS, tf_message_type
+from .params import ParamError, SimConfig, WorldConfig
 from .patched import PatchedMessage
 from ..core.errors import CoreError
 from ..core.frames import quaternion_to_yaw, yaw_to_quaternion
 from ..core.world import OccupancyGrid, scan
 from ..maps import load_map, MapFileError
 
+__all__ = ['MAP_QOS', 'SCAN_QOS', 'TF_STATIC_QOS', 'grid_to_message', 'grid_from_message',
+           'MapIO', 'WorldIO', 'StaticTransforms']
+
 #: map_server's QoS for the map: the last map kept for subscribers that come later.
 MAP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SCAN_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: tf2_ros's StaticBroadcasterQoS: one message holds every static transform, kept for late
+#: subscribers (so it is published again whole when the set changes).
+TF_STATIC_QOS = MAP_QOS
 
 
 def grid_to_message(grid: OccupancyGrid, frame_id: str) -> OccupancyGridMsg:
@@ -69,47 +79,91 @@ def grid_from_message(msg: OccupancyGridMsg) -> OccupancyGrid:
                                      float(info.resolution), (p.x, p.y, yaw))
 
 
-class WorldIO:
+class MapIO:
     """
-    The world topics of one sim_node (see the module docstring).
+    The node's one map (see the module docstring): a map file published, or the map topic.
 
-    :param node: the SimNode (publishers, subscriptions and logging are created on it; its
-        ``lock`` guards the engine).
-    :param cfg: its configuration; ``cfg.world`` says what to load and publish.
-    :param engine: the robot's TickEngine, given each map for its collisions.
+    :param node: the SimNode (publisher or subscription created on it; its ``lock`` guards
+        what ``on_grid`` changes).
+    :param world: the node's world configuration (``map_path``, ``map_frame_id``).
+    :param on_grid: called with each new grid (the file's at once, under no lock; a map
+        topic's under the node's lock): give it to the engines for their collisions.
     :raises ParamError: the map file cannot be used (one line naming it and the problem).
     """
 
-    def __init__(self, node: Any, cfg: SimConfig, engine: Any) -> None:
+    def __init__(self, node: Any, world: WorldConfig,
+                 on_grid: Callable[[OccupancyGrid], None]) -> None:
         self._node = node
-        self._engine = engine
-        world = cfg.world
-        grid = None
+        self._on_grid = on_grid
+        self.grid: OccupancyGrid | None = None
+        self.maps_received = 0
+        self._pub = None
         if world.map_path:
             try:
                 grid, _ = load_map(world.map_path)
             except MapFileError as exc:
                 raise ParamError(f"parameter 'map': {exc}") from None
             grid.clearance  # the ray caster's distance map, made before the first tick
-            engine.set_grid(grid)
-        self.grid = grid
-        self._rng = np.random.default_rng(world.scan_noise_seed)
-        self._scan_tick = 0
-        self.scans = 0
-        self.maps_received = 0
-        self._map_pub = None
-        if grid is not None:
-            self._map_pub = node.create_publisher(OccupancyGridMsg, 'map', MAP_QOS)
+            self.grid = grid
+            on_grid(grid)
+            self._pub = node.create_publisher(OccupancyGridMsg, 'map', MAP_QOS)
             msg = grid_to_message(grid, world.map_frame_id)
             msg.header.stamp = node.get_clock().now().to_msg()
             msg.info.map_load_time = msg.header.stamp
-            self._map_pub.publish(msg)
+            self._pub.publish(msg)
         else:
             node.create_subscription(OccupancyGridMsg, 'map', self._on_map, MAP_QOS)
-        self._scan_pub = node.create_publisher(LaserScan, 'scan', SCAN_QOS) \
+
+    def _on_map(self, msg: OccupancyGridMsg) -> None:
+        try:
+            grid = grid_from_message(msg)
+        except CoreError as exc:
+            self._node.get_logger().warning(f'map ignored: {exc}')
+            return
+        grid.clearance  # the ray caster's distance map, made here rather than in a tick
+        with self._node.lock:
+            self.grid = grid
+            self._on_grid(grid)
+        self.maps_received += 1
+        self._node.get_logger().info(
+            f'map received: {grid.width} x {grid.height} cells of {grid.resolution:g} m')
+
+    def diagnostics(self) -> dict[str, Any]:
+        """Return the map's diagnostic value."""
+        grid = self.grid
+        return {'map': f'{grid.width} x {grid.height} cells' if grid is not None else 'none'}
+
+
+class WorldIO:
+    """
+    The world topics of one robot (see the module docstring): scan and ground_truth.
+
+    :param node: the SimNode (publishers are created on it).
+    :param cfg: the robot's configuration; ``cfg.world`` says what to publish.
+    :param maps: the node's map (its ``grid`` is scanned).
+    :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
+    :param first_scan: ticks before the first scan, counted from 1 (a fleet staggers its
+        robots' scans over the ``scan_every`` ticks, so they do not all cost the same tick).
+    """
+
+    def __init__(self, node: Any, cfg: SimConfig, maps: MapIO, *, prefix: str = '',
+                 first_scan: int = 0) -> None:
+        self._node = node
+        self._maps = maps
+        world = cfg.world
+        self._rng = np.random.default_rng(world.scan_noise_seed)
+        self._scan_tick = -first_scan
+        self.scans = 0
+        self._scan_pub = node.create_publisher(LaserScan, prefix + 'scan', SCAN_QOS) \
             if world.laser is not None else None
-        self._truth_pub = node.create_publisher(Odometry, 'ground_truth', SCAN_QOS)
+        self._truth_pub = node.create_publisher(Odometry, prefix + 'ground_truth', SCAN_QOS)
         self.configure(cfg)
+
+    def remove(self) -> None:
+        """Destroy this robot's publishers (a fleet's robot removed)."""
+        for pub in (self._scan_pub, self._truth_pub):
+            if pub is not None:
+                self._node.destroy_publisher(pub)
 
     def configure(self, cfg: SimConfig) -> None:
         """Take a (live) configuration: frames and flags of the messages."""
@@ -119,6 +173,7 @@ class WorldIO:
         truth.header.frame_id = world.map_frame_id
         truth.child_frame_id = cfg.robot.base_frame_id
         self._truth = PatchedMessage(truth, ODOM_FIELDS)
+        self.scan_transform = None
         if world.laser is not None:
             spec = world.laser
             msg = LaserScan()
@@ -131,23 +186,18 @@ class WorldIO:
             msg.range_min = spec.range_min
             msg.range_max = spec.range_max
             self._scan_msg = msg
+            if world.publish_scan_tf and world.scan_frame_id != cfg.robot.base_frame_id:
+                self.scan_transform = (cfg.robot.base_frame_id, world.scan_frame_id,
+                                       spec.mount)
 
-    def _on_map(self, msg: OccupancyGridMsg) -> None:
-        try:
-            grid = grid_from_message(msg)
-        except CoreError as exc:
-            self._node.get_logger().warning(f'map ignored: {exc}')
-            return
-        grid.clearance  # the ray caster's distance map, made here rather than in a tick
-        with self._node.lock:
-            self.grid = grid
-            self._engine.set_grid(grid)
-        self.maps_received += 1
-        self._node.get_logger().info(
-            f'map received: {grid.width} x {grid.height} cells of {grid.resolution:g} m')
+    def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1) -> None:
+        """
+        Publish a tick's ground truth and, on every scan_every-th tick, a scan.
 
-    def publish(self, stamp_ns: int, result: Any) -> None:
-        """Publish a tick's ground truth and, on every scan_every-th tick, a scan."""
+        :param discs: (K, 3) bodies (x, y, radius) in the map frame the scan sees (a fleet's
+            robots with a footprint), or None.
+        :param own: the row of ``discs`` that is this robot (left out of its scan), or -1.
+        """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         x = result.state
         vx, vy, wz = result.twist
@@ -156,14 +206,16 @@ class WorldIO:
             qx, qy, qz, qw = yaw_to_quaternion(x[2])
             self._truth_pub.publish(self._truth.with_values(sec, nanosec, x[0], x[1], qx, qy,
                                                             qz, qw, vx, vy, wz))
-        grid = self.grid
+        grid = self._maps.grid
         if self._scan_pub is None or grid is None:
             return
         self._scan_tick += 1
         if self._scan_tick < world.scan_every:
             return
         self._scan_tick = 0
-        ranges = scan(grid, x[:3], world.laser, rng=self._rng)
+        if discs is not None and own >= 0:
+            discs = np.delete(discs, own, axis=0)
+        ranges = scan(grid, x[:3], world.laser, discs=discs, rng=self._rng)
         msg = self._scan_msg
         msg.header.stamp.sec = sec
         msg.header.stamp.nanosec = nanosec
@@ -172,7 +224,52 @@ class WorldIO:
         self.scans += 1
 
     def diagnostics(self) -> dict[str, Any]:
-        """Return the world's diagnostic values."""
-        grid = self.grid
-        return {'map': f'{grid.width} x {grid.height} cells' if grid is not None else 'none',
-                'scans published': self.scans}
+        """Return this robot's world diagnostic values (the map's are ``MapIO``'s)."""
+        return {'scans published': self.scans}
+
+
+class StaticTransforms:
+    """
+    The node's /tf_static: every robot's base -> scanner transform in ONE TFMessage.
+
+    As tf2_ros's StaticTransformBroadcaster: transient local, depth 1, so the one message
+    holds every transform and a late subscriber (RViz, a tf2 buffer) still gets it; published
+    again whole when the set changes (a robot added or removed, a frame changed).
+
+    :param node: the SimNode (the publisher is created on it when there is a transform).
+    """
+
+    def __init__(self, node: Any) -> None:
+        self._node = node
+        self._pub = None
+        self._message = None
+        self._published: list | None = None
+
+    def publish(self, mounts: list) -> None:
+        """
+        Publish the (parent, child, (x, y, yaw)) mounts given, if they changed.
+
+        Stamped with the node's clock now (tf2 ignores the stamp of a static transform).
+        """
+        mounts = [m for m in mounts if m is not None]
+        if mounts == self._published or (not mounts and self._pub is None):
+            return
+        if self._pub is None:
+            self._message = tf_message_type(self._node)
+            if self._message is None:
+                self._published = mounts
+                return
+            self._pub = self._node.create_publisher(self._message, '/tf_static',
+                                                    TF_STATIC_QOS)
+        from geometry_msgs.msg import TransformStamped
+        stamp = self._node.get_clock().now().to_msg()
+        transforms = []
+        for parent, child, (x, y, yaw) in mounts:
+            tf = TransformStamped()
+            tf.header.stamp = stamp
+            tf.header.frame_id, tf.child_frame_id = parent, child
+            tf.transform.translation.x, tf.transform.translation.y = float(x), float(y)
+            _, _, tf.transform.rotation.z, tf.transform.rotation.w = yaw_to_quaternion(yaw)
+            transforms.append(tf)
+        self._pub.publish(self._message(transforms=transforms))
+        self._published = mounts
