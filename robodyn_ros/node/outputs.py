@@ -85,15 +85,17 @@ class _PatchedArray:
 
 
 def tf_message_type(node: Any) -> Any:
-    """Return tf2_msgs/TFMessage, or None (logged once per call) where it does not import."""
+    """Return tf2_msgs/TFMessage, or None (logged once per node) where it does not import."""
     try:
         from tf2_msgs.msg import TFMessage
     except ImportError:
-        node.get_logger().info(
-            'tf2_msgs is not importable here: the odom -> base TF is not published '
-            '(enable_odom_tf has no effect; ./robodyn setup builds tf2_msgs where cmake and '
-            'a C++ compiler are installed); odom, pose and joint_states are published as '
-            'usual')
+        if not getattr(node, '_tf2_msgs_missing_logged', False):
+            node._tf2_msgs_missing_logged = True
+            node.get_logger().info(
+                'tf2_msgs is not importable here: the odom -> base TF is not published '
+                '(enable_odom_tf has no effect), nor the base -> scan transform on /tf_static '
+                '(./robodyn setup builds tf2_msgs where cmake and a C++ compiler are '
+                'installed); odom, pose and joint_states are published as usual')
         return None
     return TFMessage
 
