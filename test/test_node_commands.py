@@ -91,7 +91,7 @@ def test_reset_filter_uses_the_local_receive_time_not_the_senders_clock():
 
 
 def _intake(engine):
-    """A CommandIntake in front of ``engine``, its node a stand-in collecting warnings."""
+    """Return a CommandIntake in front of ``engine`` (its node a stand-in) and its warnings."""
     intake = CommandIntake.__new__(CommandIntake)
     warnings = []
     intake._node = types.SimpleNamespace(lock=threading.Lock(),
