@@ -51,6 +51,12 @@ LOCK_DIR = pathlib.Path('/tmp/robodyn_domains')
 DOMAIN_RANGE = range(1, 101)
 NODE_NAME = 'robodyn_sim'
 
+#: Default deadline [s] of every wait for an event that must come (a message, a match, a
+#: service, a line of output). A wait returns as soon as its event comes, so a long deadline
+#: costs nothing when things work; a short one fails a correct run on a loaded machine (a
+#: node's start-up or a discovery taking over 10 s was seen with CPU burners beside the suite).
+DEADLINE = 60.0
+
 #: QoS the node publishes with (reliable, depth 10); subscribers use a deeper queue.
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 COLLECT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -232,7 +238,7 @@ class RosProcess:
         """
         return self.proc.wait(timeout=timeout)
 
-    def wait_for_output(self, text: str, timeout: float = 20.0) -> None:
+    def wait_for_output(self, text: str, timeout: float = DEADLINE) -> None:
         """
         Wait until the process has printed ``text``.
 
@@ -336,13 +342,13 @@ class Probe:
                 return
             self.spin_for(min(period, end - now))
 
-    def wait_for_subscriber(self, topic: str, msg_type: Any, timeout: float = 10.0) -> None:
+    def wait_for_subscriber(self, topic: str, msg_type: Any, timeout: float = DEADLINE) -> None:
         """Wait until our publisher on ``topic`` is matched by a subscriber."""
         pub = self.publisher(topic, msg_type)
         self.wait_until(lambda: pub.get_subscription_count() > 0, timeout,
                         f'no subscriber on {topic}')
 
-    def sync_readers(self, timeout: float = 15.0) -> None:
+    def sync_readers(self, timeout: float = DEADLINE) -> None:
         """
         Wait until the node has matched every reader this probe created so far.
 
@@ -384,7 +390,7 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
 
     def wait_for(self, topic: str, msg_type: Any, predicate: Callable[[Any], bool] | None = None,
-                 timeout: float = 10.0, count: int = 1) -> list[Any]:
+                 timeout: float = DEADLINE, count: int = 1) -> list[Any]:
         """
         Wait until ``count`` messages on ``topic`` satisfy ``predicate``; return them all.
 
@@ -398,7 +404,7 @@ class Probe:
         return [m for m in msgs if pred(m)]
 
     # -- services and parameters ------------------------------------------------------------
-    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = DEADLINE) -> Any:
         """Call a service (waiting for it to appear) and return the response."""
         if name not in self._clients:
             self._clients[name] = self.node.create_client(srv_type, name)
@@ -409,7 +415,7 @@ class Probe:
         return future.result()
 
     def set_parameters(self, params: Mapping[str, Any], node: str = NODE_NAME,
-                       timeout: float = 10.0) -> list[Any]:
+                       timeout: float = DEADLINE) -> list[Any]:
         """Set remote parameters one by one; return the SetParametersResult list."""
         from rcl_interfaces.srv import SetParameters
         req = SetParameters.Request()
@@ -418,7 +424,7 @@ class Probe:
                               timeout).results)
 
     def set_parameters_atomically(self, params: Mapping[str, Any], node: str = NODE_NAME,
-                                  timeout: float = 10.0) -> Any:
+                                  timeout: float = DEADLINE) -> Any:
         """Set remote parameters in one atomic request; return the SetParametersResult."""
         from rcl_interfaces.srv import SetParametersAtomically
         req = SetParametersAtomically.Request()
@@ -427,7 +433,7 @@ class Probe:
                          f'/{node.lstrip("/")}/set_parameters_atomically', req, timeout).result
 
     def get_parameters(self, names: Sequence[str], node: str = NODE_NAME,
-                       timeout: float = 10.0) -> list[Any]:
+                       timeout: float = DEADLINE) -> list[Any]:
         """Get remote parameter values (as Python values)."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
@@ -455,7 +461,7 @@ class Probe:
 def sim_session(params: Mapping[str, Any] | None = None, *, params_files: Sequence[str] = (),
                 remaps: Mapping[str, str] | None = None, ros_extra: Sequence[str] = (),
                 exe: str | None = None, ready_topic: str | None = 'odom',
-                timeout: float = 20.0, env: Mapping[str, str] | None = None
+                timeout: float = DEADLINE, env: Mapping[str, str] | None = None
                 ) -> Iterator[tuple[RosProcess, Probe]]:
     """
     Run a node (default: the installed sim_node) on a fresh domain with a probe beside it.

@@ -19,14 +19,13 @@ from nav_msgs.msg import Odometry
 import pytest
 from rclpy.duration import Duration
 from rosproc import (
-    allocate_domain, deliver, diagnostic_values, exe_path, hiding_package, import_optional,
-    RosProcess, sim_session, stamp_nanoseconds)
+    allocate_domain, DEADLINE, deliver, diagnostic_values, exe_path, hiding_package,
+    import_optional, RosProcess, sim_session, stamp_nanoseconds)
 
 pytestmark = pytest.mark.dds
 
 RATE = 50.0  # [Hz]
 DT_NS = int(1e9 / RATE)
-DEADLINE = 30.0  # [s] to wait for an event that must come (returns as soon as it does)
 L = 0.5  # [m] wheelbase
 V_MAX, PHI_MAX = 1.0, 0.5  # [m/s], [rad]
 PARAMS = {'model': 'bicycle', 'command_type': 'ackermann', 'publish_rate': RATE,

@@ -128,3 +128,27 @@ def test_a_twist_with_nan_or_inf_in_any_field_is_rejected_and_the_held_one_drive
     assert (engine.counts.accepted, engine.counts.rejected) == (1, 1)
     assert [kind for kind, _ in warnings] == ['nan']
     assert 'NaN or Inf' in warnings[0][1] and '(rejected; 1 so far)' in warnings[0][1]
+
+
+def test_a_stale_twist_stamped_is_dropped_counted_and_reported():
+    """Was test_node_diff_drive's DDS case (the stamp's wiring stays there, live timeout)."""
+    from geometry_msgs.msg import TwistStamped
+    from robodyn_ros.node.diagnostics import robot_status
+    timeout = 0.5
+    engine = TickEngine(RobotSpec(model='diff_drive', cmd_vel_timeout=timeout))
+    intake, warnings = _intake(engine)
+    t = 100 * NS_PER_S
+    for k in range(5):  # stamped 4 timeouts ago, one per tick
+        msg = TwistStamped()
+        msg.twist.linear.x = 0.3
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
+            t - int(4 * timeout * NS_PER_S), NS_PER_S)
+        intake._on_twist_stamped(msg, t)
+        result = engine.tick(t)
+        assert result.u_applied == [0.0, 0.0] and result.state == [0.0, 0.0, 0.0]
+        t += 20_000_000
+    assert (engine.counts.stale, engine.counts.rejected, engine.counts.accepted) == (5, 5, 0)
+    assert [kind for kind, _ in warnings] == ['stale'] * 5
+    assert 'stamped 2.000 s ago, older than cmd_vel_timeout (0.5 s)' in warnings[0][1]
+    values = {kv.key: kv.value for kv in robot_status('robodyn_sim', 'r', engine).values}
+    assert (values['stale stamped commands'], values['commands rejected']) == ('5', '5')

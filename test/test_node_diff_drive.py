@@ -3,7 +3,9 @@ sim_node over real DDS, differential drive in a namespace: TwistStamped and whee
 
 One node process for the module, started as ``/robot1/robodyn_sim`` with ``cmd_vel_stamped``;
 frames get the namespace as prefix. Expected poses come from the wheel kinematics and the
-unicycle arc written out here (v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / L).
+unicycle arc written out here (v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / L). The
+command rules (stale stamps, refusals) are checked in-process in test_core_engine.py and
+test_node_commands.py; here the stamped and wheel-speed paths through DDS.
 """
 
 import math
@@ -14,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import pytest
-from rosproc import diagnostic_values, sim_session, stamp_nanoseconds
+from rosproc import DEADLINE, diagnostic_values, sim_session, stamp_nanoseconds
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -26,7 +28,6 @@ RATE = 50.0  # [Hz]
 DT_NS = 20_000_000
 R, L = 0.05, 0.4  # wheel radius, separation [m]
 TIMEOUT = 0.5  # [s]
-DEADLINE = 30.0  # [s] to wait for an event that must come (returns as soon as it does)
 
 
 @pytest.fixture(scope='module')
@@ -175,19 +176,6 @@ def test_twist_stamped_zero_and_fresh_stamps_drive(probe):
     reset(probe)
     publish_until_stopped(probe, f'{NS}/cmd_vel', stamped(probe, v, w, age=0.0), 0.5)
     check_arc(probe.messages[f'{NS}/odom'], v, w)
-
-
-def test_stale_twist_stamped_dropped(probe):
-    diag = probe.wait_for(f'{NS}/diagnostics', DiagnosticArray)[-1]
-    before = int(diagnostic_values(diag)['stale stamped commands'])
-    for _ in range(5):
-        probe.publish(f'{NS}/cmd_vel', stamped(probe, 0.3, 0.0, age=4 * TIMEOUT))
-        probe.spin_for(0.05)
-    probe.wait_for(f'{NS}/diagnostics', DiagnosticArray,
-                   lambda d: int(diagnostic_values(d)['stale stamped commands']) >= before + 5,
-                   DEADLINE)
-    assert all(m.twist.twist.linear.x == 0.0 and m.pose.pose.position.x == 0.0
-               for m in probe.messages[f'{NS}/odom'])
 
 
 def test_live_timeout_counts_from_the_command_stamp(probe):

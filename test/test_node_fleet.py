@@ -16,8 +16,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import pytest
-from rosproc import (allocate_domain, deliver, import_optional, NODE_NAME, Probe, RosProcess,
-                     sim_session, stamp_nanoseconds)
+from rosproc import (allocate_domain, DEADLINE, deliver, import_optional, NODE_NAME, Probe,
+                     RosProcess, sim_session, stamp_nanoseconds)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -27,7 +27,6 @@ pytestmark = pytest.mark.dds
 RATE = 50.0  # [Hz]
 DT_NS = 20_000_000
 TIMEOUT = 0.5  # [s]
-DEADLINE = 60.0  # [s] to wait for an event that must come (returns as soon as it does)
 
 
 def twist(v, w):

@@ -17,7 +17,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import pytest
-from rosproc import deliver, diagnostic_values, sim_session, stamp_nanoseconds
+from rosproc import (DEADLINE, deliver, diagnostic_values, sim_session,
+                     stamp_nanoseconds)
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -31,7 +32,6 @@ TIMEOUT = 0.5  # [s]
 POSE_COV = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
 TWIST_COV = [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
 V_MAX, W_MAX = 0.75, 1.0  # unicycle.yaml limits
-DEADLINE = 30.0  # [s] to wait for an event that must come (returns as soon as it does)
 
 
 def twist(v, w, **extra):

@@ -87,6 +87,9 @@ class NodeFleet:
         self._step_ns: list[int] = []
         self._publish_ns: list[int] = []
         self._cmd_node = make_command_node(node)
+        # Removed robots' entities, destroyed in the executor's thread (see _remove).
+        self._removed: list[FleetRobot] = []
+        self._reaper = node.create_guard_condition(self._destroy_removed)
         tf_message = tf_message_type(node) if any(
             cfg.enable_odom_tf for cfg in configs.values()) else None
         self._tf_message = tf_message
@@ -131,12 +134,28 @@ class NodeFleet:
             robot.engine.set_grid(grid)
 
     def _remove(self, name: str) -> None:
+        """
+        Take a robot out of the fleet now; its publishers, subscriptions and service go later.
+
+        rclpy destroys an entity safely only in the thread of the executor that waits on it:
+        destroyed from the tick thread while the executor builds its wait set, the executor
+        raised InvalidHandle ("destruction was requested") and the node died (ros2/rclpy#1142;
+        test_node_fleet's live remove under load). The tick no longer sees the robot; the
+        guard condition's callback, run by the executor between waits, destroys its parts.
+        """
         robot = self.robots.pop(name)
-        robot.intake.remove()
-        robot.outputs.remove()
-        robot.world.remove()
-        self._node.destroy_service(robot.reset_service)
         self.engine.remove(name)
+        self._removed.append(robot)
+        self._reaper.trigger()
+
+    def _destroy_removed(self) -> None:
+        """Destroy the entities of the removed robots (the executor's thread)."""
+        while self._removed:
+            robot = self._removed.pop(0)
+            robot.intake.remove()
+            robot.outputs.remove()
+            robot.world.remove()
+            self._node.destroy_service(robot.reset_service)
 
     def _rebuild_tf(self) -> None:
         """One TFMessage holding every robot's reused transforms; /tf_static again if new."""
