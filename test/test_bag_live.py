@@ -5,14 +5,16 @@ Guards the node-replay contract (doc/node.md, Timing) against the node as it is 
 golden bags guard it against the node as it was when they were recorded.
 
 The raw ``cmd_vel`` replay applies each command at the first recorded tick after the
-recorder's receive time, the node at the first tick after its own. The default regress bound
-assumes the two receive times lie within a tick of each other; on a loaded machine the
-recorder can be scheduled several ticks late. The test therefore measures, from the bag, by
-how many ticks each change of the replayed input is shifted against the node's own record of
-what it applied (``cmd_input_applied``), and checks the replay against the bound that shift
-implies (written out below). Where every shift is at most one tick it also checks the
-default regress bound; both hold for a correct replay whatever the load, and both fail for a
-replay that applies other inputs (limits, timeout, noise, model) or misses a change.
+recorder's receive time, the node at the first tick it runs after its own. The default
+regress bound assumes the two lie within a tick of each other; on a loaded machine the
+recorder or the node (catching up late ticks) can be several ticks late, and a node that
+takes two commands in one late tick applies only the second. The test therefore compares the
+raw replay tick by tick with the node's own record of what it applied (``cmd_input_applied``):
+the heading error must be exactly the integral of the two yaw-rate sequences' difference,
+the position error within the bound written out below; where every change of the input is
+at most one tick apart it also checks the default regress bound. These hold for a correct
+replay whatever the load, and fail for one that applies other inputs (limits, timeout,
+model) or steps differently.
 """
 
 import math
@@ -43,35 +45,24 @@ def runs(values):
     return [(i, v) for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
 
 
-def shift_bound(stamps, node_u, replay_u, pose):
+def input_bound(node_u, replay_u):
     """
-    Return (position [m], heading [rad], shifts [ticks]) for inputs shifted change by change.
+    Return per-tick (heading difference [rad], position bound [m]) of two input sequences.
 
-    Unicycle: the input u = (v, omega) is the body twist. Both sequences (at the tick
-    ``stamps`` [ns]) must take the same values in the same order; change j is at tick a_j in
-    the node's and b_j in the replay's, k_j = |t(a_j) - t(b_j)| / dt ticks apart. Over those
-    ticks the two runs drive with velocities that differ by (dv_j, dw_j), so the heading
-    differs by at most sum k_j dt |dw_j| from then on; with
+    Unicycle: the input u_k = (v_k, omega_k), applied over the step that tick k closes, is
+    the body twist; both runs start from the same state at tick 0 and draw the same process
+    noise (additive), which cancels. The headings then differ by exactly
+    dth_n = sum_{k<=n} (omega1_k - omega2_k) dt, linear within each step, and with
     p1 - p2 = int (v1 - v2) e(th1) + v2 (e(th1) - e(th2)) dt and |e(a) - e(b)| <= |a - b|,
-    the position differs by at most sum k_j dt (|dv_j| + |dw_j| s_j), s_j the recorded path
-    after min(a_j, b_j). Equal process noise draws cancel. A bound, not an estimate: no
-    first-order approximation, no assumption on k_j.
+    |p1 - p2|_n <= sum_{k<=n} dt (|v1_k - v2_k| + |v2_k| max(|dth_{k-1}|, |dth_k|)).
+    A bound, not an estimate: no first-order term dropped, no assumption on the timing.
     """
-    node_runs, replay_runs = runs(node_u), runs(replay_u)
-    assert [v for _, v in replay_runs] == [v for _, v in node_runs], \
-        f"replayed inputs {replay_runs} are not the node's {node_runs}"
-    path = [0.0]
-    for (x0, y0, _), (x1, y1, _) in zip(pose, pose[1:]):
-        path.append(path[-1] + math.hypot(x1 - x0, y1 - y0))
-    position = heading = 0.0
-    shifts = []
-    for (a, new), (b, _), (_, old) in zip(node_runs[1:], replay_runs[1:], node_runs):
-        k = round(abs(stamps[a] - stamps[b]) / (DT * 1e9))
-        dv, dw = abs(new[0] - old[0]), abs(new[1] - old[1])
-        position += k * DT * (dv + dw * (path[-1] - path[min(a, b)]))
-        heading += k * DT * dw
-        shifts.append(k)
-    return position + 1e-9, heading + 1e-9, shifts
+    dth, bound = [0.0], [0.0]
+    for (v2, w2), (v1, w1) in zip(node_u[1:], replay_u[1:]):
+        d = dth[-1] + (w1 - w2) * DT
+        bound.append(bound[-1] + DT * (abs(v1 - v2) + abs(v2) * max(abs(dth[-1]), abs(d))))
+        dth.append(d)
+    return dth, bound
 
 
 @pytest.mark.dds
@@ -139,29 +130,32 @@ def test_record_sim_node_and_regress(tmp_path):
     result = run_replay(regress.build_parser().parse_args([str(bag), '--command', 'cmd_vel']),
                         label='regress')
     t_ns = result.t_ns.tolist()
-    ticks = [i for i, t in enumerate(t_ns) if t in applied]
-    assert len(ticks) >= len(t_ns) - 2 > 100
-    stamps = [t_ns[i] for i in ticks]
-    node_u = [applied[t] for t in stamps]
-    replay_u = [tuple(result.u_applied[i].tolist()) for i in ticks]
+    assert len(t_ns) > 100 and all(t in applied for t in t_ns), 'ticks without their input'
+    assert all(b - a == round(DT * 1e9) for a, b in zip(t_ns, t_ns[1:])), 'ticks missing'
+    node_u = [applied[t] for t in t_ns]
+    replay_u = [tuple(u) for u in result.u_applied.tolist()]
     assert set(node_u) == {(0.0, 0.0), (0.75, 0.8), (0.75, -1.0)}, set(node_u)
-    pose = [tuple(p) for p in result.recorded_pose[ticks].tolist()]
-    tol_position, tol_heading, shifts = shift_bound(stamps, node_u, replay_u, pose)
-    # Start, turn, timeout stop; more where the probe, starved, left a gap longer than the
-    # timeout (the node stopped and started again, and so did the replay: same values).
-    assert len(shifts) >= 3, shifts
+    assert set(replay_u) == set(node_u), set(replay_u)
+    dth, bound = input_bound(node_u, replay_u)
     position, heading = errors(result)
+    for n, (e_p, e_h) in enumerate(zip(position.tolist(), heading.tolist())):
+        assert abs(e_h - abs(math.remainder(dth[n], math.tau))) <= 1e-9, (n, e_h, dth[n])
+        assert e_p <= bound[n] + 1e-9, (n, e_p, bound[n])
+    # The changes (start, turn, timeout stop; more where the starved probe left a gap longer
+    # than the timeout) and by how many ticks each moved, where both runs took the same ones.
+    node_runs, replay_runs = runs(node_u), runs(replay_u)
+    same = [v for _, v in node_runs] == [v for _, v in replay_runs]
+    shifts = [abs(a - b) for (a, _), (b, _) in zip(node_runs, replay_runs)] if same else None
     print(f'shifts {shifts} ticks; error {position.max():.3e} m / {heading.max():.3e} rad, '
-          f'bound {tol_position:.3e} m / {tol_heading:.3e} rad')
-    assert position.max() <= tol_position and heading.max() <= tol_heading, shifts
+          f'bound {max(bound):.3e} m / {max(map(abs, dth)):.3e} rad')
     # The CLI on the same bag: the exact applied-input replay, and for the raw commands the
-    # default bound where its assumption held (every shift at most one tick), else the
-    # measured one.
+    # default bound where its assumption held (every change at most one tick apart), else
+    # the bound just checked.
     raw = ['--command', 'cmd_vel']
     expect_raw = 'one-tick quantisation bound'
-    if max(shifts) > 1:
-        raw += ['--tolerance-position', repr(tol_position),
-                '--tolerance-heading', repr(tol_heading)]
+    if not same or max(shifts) > 1:
+        raw += ['--tolerance-position', repr(max(bound) + 1e-9),
+                '--tolerance-heading', repr(max(map(abs, dth)) + 1e-9)]
         expect_raw = '(given)'
     for args, expect in ((['--command', 'cmd_input_applied'], 'cmd_input_applied: exact'),
                          (raw, expect_raw)):
