@@ -29,18 +29,31 @@ def angle_diff(a, b):
     return math.atan2(math.sin(a - b), math.cos(a - b))
 
 
-def assert_on_arc(seg, t_first, start, v, w, rate, tol=1e-9):
+def assert_on_arc(seg, t_first, start, v, w, rate, tol=1e-9, lossy=False):
     """
     Assert each odom of ``seg`` lies on the arc from ``start`` at its own tick.
 
     The pose stamped t is the state after (ticks since ``t_first`` + 1) steps of 1/``rate``
     (the first moving tick closes the first step), compared with :func:`arc` within ``tol``.
+    ``lossy``: a reader that fell behind may have missed the first moving ticks too, so the
+    first message closes step n0 >= 1, the one (of the first 10000) whose arc pose it is; the
+    others follow at their own ticks from there, each within ``tol``.
     """
     import pytest
     dt_ns = round(1e9 / rate)
+
+    def off(m, n):
+        ex, ey, eth = arc(start, v, w, n / rate)
+        p = m.pose.pose
+        return max(abs(p.position.x - ex), abs(p.position.y - ey),
+                   abs(angle_diff(yaw_of(p.orientation), eth)))
+
+    n0 = 1
+    if lossy:
+        n0 = min(range(1, 10001), key=lambda n: off(seg[0], n))
     for m in seg:
         stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-        n = (stamp - t_first) // dt_ns + 1
+        n = (stamp - t_first) // dt_ns + n0
         ex, ey, eth = arc(start, v, w, n / rate)
         p = m.pose.pose
         assert p.position.x == pytest.approx(ex, abs=tol)

@@ -154,8 +154,8 @@ def test_record_sim_node_and_regress(tmp_path):
     raw = ['--command', 'cmd_vel']
     expect_raw = 'one-tick quantisation bound'
     if not same or max(shifts) > 1:
-        raw += ['--tolerance-position', repr(max(bound) + 1e-9),
-                '--tolerance-heading', repr(max(map(abs, dth)) + 1e-9)]
+        raw += ['--tolerance-position', repr(float(max(bound)) + 1e-9),
+                '--tolerance-heading', repr(float(max(map(abs, dth))) + 1e-9)]
         expect_raw = '(given)'
     for args, expect in ((['--command', 'cmd_input_applied'], 'cmd_input_applied: exact'),
                          (raw, expect_raw)):

@@ -236,13 +236,13 @@ def test_five_robots_each_on_its_arc_and_live_add_remove_leaves_the_others_movin
             v, w = commands[r]
             t_first, seg = moving(probe.messages[f'{r}/odom'], v, w, contiguous=False)
             assert stamp_nanoseconds(seg[-1].header.stamp) > t_change
-            assert_on_arc(seg, t_first, (0.0, 2.0 * i, 0.0), v, w, RATE)
+            assert_on_arc(seg, t_first, (0.0, 2.0 * i, 0.0), v, w, RATE, lossy=True)
         # The added robot is driven like the others.
         drive(probe, {'late': (0.4, 0.0)}, 0.6)  # it keeps moving (timeout 0)
         probe.wait_until(lambda: sum(m.twist.twist.linear.x == 0.4 for m in late) >= 10,
                          DEADLINE, '10 moving ticks of late')
         t_first, seg = moving(late, 0.4, 0.0, contiguous=False)
-        assert_on_arc(seg, t_first, (5.0, 0.0, 0.0), 0.4, 0.0, RATE)
+        assert_on_arc(seg, t_first, (5.0, 0.0, 0.0), 0.4, 0.0, RATE, lossy=True)
 
 
 def test_namespaced_fleet_composes_namespace_robot_and_frame():
