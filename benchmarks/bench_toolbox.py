@@ -23,7 +23,7 @@ import platform
 
 from benchtools import best_time, table
 import numpy as np
-from robodyn_ros.core import ADAPTIVE_METHODS, get_model, rollout, Simulator, step
+from robodyn_ros.core import ADAPTIVE_METHODS, CountingRhs, get_model, rollout, Simulator, step
 
 MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic', 'double_integrator')
 BATCH = 10_000
@@ -85,18 +85,6 @@ def exact_vs_rk4_table():
            'batch exact [ns/robot-step]', 'batch rk4 [ns/robot-step]'], rows)
 
 
-class Counted:
-    """A right-hand side that counts its evaluations."""
-
-    def __init__(self, f):
-        self.f = f
-        self.calls = 0
-
-    def __call__(self, x, u, p):
-        self.calls += 1
-        return self.f(x, u, p)
-
-
 def adaptive_table():
     """Print the adaptive methods against the exact arc of the unicycle."""
     x0, n_steps, dt = np.array([0.4, -1.3, 2.9]), 50, 0.1
@@ -105,7 +93,7 @@ def adaptive_table():
     rows = []
     for method in (*ADAPTIVE_METHODS, 'rk4'):
         for rtol in ((1e-6, 1e-9, 1e-12) if method in ADAPTIVE_METHODS else (None,)):
-            f = Counted(get_model('unicycle').f)
+            f = CountingRhs(get_model('unicycle').f)
             model = dataclasses.replace(get_model('unicycle'), f=f)
             tol = {} if rtol is None else {'rtol': rtol, 'atol': rtol * 1e-2}
             states = rollout(model, x0, controls, dt, method=method, **tol)

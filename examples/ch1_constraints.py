@@ -15,7 +15,7 @@ Run: ``python examples/ch1_constraints.py --out /tmp/figures``
 
 import math
 
-from common import parse_args, plt, print_table, save
+from common import annotate, parse_args, plt, print_table, save
 import numpy as np
 from robodyn_ros.core import detect_slip, rollout, step, trajectory_residuals
 
@@ -99,16 +99,14 @@ def main(argv=None):
     ax_res.plot(k, start_heading_residual(exact, dt), 'C1-', label='exact, start heading')
     ax_res.plot(k, trajectory_residuals('unicycle', exact, dt)[:, 0], 'C0-', lw=2,
                 label='exact, mid-step heading')
-    ax_res.set(xlabel='t [s]', ylabel='residual [m/s]',
-               title=f'no-slip residual, dt = {dt} s')
-    ax_res.legend(fontsize=8)
+    annotate(ax_res, xlabel='t [s]', ylabel='residual [m/s]',
+             title=f'no-slip residual, dt = {dt} s')
     ax_slip.plot(t[:-1], report.lateral_speed, 'k-', lw=1)
     for a, b, _ in report.intervals:
         ax_slip.axvspan(a, b, color='C3', alpha=0.3, label='slip detected')
     ax_slip.axhline(0.05, color='C3', ls=':', label='threshold')
-    ax_slip.set(xlabel='t [s]', ylabel='lateral speed v_y [m/s]',
-                title='recorded trajectory pushed sideways')
-    ax_slip.legend(fontsize=8)
+    annotate(ax_slip, xlabel='t [s]', ylabel='lateral speed v_y [m/s]',
+             title='recorded trajectory pushed sideways')
     save(args, 'ch1_constraints', fig, numbers)
     return numbers
 

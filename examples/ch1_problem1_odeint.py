@@ -18,24 +18,12 @@ Run: ``python examples/ch1_problem1_odeint.py --out /tmp/figures``
 import math
 import time
 
-from common import parse_args, plt, print_table, save
+from common import annotate, parse_args, plt, print_table, save
 import numpy as np
-from robodyn_ros.core import Model, rollout
+from robodyn_ros.core import CountingRhs, Model, rollout
 
 G, LENGTH = 9.81, 1.0  # [m/s^2], [m]
 DT, T_END = 0.05, 10.0  # [s] sample spacing and horizon
-
-
-class Counted:
-    """A right-hand side that counts its evaluations."""
-
-    def __init__(self, f):
-        self.f = f
-        self.calls = 0
-
-    def __call__(self, x, u, p):
-        self.calls += 1
-        return self.f(x, u, p)
 
 
 def pendulum_f(x, u, p):
@@ -59,7 +47,7 @@ def small_angle(t, theta0, c):
 
 def run(method, x0, damping):
     """Return the pendulum's samples, its f evaluations and the wall time [s]."""
-    f = Counted(pendulum_f)
+    f = CountingRhs(pendulum_f)
     n = round(T_END / DT)
     start = time.perf_counter()
     states = rollout(pendulum(f), x0, np.zeros((n, 0)), DT, {'damping': damping}, method)
@@ -110,14 +98,12 @@ def main(argv=None):
         left.plot(t, states[:, 0], style, label=f'lsoda, c = {damping} 1/s')
     rk4, _, _ = run('rk4', [1.0, 0.0], 0.5)
     left.plot(t[::4], rk4[::4, 0], 'o', ms=3, label='rk4, c = 0.5 1/s')
-    left.set(xlabel='t [s]', ylabel='theta [rad]', title='damped pendulum from 1 rad')
-    left.legend(fontsize=8)
+    annotate(left, xlabel='t [s]', ylabel='theta [rad]', title='damped pendulum from 1 rad')
     lsoda_bike = rollout('bicycle', np.zeros(3), controls, DT, method='lsoda')
     right.plot(exact[:, 0], exact[:, 1], '-', lw=3, label='exact arcs')
     right.plot(lsoda_bike[:, 0], lsoda_bike[:, 1], '--', label='lsoda')
-    right.set(xlabel='x [m]', ylabel='y [m]', title='bicycle, steering changed every 1 s',
-              aspect='equal')
-    right.legend(fontsize=8)
+    annotate(right, xlabel='x [m]', ylabel='y [m]', title='bicycle, steering changed every 1 s',
+             aspect='equal')
     save(args, 'ch1_problem1_odeint', fig, numbers)
     return numbers
 

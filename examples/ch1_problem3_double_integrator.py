@@ -13,7 +13,7 @@ Run: ``python examples/ch1_problem3_double_integrator.py --out /tmp/figures``
 
 import time
 
-from common import parse_args, plt, print_table, save
+from common import annotate, parse_args, plt, print_table, save
 from dynamics import DoubleIntegratorDynamics
 import numpy as np
 from robodyn_ros.core import ProcessNoise, rollout
@@ -91,8 +91,7 @@ def main(argv=None):
         ax_xy.plot(traj[:, 0], traj[:, 1], color='0.65', lw=0.7)
         ax_v.plot(t, traj[:, 2], color='0.65', lw=0.7)
     ax_xy.plot(batched[0, :, 0], batched[0, :, 1], 'k-', lw=2, label='no disturbance')
-    ax_xy.set(xlabel='x [m]', ylabel='y [m]', title=f'30 of {n_batch} batched rollouts')
-    ax_xy.legend(fontsize=8)
+    annotate(ax_xy, xlabel='x [m]', ylabel='y [m]', title=f'30 of {n_batch} batched rollouts')
     ax_v.plot(t, batched[0, :, 2], 'k-', lw=2)
     ax_v.set(xlabel='t [s]', ylabel='v_x [m/s]',
              title=f'batched step {numbers["speedup_batched"]:.0f}x, core rollout '

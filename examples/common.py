@@ -45,6 +45,12 @@ def print_table(title, header, rows):
         print('  '.join(c.rjust(w) for c, w in zip(row, widths)))
 
 
+def annotate(ax, **settings):
+    """Set an axis' labels, title and the like (``ax.set``) and draw its legend."""
+    ax.set(**settings)
+    ax.legend(fontsize=8)
+
+
 def save(args, name, fig, numbers):
     """Write the figure and the numbers of an example; return the figure's path."""
     png = args.out / f'{name}.png'

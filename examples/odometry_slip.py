@@ -12,7 +12,7 @@ Run: ``python examples/odometry_slip.py test/data/unicycle_limits --out /tmp/fig
 
 import sys
 
-from common import parse_args, plt, print_table, save
+from common import annotate, parse_args, plt, print_table, save
 import numpy as np
 from robodyn_ros.bag.errors import BagError, one_line
 from robodyn_ros.bag.reader import BagReader
@@ -56,8 +56,7 @@ def main(argv=None):
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot(t[:-1], speed, 'k-', lw=0.8)
     ax.axhline(args.threshold, color='C3', ls=':', label='threshold')
-    ax.set(xlabel='t [s]', ylabel='|v_y| [m/s]', title=f'lateral speed in {rec.odom_topic}')
-    ax.legend(fontsize=8)
+    annotate(ax, xlabel='t [s]', ylabel='|v_y| [m/s]', title=f'lateral speed in {rec.odom_topic}')
     save(args, 'odometry_slip', fig, numbers)
     return 0
 

@@ -12,14 +12,15 @@ Wheeled models against closed forms written out here, not taken from the core.
 - Heading reported in (-pi, pi] without breaking the motion across the wrap.
 """
 
+import dataclasses
 from decimal import Decimal, getcontext
 import math
 
 import numpy as np
 import pytest
 from robodyn_ros.core import (
-    body_velocity, body_velocity_scalar, CoreError, get_model, integrator_names, MODELS,
-    resolve_params, rollout, step, wrap_angle)
+    body_velocity, body_velocity_scalar, CoreError, CountingRhs, get_model, integrator_names,
+    MODELS, resolve_params, rollout, step, wrap_angle)
 
 X0 = (0.4, -1.3, 2.9)  # [m, m, rad], close to the wrap so every long run crosses it
 R_WHEEL, L_TRACK = 0.033, 0.160  # diff_drive defaults [m]
@@ -276,3 +277,16 @@ def test_body_velocity_scalar_is_bit_identical(name):
         assert body_velocity_scalar(model, x, u, p) == got
     with pytest.raises(CoreError):
         body_velocity_scalar('tank', [0.0] * 3, [0.0] * 2, p)
+
+
+def test_counting_rhs_counts_the_evaluations_of_each_method():
+    # Per held step: Euler evaluates f once, the midpoint rule twice, RK4 four times; the
+    # counted model integrates to the same bits as the registry's.
+    model = get_model('unicycle')
+    controls = np.tile([0.4, 0.7], (25, 1))
+    for method, per_step in (('euler', 1), ('midpoint', 2), ('rk4', 4)):
+        counted = dataclasses.replace(model, f=CountingRhs(model.f))
+        states = rollout(counted, np.array([0.1, -0.2, 0.3]), controls, 0.02, method=method)
+        assert counted.f.calls == per_step * len(controls), method
+        plain = rollout(model, np.array([0.1, -0.2, 0.3]), controls, 0.02, method=method)
+        assert states.tobytes() == plain.tobytes()

@@ -30,8 +30,8 @@ from .integrators import (
     step, wrap_angle)
 from .limits import apply_limits, InputLimits, TwistLimits, validate_limits
 from .models import (
-    arc_displacement, body_velocity, body_velocity_scalar, Constraint, get_model, Model,
-    model_names, MODELS, resolve_params, validate_params)
+    arc_displacement, body_velocity, body_velocity_scalar, Constraint, CountingRhs, get_model,
+    Model, model_names, MODELS, resolve_params, validate_params)
 from .noise import ProcessNoise, validate_noise_std
 from .odometry import EncoderNoise, validate_encoder_noise, WheelOdometry
 from .pfaffian import (
@@ -45,7 +45,8 @@ from .world import (
 __all__ = [
     'CoreError', 'MissingDependency', 'ADAPTIVE_METHODS',
     'quaternion_to_yaw', 'yaw_to_quaternion', 'compose_pose', 'invert_pose',
-    'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
+    'Model', 'CountingRhs', 'MODELS', 'get_model', 'model_names', 'body_velocity',
+    'body_velocity_scalar',
     'resolve_params', 'validate_params', 'arc_displacement',
     'euler', 'midpoint', 'rk4', 'INTEGRATORS', 'integrator_names', 'default_integrator',
     'resolve_method', 'step', 'wrap_angle',

@@ -42,7 +42,7 @@ __all__ = [
     'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
     'resolve_params',
     'validate_params', 'arc_displacement', 'arc_step_scalar', 'diff_drive_twist',
-    'bicycle_yaw_rate', 'cos_sin', 'sinc_g', 'Constraint',
+    'bicycle_yaw_rate', 'cos_sin', 'sinc_g', 'Constraint', 'CountingRhs',
 ]
 
 ModelFunction = Callable[[np.ndarray, np.ndarray, Mapping[str, float]], np.ndarray]
@@ -139,6 +139,26 @@ class Model:
     def n_inputs(self) -> int:
         """Return the number of input components m."""
         return len(self.input_names)
+
+
+class CountingRhs:
+    """
+    A right-hand side f(x, u, p) that counts its evaluations (``calls``).
+
+    The cost measure of an integrator: a fixed-step method makes a known number per step (RK4
+    four), an adaptive one as many as its error control needs. Use it as a model's ``f``:
+    ``dataclasses.replace(model, f=CountingRhs(model.f))``.
+    """
+
+    def __init__(self, f: ModelFunction) -> None:
+        """Wrap ``f``; no evaluation counted yet."""
+        self.f = f
+        self.calls = 0
+
+    def __call__(self, x, u, p):
+        """Return ``f(x, u, p)``, counting the call."""
+        self.calls += 1
+        return self.f(x, u, p)
 
 
 def _new_like_state(x, n) -> np.ndarray:
