@@ -5,6 +5,7 @@ The rows come from ``node.params.PARAMETERS`` (nothing here lists parameters by 
 node-level ones the issue names); the truth for frames, seeds and poses is written out here.
 """
 
+import math
 import pathlib
 import zlib
 
@@ -161,6 +162,30 @@ def test_the_shipped_fleet_config_is_a_mixed_fleet_on_a_grid():
         assert cfg.robot.base_frame_id == f'{name}/base_link'
     # Every per-robot key of the file is a per-robot form of a robot in the list.
     assert all(split_robot_param(k, configs) for k in robot_values)
+
+
+def test_every_start_of_the_fleet_config_is_free_in_the_sample_map():
+    # The sample room (config/sample_map.yaml, tools/make_sample_map.py): interior
+    # [-4.8, 4.8] x [-3.8, 3.8], a box [2, 3] x [1, 1.5], a pillar of radius 0.4 at (-2, -1.5).
+    values = defaults()
+    flat = parse_params_yaml((CONFIG / 'fleet.yaml').read_text(), 'fleet.yaml')
+    values.update({k: v for k, v in flat.items() if k in SPECS})
+    configs = fleet_configs(values, {k: v for k, v in flat.items() if k not in SPECS})
+    radii = set()
+    for name, cfg in configs.items():
+        x, y, _ = cfg.robot.x0
+        r = cfg.robot.footprint_radius
+        radii.add(r)
+        assert r > 0.0, name
+        assert -4.8 + r <= x <= 4.8 - r and -3.8 + r <= y <= 3.8 - r, name
+        box = math.hypot(max(2.0 - x, 0.0, x - 3.0), max(1.0 - y, 0.0, y - 1.5))
+        assert box >= r, name
+        assert math.hypot(x + 2.0, y + 1.5) >= 0.4 + r, name
+        for other, o in configs.items():  # and clear of each other
+            if other != name:
+                gap = math.hypot(x - o.robot.x0[0], y - o.robot.x0[1])
+                assert gap >= r + o.robot.footprint_radius, (name, other)
+    assert radii == {0.105, 0.2}
 
 
 def test_a_fleet_has_one_map_and_a_world_per_robot():
