@@ -27,6 +27,18 @@ def room_mask():
     return mask
 
 
+def write_room_map(folder):
+    """Write the room as a map_server map (PGM + YAML) into ``folder``; return the YAML path."""
+    from PIL import Image
+    pixels = np.where(room_mask(), 0, 254).astype(np.uint8)[::-1]  # top row first
+    Image.fromarray(pixels, 'L').save(folder / 'room.pgm')
+    x0, y0, _ = ROOM_ORIGIN
+    (folder / 'room.yaml').write_text(
+        f'image: room.pgm\nresolution: {ROOM_RES}\norigin: [{x0}, {y0}, 0.0]\n'
+        'negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n')
+    return str(folder / 'room.yaml')
+
+
 def room_distance(x, y, angle):
     """Distance [m] from (x, y) inside the room along ``angle`` to its inner wall face."""
     c, s = math.cos(angle), math.sin(angle)

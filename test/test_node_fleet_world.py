@@ -40,14 +40,7 @@ BEAMS = {'a': (-0.5, 0.01, 101), 'b': (-math.pi, math.pi / 180.0, 360)}  # min, 
 @pytest.fixture(scope='module')
 def room_map(tmp_path_factory):
     """Write the analytic room as a map_server map; return the YAML path."""
-    folder = tmp_path_factory.mktemp('room')
-    pixels = np.where(scenes.room_mask(), 0, 254).astype(np.uint8)[::-1]  # top row first
-    PIL.fromarray(pixels, 'L').save(folder / 'room.pgm')
-    x0, y0, _ = scenes.ROOM_ORIGIN
-    (folder / 'room.yaml').write_text(
-        f'image: room.pgm\nresolution: {scenes.ROOM_RES}\norigin: [{x0}, {y0}, 0.0]\n'
-        'negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n')
-    return str(folder / 'room.yaml')
+    return scenes.write_room_map(tmp_path_factory.mktemp('room'))
 
 
 @pytest.fixture(scope='module')

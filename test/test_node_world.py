@@ -37,13 +37,7 @@ LATE = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 @pytest.fixture
 def room_map(tmp_path):
     """Write the analytic room as a map_server map; return the YAML path."""
-    pixels = np.where(scenes.room_mask(), 0, 254).astype(np.uint8)[::-1]  # top row first
-    PIL.fromarray(pixels, 'L').save(tmp_path / 'room.pgm')
-    x0, y0, _ = scenes.ROOM_ORIGIN
-    (tmp_path / 'room.yaml').write_text(
-        f'image: room.pgm\nresolution: {scenes.ROOM_RES}\norigin: [{x0}, {y0}, 0.0]\n'
-        'negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n')
-    return str(tmp_path / 'room.yaml')
+    return scenes.write_room_map(tmp_path)
 
 
 def twist(v, w=0.0):

@@ -126,6 +126,12 @@ def _limit(name: str, unit: str, what: str) -> ParamSpec:
     return ParamSpec(name, _DOUBLE, NAN, f'{what} [{unit}]; NaN = off, else > 0.', limit=True)
 
 
+def _node_start_up(name: str, type_: int, default: Any, description: str,
+                   **kw: Any) -> ParamSpec:
+    """Return a row of the node's own (one for every robot), set at start-up only."""
+    return ParamSpec(name, type_, default, description, read_only=True, node_level=True, **kw)
+
+
 PARAMETERS: tuple[ParamSpec, ...] = (
     # --- model and stepping ---
     ParamSpec('model', _STR, _ROBOT.model, 'Kinematic model to simulate.', read_only=True,
@@ -133,9 +139,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('integrator', _STR, AUTO_INTEGRATOR,
               "Integration method; 'auto' = exact where the model has a closed form, else rk4.",
               read_only=True, choices=(AUTO_INTEGRATOR, 'exact', 'rk4', 'midpoint', 'euler')),
-    ParamSpec('publish_rate', _DOUBLE, _ROBOT.publish_rate,
-              'Tick rate [Hz]: each tick steps the model by dt = 1/publish_rate and publishes.',
-              read_only=True, low=1.0, high=MAX_PUBLISH_RATE, node_level=True),
+    _node_start_up('publish_rate', _DOUBLE, _ROBOT.publish_rate,
+                   'Tick rate [Hz]: each tick steps the model by dt = 1/publish_rate and '
+                   'publishes.', low=1.0, high=MAX_PUBLISH_RATE),
     # --- geometry ---
     ParamSpec('wheel_separation', _DOUBLE, 0.160,
               'Distance between the wheels [m] (diff_drive; joint_states of other models).',
@@ -206,19 +212,18 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Publish sensor_msgs/JointState for the two wheels on joint_states.'),
     ParamSpec('left_wheel_joint_name', _STR, 'wheel_left_joint', 'Left wheel joint name.'),
     ParamSpec('right_wheel_joint_name', _STR, 'wheel_right_joint', 'Right wheel joint name.'),
-    ParamSpec('tick_thread_priority', _INT, 0,
-              'Real-time (SCHED_FIFO) priority of the wall-clock tick thread, as '
-              "ros2_control's thread_priority; 0 = normal scheduling. Refused by the system "
-              '(no CAP_SYS_NICE / rtprio limit): one warning, normal scheduling.',
-              read_only=True, low=0, high=99, node_level=True),
-    ParamSpec('tick_spin', _DOUBLE, 0.0002,
-              'Last part [s] of each wall-clock wait spent polling the clock instead of '
-              'sleeping (a sleeping thread wakes ~0.1-0.3 ms late); at most a tenth of the '
-              'period; 0 = sleep only.', read_only=True, low=0.0, high=0.01, node_level=True),
+    _node_start_up('tick_thread_priority', _INT, 0,
+                   'Real-time (SCHED_FIFO) priority of the wall-clock tick thread, as '
+                   "ros2_control's thread_priority; 0 = normal scheduling. Refused by the "
+                   'system (no CAP_SYS_NICE / rtprio limit): one warning, normal scheduling.',
+                   low=0, high=99),
+    _node_start_up('tick_spin', _DOUBLE, 0.0002,
+                   'Last part [s] of each wall-clock wait spent polling the clock instead of '
+                   'sleeping (a sleeping thread wakes ~0.1-0.3 ms late); at most a tenth of '
+                   'the period; 0 = sleep only.', low=0.0, high=0.01),
     # --- simulated time (robodyn_ros/node/drivers.py) ---
-    ParamSpec('publish_clock', _BOOL, False,
-              'Own the clock: advance simulated time by dt per tick and publish /clock.',
-              read_only=True, node_level=True),
+    _node_start_up('publish_clock', _BOOL, False,
+                   'Own the clock: advance simulated time by dt per tick and publish /clock.'),
     ParamSpec('real_time_factor', _DOUBLE, 1.0,
               'Pace of simulated time with publish_clock: 1 = wall clock, 0 = as fast as '
               'possible. Live: a change re-anchors the pace (no catch-up).', low=0.0,
@@ -237,17 +242,16 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Live: added robots start at their initial pose at rest, removed ones stop.',
               node_level=True),
     # --- world: map, collisions, ground truth, odometry errors, laser scan (issue 13) ---
-    ParamSpec('map', _STR, '',
-              'map_server map file (YAML with image, resolution, origin, ...), published on '
-              'map (transient local); empty = take a nav_msgs/OccupancyGrid from the map '
-              'topic instead.', read_only=True, node_level=True),
-    ParamSpec('map_frame_id', _STR, 'map',
-              'Map frame: header.frame_id of map, ground_truth and the map -> odom TF (not '
-              'prefixed).', read_only=True, node_level=True),
-    ParamSpec('publish_map_odom_tf', _BOOL, False,
-              'Broadcast map -> odom (identity until an initialpose in the map frame moves '
-              'it) with the tick stamp; off when a localizer (AMCL) provides it.',
-              read_only=True, node_level=True),
+    _node_start_up('map', _STR, '',
+                   'map_server map file (YAML with image, resolution, origin, ...), published '
+                   'on map (transient local); empty = take a nav_msgs/OccupancyGrid from the '
+                   'map topic instead.'),
+    _node_start_up('map_frame_id', _STR, 'map',
+                   'Map frame: header.frame_id of map, ground_truth and the map -> odom TF '
+                   '(not prefixed).'),
+    _node_start_up('publish_map_odom_tf', _BOOL, False,
+                   'Broadcast map -> odom (identity until an initialpose in the map frame '
+                   'moves it) with the tick stamp; off when a localizer (AMCL) provides it.'),
     ParamSpec('publish_ground_truth', _BOOL, True,
               'Publish the true state as nav_msgs/Odometry on ground_truth (map frame).'),
     ParamSpec('footprint_radius', _DOUBLE, 0.0,
