@@ -2,7 +2,7 @@
 Benchmark a fleet in one sim_node: ticks achieved, jitter, CPU per tick and per robot-tick.
 
     ./robodyn bench bench_fleet_node [--sizes 1,10,100,1000] [--rates 50,10] [--window 5]
-                                     [--separate 10]
+                                     [--separate 10,50]
 
 Per (N, rate), the installed sim_node runs N unicycle robots (``robots``; every robot
 publishing odom, pose, cmd_vel_applied and its transform in the one /tf message per tick;
@@ -35,7 +35,7 @@ import sys
 import tempfile
 import time
 
-from benchtools import cpu_ns
+from benchtools import cpu_figures, cpu_ns, spin_child
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TransformStamped, TwistStamped
 from nav_msgs.msg import Odometry
@@ -113,28 +113,32 @@ def measure(pids: list[int], diags: Diags, window: float) -> tuple[float, float]
     return sum(cpu_ns(p) for p in pids) - c0, time.monotonic() - t0
 
 
+def measure_one(proc: rosproc.RosProcess, probe: rosproc.Probe, rate: float, window: float,
+                timeout: float, what: str) -> dict[str, float]:
+    """Measure one process publishing diagnostics (a fleet node, the floor), then stop it."""
+    diags = Diags(probe, ['diagnostics'])
+    probe.wait_until(lambda: len(diags.by_topic['diagnostics']) >= 2, timeout,
+                     f'{what}: diagnostics')
+    cpu, wall = measure([proc.proc.pid], diags, window)
+    out = summary(diags.by_topic['diagnostics'], rate)
+    proc.stop(signal.SIGINT)
+    out.update(cpu_figures(cpu, wall, rate))
+    return out
+
+
 def bench_fleet(n: int, rate: float, window: float) -> dict[str, float]:
     """Run one fleet node of n robots at rate; return its figures."""
     path = fleet_yaml(n, rate)
     try:
         with rosproc.sim_session(params_files=[path], ready_topic=None) as (proc, probe):
-            diags = Diags(probe, ['diagnostics'])
-            probe.wait_until(lambda: len(diags.by_topic['diagnostics']) >= 2, 60.0 + n * 0.1,
-                             f'fleet of {n} diagnostics')
-            cpu, wall = measure([proc.proc.pid], diags, window)
-            out = summary(diags.by_topic['diagnostics'], rate)
-            proc.stop(signal.SIGINT)
+            return measure_one(proc, probe, rate, window, 60.0 + n * 0.1, f'fleet of {n}')
     finally:
         os.unlink(path)
-    out['cpu_tick_us'] = cpu / (rate * wall) * 1e-3
-    out['cpu_pct'] = cpu / (wall * 1e9) * 100
-    return out
 
 
 def run_floor(spec: str) -> None:
     """Child mode: a bare rclpy timer publishing N robots' messages and one TFMessage."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from tf2_msgs.msg import TFMessage
     n_text, rate_text = spec.split(':')
     n, rate = int(n_text), float(rate_text)
@@ -177,13 +181,7 @@ def run_floor(spec: str) -> None:
 
     node.create_timer(1.0 / rate, on_timer)
     node.create_timer(1.0, on_status)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_child(node)
 
 
 def bench_floor(n: int, rate: float, window: float) -> dict[str, float]:
@@ -192,15 +190,7 @@ def bench_floor(n: int, rate: float, window: float) -> dict[str, float]:
             rosproc.RosProcess(lease.domain_id, sys.executable,
                                args=[__file__, '--floor', f'{n}:{rate}']) as floor, \
             rosproc.Probe(lease.domain_id) as probe:
-        diags = Diags(probe, ['diagnostics'])
-        probe.wait_until(lambda: len(diags.by_topic['diagnostics']) >= 2, 60.0 + n * 0.05,
-                         f'floor of {n}')
-        cpu, wall = measure([floor.proc.pid], diags, window)
-        out = summary(diags.by_topic['diagnostics'], rate)
-        floor.stop(signal.SIGINT)
-    out['cpu_tick_us'] = cpu / (rate * wall) * 1e-3
-    out['cpu_pct'] = cpu / (wall * 1e9) * 100
-    return out
+        return measure_one(floor, probe, rate, window, 60.0 + n * 0.05, f'floor of {n}')
 
 
 def bench_separate(k: int, rate: float, window: float) -> dict[str, float]:
@@ -221,7 +211,13 @@ def bench_separate(k: int, rate: float, window: float) -> dict[str, float]:
             for p in procs:
                 p.close()
     return {'hz': min(rates), 'hz_mean': sum(rates) / len(rates),
-            'cpu_pct': cpu / (wall * 1e9) * 100, 'cpu_tick_us': cpu / (rate * wall) * 1e-3}
+            **cpu_figures(cpu, wall, rate)}
+
+
+def load() -> str:
+    """Return the machine's load (``uptime``'s load averages), printed with each table."""
+    one, five, fifteen = os.getloadavg()
+    return f'load average {one:.2f}, {five:.2f}, {fifteen:.2f}'
 
 
 def main() -> None:
@@ -230,7 +226,7 @@ def main() -> None:
     parser.add_argument('--sizes', default='1,10,100,1000')
     parser.add_argument('--rates', default='50,10')
     parser.add_argument('--window', type=float, default=5.0, help='seconds per measurement')
-    parser.add_argument('--separate', default='10',
+    parser.add_argument('--separate', default='10,50',
                         help='fleet sizes also run as separate processes (comma list, or "")')
     parser.add_argument('--floor', help=argparse.SUPPRESS)
     args, _ = parser.parse_known_args()  # a child gets --ros-args too
@@ -240,6 +236,7 @@ def main() -> None:
     sizes = [int(s) for s in args.sizes.split(',')]
     rates = [float(r) for r in args.rates.split(',')]
     print(f'bench_fleet_node: {os.cpu_count()} cores, window {args.window:g} s', flush=True)
+    print(load(), flush=True)
     rows = []
     for rate in rates:
         for n in sizes:
@@ -248,7 +245,7 @@ def main() -> None:
             floor = bench_floor(n, rate, args.window)
             rows.append((n, rate, fleet, floor))
             print(f'  N = {n} at {rate:g} Hz done in {time.monotonic() - t0:.0f} s', flush=True)
-    print('\nFleet node vs the bare rclpy floor (same messages, nothing computed)')
+    print(f'\nFleet node vs the bare rclpy floor (same messages, nothing computed); {load()}')
     print('| N | rate [Hz] | ticks achieved [%] | jitter p99 [ms] | CPU/tick [us] | '
           'CPU/robot-tick [us] | floor CPU/robot-tick [us] | fleet / floor | '
           'floor ticks [%] | stepping p50 [ms] | publishing p50 [ms] | stepping / period [%] |')
@@ -261,7 +258,7 @@ def main() -> None:
               f'{100 * f["step"] * rate / 1000:.1f} |')
     separate = [int(k) for k in args.separate.split(',') if k]
     if separate:
-        print('\nThe same robots as separate one-robot processes vs one fleet node')
+        print(f'\nThe same robots as separate one-robot processes vs one fleet node; {load()}')
         print('| K | rate [Hz] | processes: CPU total [% of a core] | slowest ticks [%] | '
               'fleet: CPU [% of a core] | fleet ticks [%] |')
         print('|---|---|---|---|---|---|')

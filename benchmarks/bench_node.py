@@ -36,7 +36,7 @@ import subprocess
 import sys
 import time
 
-from benchtools import cpu_ns
+from benchtools import cpu_ns, spin_child
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -227,19 +227,6 @@ def measure_flood(domain: int, proc_pid: int, rx: Receiver, rate: float, window:
     return res
 
 
-def _spin_child(node) -> None:
-    """Spin a child-mode node until Ctrl-C or SIGTERM, then shut down cleanly."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
 def run_floor(rate: float) -> None:
     """Child mode: a bare rclpy node publishing the same four messages at ``rate``."""
     import rclpy
@@ -259,7 +246,7 @@ def run_floor(rate: float) -> None:
             pub.publish(msg)
 
     node.create_timer(1.0 / rate, on_timer)
-    _spin_child(node)
+    spin_child(node)
 
 
 def run_echo() -> None:
@@ -275,7 +262,7 @@ def run_echo() -> None:
         pub.publish(odom)
 
     node.create_subscription(Twist, 'cmd_vel', on_cmd, QOS)
-    _spin_child(node)
+    spin_child(node)
 
 
 def measure_echo(window: float) -> dict[str, float]:

@@ -1,4 +1,4 @@
-"""Helpers the benchmark scripts share: a plain-text table, a best-of timer, a process's CPU."""
+"""Helpers the benchmark scripts share: a table, a best-of timer, a process's CPU, a child's spin."""
 
 import math
 import pathlib
@@ -35,3 +35,21 @@ def cpu_ns(pid: int) -> int:
         except (OSError, ValueError):
             pass
     return total
+
+
+def cpu_figures(cpu: int, wall: float, rate: float) -> dict:
+    """Return CPU [ns] over ``wall`` [s] at ``rate`` [Hz] as us per tick and % of a core."""
+    return {'cpu_tick_us': cpu / (rate * wall) * 1e-3, 'cpu_pct': cpu / (wall * 1e9) * 100}
+
+
+def spin_child(node) -> None:
+    """Spin a child-mode rclpy node until Ctrl-C or SIGTERM, then shut down cleanly."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

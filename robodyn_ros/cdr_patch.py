@@ -59,6 +59,9 @@ class PatchTemplate:
             if code not in CODES:
                 raise ValueError(f'field {label}: unknown struct code {code!r}')
         self.sentinels = [sentinel(code, index) for index, code in enumerate(codes)]
+        self.codes = list(codes)
+        self.offsets: list[int] = []
+        """Each field's byte offset in the serialised message (once ready)."""
         self.reason = ''
         self._buffer: bytearray | None = None
         self._packers: list[tuple[Callable[..., None], int]] = []
@@ -74,12 +77,20 @@ class PatchTemplate:
                 self.reason = f'field {labels[index]}: sentinel found {data.count(pattern)} times'
                 return
             self._packers.append((packer.pack_into, offset))
+            self.offsets.append(offset)
         self._buffer = bytearray(data)
 
     @property
     def ready(self) -> bool:
         """Whether :meth:`render` can patch (else the caller serialises each message)."""
         return self._buffer is not None
+
+    @property
+    def data(self) -> bytes:
+        """Return the template's bytes as last rendered (the sentinels before any render)."""
+        if self._buffer is None:
+            raise RuntimeError(f'no patchable template: {self.reason}')
+        return bytes(self._buffer)
 
     def render(self, *values: Any) -> bytes:
         """Return the template's bytes with the fields set to ``values`` (requires ready)."""

@@ -112,3 +112,60 @@ def test_bad_struct_code_and_sentinels_are_distinct():
     patterns = [struct.pack('<' + code, _sentinel(code, i))
                 for i, (_, code) in enumerate(ODOM_FIELDS)]
     assert len(set(patterns)) == len(patterns)
+
+
+def test_a_batch_of_templates_renders_each_robots_message():
+    # Robots with different frame ids (so different lengths and offsets) in one buffer: each
+    # robot's bytes deserialise to its own message with its own values, bit for bit.
+    from robodyn_ros.node.patched import PatchedBatch
+    makers = [lambda: _odom(), lambda: _odom('r1/odom', 'r1/base_footprint', 0.25),
+              lambda: _odom('a/much/longer/odom_frame_name', 'b', -3.0)]
+    batch = PatchedBatch([PatchedMessage(make(), ODOM_FIELDS).template for make in makers])
+    rng = random.Random(5)
+    for k in range(50):
+        sec, nanosec = divmod(k * 20_000_000 + rng.randrange(10 ** 12), 1_000_000_000)
+        columns = [[SPECIAL[(k + i + r) % len(SPECIAL)] if k % 5 == 0
+                    else rng.uniform(-1e3, 1e3) for r in range(len(makers))]
+                   for i in range(len(ODOM_FIELDS) - 2)]
+        got = batch.render([sec, nanosec, *columns])
+        assert len(got) == len(makers)
+        for r, (make, data) in enumerate(zip(makers, got)):
+            expected = make()
+            values = [sec, nanosec, *(column[r] for column in columns)]
+            for (path, _), value in zip(ODOM_FIELDS, values):
+                _set(expected, path, value)
+            assert len(data) == len(serialize_message(expected))
+            back = deserialize_message(data, Odometry)
+            assert back == expected
+            for (path, code), value in zip(ODOM_FIELDS, values):
+                if code == 'd':
+                    assert _get(back, path).hex() == value.hex(), path
+
+
+def test_scattered_rows_patch_one_tf_message_of_many_transforms():
+    tf2_msgs = pytest.importorskip('tf2_msgs.msg', reason='tf2_msgs (built by ./robodyn setup)')
+    from geometry_msgs.msg import TransformStamped
+    from robodyn_ros.cdr_patch import PatchTemplate
+    from robodyn_ros.node.outputs import TF_FIELDS
+    from robodyn_ros.node.patched import ScatteredFields
+    names = ['a', 'robot_two', 'c3']
+
+    def build(values):
+        msg = tf2_msgs.TFMessage(transforms=[TransformStamped() for _ in names])
+        for row, (tf, name) in enumerate(zip(msg.transforms, names)):
+            tf.header.frame_id, tf.child_frame_id = f'{name}/odom', f'{name}/base_link'
+            for (path, _), value in zip(TF_FIELDS, values[row * 6:(row + 1) * 6]):
+                _set(tf, path, value)
+        return msg
+
+    codes = [code for _, code in TF_FIELDS] * len(names)
+    template = PatchTemplate(codes, lambda values: serialize_message(build(values)))
+    assert template.ready
+    rows = ScatteredFields(template.data, codes[:6], template.offsets)
+    values = (17, 123, [1.5, -2.0, 3.25], [0.0, -0.0, 1e300], [0.1, 0.2, 0.3], [0.9, 0.8, 0.7])
+    rows.write(values)
+    expected = build([v[r] if isinstance(v, list) else v for r in range(len(names))
+                      for v in values])
+    back = deserialize_message(rows.tobytes(), tf2_msgs.TFMessage)
+    assert back == expected
+    assert back.transforms[1].transform.translation.y.hex() == (-0.0).hex()

@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger
 
 from .diagnostics import robot_status
 from .intake import CommandIntake, make_command_node
-from .outputs import RobotOutputs, tf_message_type, TF_QOS
+from .outputs import FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
 from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
                      SimConfig, split_robot_param, start_up_robot_values)
 from ..core.engine import TickEngine
@@ -79,6 +79,7 @@ class NodeFleet:
         self._tf_pub = None if tf_message is None else node.create_publisher(
             tf_message, '/tf', TF_QOS)
         self._tf_batch = None
+        self._batch: FleetOutputs | None = None
         for name, cfg in configs.items():
             self._add(name, cfg)
         self._rebuild_tf()
@@ -115,11 +116,17 @@ class NodeFleet:
         self.engine.remove(name)
 
     def _rebuild_tf(self) -> None:
-        """One TFMessage holding every robot's reused transform (its references)."""
+        """
+        One TFMessage holding every robot's reused transform (its references), and the
+        robots' outputs rendered together (``FleetOutputs``; None where not patchable).
+        """
+        robots = list(self.robots.values())
+        tf_rows = [r.cfg.enable_odom_tf and r.outputs.transform is not None for r in robots]
+        batch = FleetOutputs([r.outputs for r in robots], self._tf_message, tf_rows)
+        self._batch = batch if batch.ready else None
         if self._tf_message is None:
             return
-        transforms = [r.outputs.transform for r in self.robots.values()
-                      if r.cfg.enable_odom_tf and r.outputs.transform is not None]
+        transforms = [r.outputs.transform for r, on in zip(robots, tf_rows) if on]
         self._tf_batch = self._tf_message(transforms=transforms) if transforms else None
 
     # --- live changes ------------------------------------------------------------------------
@@ -221,6 +228,7 @@ class NodeFleet:
             self.ticks += 1
             node.published_ticks += 1
             tf_batch = self._tf_batch
+            batch = self._batch
         t1 = time.perf_counter_ns()
         for robot, result, _ in out:
             if result.refusal is not None:
@@ -231,7 +239,7 @@ class NodeFleet:
                           f'{robot.name}: collision at x={result.state[0]:.3f} '
                           f'y={result.state[1]:.3f}; step not taken '
                           f'({robot.engine.counts.collisions} so far)')
-        node.middleware_call(self._publish, stamp_ns, out, tf_batch)
+        node.middleware_call(self._publish, stamp_ns, out, tf_batch, batch)
         t2 = time.perf_counter_ns()
         self._step_ns.append(t1 - t0)
         self._publish_ns.append(t2 - t1)
@@ -244,7 +252,12 @@ class NodeFleet:
                 for robot in self.robots.values():
                     robot.outputs.joint_state(results[robot.name])
 
-    def _publish(self, stamp_ns: int, out: list, tf_batch: Any) -> None:
+    def _publish(self, stamp_ns: int, out: list, tf_batch: Any,
+                 batch: FleetOutputs | None) -> None:
+        if batch is not None and batch.covers([item[0].outputs for item in out]):
+            batch.publish(stamp_ns, [item[1] for item in out], [item[2] for item in out],
+                          self._tf_pub)
+            return
         for robot, result, wheel in out:
             robot.outputs.publish(stamp_ns, result, wheel)
         if tf_batch is not None:

@@ -11,6 +11,13 @@ angles (call it under the node's lock, as ``reset_wheels``); ``publish(stamp_ns,
 wheel)`` sends everything stamped ``stamp_ns`` (outside the lock: it never blocks on the
 executor).
 
+``FleetOutputs`` publishes a fleet's robots together (node/fleet.py): each message kind's
+templates of every robot in one ``patched.PatchedBatch`` (every robot's stamp, pose and twist
+written by one numpy assignment per field type, then the bytes cut per robot and published on
+the robot's publisher), and the one TFMessage of every robot's transform serialised once and
+patched the same way (``patched.ScatteredFields``). Same bytes as each robot's own
+``publish``; a configuration whose messages are not patchable publishes robot by robot.
+
 Message layouts (doc/node.md): odom's twist is the body twist in the body frame (REP-105);
 cmd_vel_applied (TwistStamped, body frame) is the applied body twist only (``linear.x``,
 ``linear.y``, ``angular.z``; the other fields zero); cmd_input_applied (Float64MultiArray) is
@@ -23,6 +30,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from robodyn_ros.cdr_patch import PatchTemplate
@@ -30,14 +38,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .params import SimConfig
-from .patched import PatchedMessage
+from .patched import PatchedBatch, PatchedMessage, ScatteredFields
 from ..core.applied import applied_input_label, applied_input_row, APPLIED_INPUT_TOPIC
 from ..core.commands import wheel_rates
 from ..core.engine import TickResult
 from ..core.frames import yaw_to_quaternion
 
 __all__ = ['QOS', 'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
-           'APPLIED_FIELDS', 'RobotOutputs']
+           'APPLIED_FIELDS', 'RobotOutputs', 'FleetOutputs']
 
 #: QoS of every per-tick output and of the command inputs: reliable, keep-last 10.
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -75,6 +83,11 @@ class _PatchedArray:
     def _serialise(self, values: list[float]) -> bytes:
         self.message.data = values
         return serialize_message(self.message)
+
+    @property
+    def template(self) -> PatchTemplate:
+        """Return the sentinel template (its bytes and the fields' offsets)."""
+        return self._template
 
     def with_values(self, values: list[float]) -> Any:
         """Return what to publish: the bytes (or the message) with ``data = values``."""
@@ -225,6 +238,16 @@ class RobotOutputs:
         angle[1] += rate_r * self._dt
         return list(angle), [rate_l, rate_r]
 
+    def publish_joints(self, sec: int, nanosec: int,
+                       wheel: tuple[list[float], list[float]]) -> None:
+        """Publish joint_states (wheel positions, velocities) stamped (sec, nanosec)."""
+        stamp = self._stamp  # of joint_states and TF
+        stamp.sec = sec
+        stamp.nanosec = nanosec
+        self._joints.position = wheel[0]
+        self._joints.velocity = wheel[1]
+        self._joint_pub.publish(self._joints)
+
     def publish(self, stamp_ns: int, result: TickResult,
                 wheel: tuple[list[float], list[float]] | None) -> None:
         """Publish one tick's outputs stamped ``stamp_ns`` (joint_states if ``wheel``)."""
@@ -244,13 +267,12 @@ class RobotOutputs:
         self._applied_pub.publish(self._applied.with_values(sec, nanosec, *result.twist))
         self._input_pub.publish(self._input.with_values(
             applied_input_row(stamp_ns, result.epoch, u)))
-        stamp = self._stamp  # of joint_states and TF
-        stamp.sec = sec
-        stamp.nanosec = nanosec
         if wheel is not None:
-            self._joints.position = wheel[0]
-            self._joints.velocity = wheel[1]
-            self._joint_pub.publish(self._joints)
+            self.publish_joints(sec, nanosec, wheel)
+        else:
+            stamp = self._stamp  # of joint_states and TF
+            stamp.sec = sec
+            stamp.nanosec = nanosec
         tf = self._tf_msg
         if tf is not None:
             tf.transform.translation.x = px
@@ -264,3 +286,115 @@ class RobotOutputs:
                 _, _, t.rotation.z, t.rotation.w = yaw_to_quaternion(myaw)
             if self._tf is not None:
                 self._tf.publish(self._tf_batch)
+
+
+#: What a tick writes into each transform of the fleet's TFMessage, in this order.
+TF_FIELDS = STAMP_FIELDS + (('transform.translation.x', 'd'), ('transform.translation.y', 'd'),
+                            ('transform.rotation.z', 'd'), ('transform.rotation.w', 'd'))
+
+
+class FleetOutputs:
+    """
+    Every robot's per-tick messages of a fleet rendered together (see the module docstring).
+
+    Built (under the node's lock) whenever the robots or their configurations change; a tick
+    publishes with the instance it took, so it never mixes two configurations.
+
+    :param outputs: the robots' RobotOutputs, in the fleet's order.
+    :param tf_message: tf2_msgs/TFMessage, or None (no TF).
+    :param tf_rows: for each robot, whether its transform is in the TFMessage.
+    """
+
+    def __init__(self, outputs: list[RobotOutputs], tf_message: Any,
+                 tf_rows: list[bool]) -> None:
+        self._outputs = list(outputs)
+        self._size = len(outputs)
+        self.ready = all(o._odom.serialised and o._pose.serialised and o._applied.serialised
+                         and o._input.template.ready for o in outputs)
+        if not self.ready or not outputs:
+            self.ready = False
+            return
+        self._odom = PatchedBatch([o._odom.template for o in outputs])
+        self._pose = PatchedBatch([o._pose.template for o in outputs])
+        self._applied = PatchedBatch([o._applied.template for o in outputs])
+        # cmd_input_applied rows have the model's input length: one batch per length.
+        sizes: dict[int, list[int]] = {}
+        for k, o in enumerate(outputs):
+            sizes.setdefault(len(o._input.template.codes), []).append(k)
+        self._inputs = [(index, PatchedBatch([outputs[k]._input.template for k in index]))
+                        for index in sizes.values()]
+        self._publishers = [(o._odom_pub.publish, o._pose_pub.publish if o._publish_pose
+                             else None, o._applied_pub.publish, o._input_pub.publish)
+                            for o in outputs]
+        self._tf_index = [k for k, on in enumerate(tf_rows) if on]
+        self._tf = None
+        if tf_message is not None and self._tf_index:
+            self._tf = self._tf_template(tf_message, [outputs[k] for k in self._tf_index])
+            self.ready = self._tf is not None
+
+    def covers(self, outputs: list[RobotOutputs]) -> bool:
+        """Whether this renders exactly these robots' outputs, in this order."""
+        return len(outputs) == self._size and all(
+            a is b for a, b in zip(outputs, self._outputs))
+
+    @staticmethod
+    def _tf_template(tf_message: Any, outputs: list[RobotOutputs]) -> Any:
+        """Return the TFMessage of these robots' transforms as ScatteredFields, or None."""
+        from geometry_msgs.msg import TransformStamped
+        transforms = []
+        for o in outputs:
+            tf = TransformStamped()
+            tf.header.frame_id = o._tf_msg.header.frame_id
+            tf.child_frame_id = o._tf_msg.child_frame_id
+            transforms.append(tf)
+        message = tf_message(transforms=transforms)
+        k = len(TF_FIELDS)
+
+        def serialise(values: list[Any]) -> bytes:
+            for row, tf in enumerate(transforms):
+                sec, nanosec, tx, ty, rz, rw = values[row * k:(row + 1) * k]
+                tf.header.stamp.sec, tf.header.stamp.nanosec = sec, nanosec
+                tf.transform.translation.x, tf.transform.translation.y = tx, ty
+                tf.transform.rotation.z, tf.transform.rotation.w = rz, rw
+            return serialize_message(message)
+
+        codes = [code for _, code in TF_FIELDS] * len(transforms)
+        template = PatchTemplate(codes, serialise)
+        if not template.ready:
+            return None
+        return ScatteredFields(template.data, codes[:k], template.offsets)
+
+    def publish(self, stamp_ns: int, results: list[TickResult],
+                wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:
+        """Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order)."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
+        # odom, pose and TF are the wheel odometry; cmd_vel_applied the truth's body twist.
+        pose = np.array([r.odom[:3] for r in results], dtype=float).reshape(-1, 3)
+        quats = np.array([yaw_to_quaternion(yaw) for yaw in pose[:, 2].tolist()],
+                         dtype=float).reshape(-1, 4)
+        px, py, qx, qy, qz, qw = pose[:, 0], pose[:, 1], *quats.T
+        odom_twist = np.array([r.odom_twist for r in results], dtype=float).reshape(-1, 3)
+        twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
+        odoms = self._odom.render((sec, nanosec, px, py, qx, qy, qz, qw, *odom_twist.T))
+        poses = self._pose.render((sec, nanosec, px, py, qx, qy, qz, qw))
+        applied = self._applied.render((sec, nanosec, *twist.T))
+        inputs: list[Any] = [None] * len(results)
+        for index, batch in self._inputs:
+            rows = np.array([applied_input_row(stamp_ns, results[k].epoch, results[k].u_applied)
+                             for k in index], dtype=float)
+            for k, data in zip(index, batch.render(tuple(rows.T))):
+                inputs[k] = data
+        for (odom_pub, pose_pub, applied_pub, input_pub), o, wheel, odom, pose_data, \
+                applied_data, input_data in zip(self._publishers, self._outputs, wheels, odoms,
+                                                poses, applied, inputs):
+            odom_pub(odom)
+            if pose_pub is not None:
+                pose_pub(pose_data)
+            applied_pub(applied_data)
+            input_pub(input_data)
+            if wheel is not None:
+                o.publish_joints(sec, nanosec, wheel)
+        if self._tf is not None:
+            index = self._tf_index
+            self._tf.write((sec, nanosec, px[index], py[index], qz[index], qw[index]))
+            tf_pub.publish(self._tf.tobytes())
