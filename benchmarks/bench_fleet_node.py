@@ -215,7 +215,7 @@ def bench_separate(k: int, rate: float, window: float) -> dict[str, float]:
 
 
 def load() -> str:
-    """Return the machine's load (``uptime``'s load averages), printed with each table."""
+    """Return the machine's load averages (as ``uptime`` prints them), shown with each table."""
     one, five, fifteen = os.getloadavg()
     return f'load average {one:.2f}, {five:.2f}, {fifteen:.2f}'
 

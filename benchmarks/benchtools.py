@@ -1,4 +1,4 @@
-"""Helpers the benchmark scripts share: a table, a best-of timer, a process's CPU, a child's spin."""
+"""Helpers the benchmark scripts share: a table, a best-of timer, CPU figures, a child's spin."""
 
 import math
 import pathlib

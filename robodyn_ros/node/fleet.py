@@ -117,6 +117,8 @@ class NodeFleet:
 
     def _rebuild_tf(self) -> None:
         """
+        Build what a tick publishes with from the robots' outputs.
+
         One TFMessage holding every robot's reused transform (its references), and the
         robots' outputs rendered together (``FleetOutputs``; None where not patchable).
         """

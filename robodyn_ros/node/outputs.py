@@ -86,7 +86,7 @@ class _PatchedArray:
 
     @property
     def template(self) -> PatchTemplate:
-        """Return the sentinel template (its bytes and the fields' offsets)."""
+        """Return the sentinel patcher (its bytes and the fields' offsets)."""
         return self._template
 
     def with_values(self, values: list[float]) -> Any:

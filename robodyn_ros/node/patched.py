@@ -68,7 +68,7 @@ class PatchedMessage:
 
     @property
     def template(self) -> PatchTemplate:
-        """Return the sentinel template (its bytes and the fields' offsets)."""
+        """Return the sentinel patcher (its bytes and the fields' offsets)."""
         return self._template
 
     @property
