@@ -68,7 +68,8 @@ def fingerprint(result):
     """Every field of a TickResult, floats by their bits."""
     return (bits(result.state), bits(result.u_applied), bits(result.twist), result.clipped,
             result.timed_out, None if result.refusal is None else str(result.refusal),
-            result.fresh, result.epoch)
+            result.fresh, result.epoch, bits(result.odom), bits(result.odom_twist),
+            result.blocked, bits(result.map_to_odom))
 
 
 def offer(rng, name, engine, k):
@@ -248,3 +249,46 @@ def test_reset_puts_every_robot_back_at_rest():
     out = fleet.tick(tick_ns(11))
     assert out['a'].state == [1.0, 2.0, 0.5] and out['b'].state == [0.0, 0.0, 0.0]
     assert out['a'].u_applied == [0.0, 0.0] and out['a'].epoch == 1
+
+
+def test_rows_of_one_batch_keep_their_own_timeouts_resets_and_clipping(monkeypatch):
+    # One batch of eight diff_drive robots, every rule evaluated on arrays (_tick_rows): r2's
+    # command times out mid-run while the others are still commanded, r5 is reset once, r1
+    # and r3 have input limits that clip (and r6 twist limits), the rest none. Each equals
+    # its single twin bit for bit, and the rows path took all eight robots every tick.
+    taken = []
+    original = FleetEngine._tick_rows
+
+    def spy(self, names, *args):
+        taken.append(list(names))
+        return original(self, names, *args)
+
+    monkeypatch.setattr(FleetEngine, '_tick_rows', spy)
+    specs = {f'r{i}': RobotSpec(
+        model='diff_drive', cmd_vel_timeout=0.2 if i == 2 else 0.0,
+        limits=InputLimits.symmetric((6.0, 6.0), (30.0, 30.0)) if i in (1, 3) else None,
+        twist_limits=TwistLimits(angular_upper=0.4, linear_rate=1.0) if i == 6 else None,
+        noise_std=(0.01, 0.01, 0.02) if i == 4 else None, noise_seed=i, x0=(i, 0.0, 0.1 * i))
+        for i in range(8)}
+    fleet = FleetEngine(specs)
+    singles = {name: TickEngine(spec) for name, spec in specs.items()}
+    outs = []
+    for k in range(1, 101):
+        for engines in (fleet, singles):
+            for i, name in enumerate(specs):
+                if k == 1 or (k % 7 == 0 and name != 'r2'):
+                    engines[name].offer_twist(0.3 + 0.05 * i, 0.8 - 0.1 * i, tick_ns(k))
+            if k == 50:
+                engines['r5'].reset()
+        got = fleet.tick(tick_ns(k))
+        want = {name: e.tick(tick_ns(k)) for name, e in singles.items()}
+        for name in specs:
+            assert fingerprint(got[name]) == fingerprint(want[name]), (k, name)
+        outs.append(got)
+    assert taken == [list(specs)] * 100
+    # What the run claims to exercise happened, on those robots only.
+    assert [r['r2'].timed_out for r in outs].index(True) == 11  # 0.2 s after tick 1, + 1 tick
+    assert not any(r[name].timed_out for r in outs for name in specs if name != 'r2')
+    assert [r['r5'].epoch for r in outs][48:51] == [0, 1, 1]
+    clipped = {name for r in outs for name in specs if r[name].clipped}
+    assert clipped == {'r1', 'r3', 'r6'}

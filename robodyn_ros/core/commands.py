@@ -13,7 +13,8 @@ from .errors import CoreError
 from .models import body_velocity_scalar, get_model, MODELS
 
 __all__ = ['twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
-           'STEERING_INPUTS', 'COMMAND_BOUND']
+           'STEERING_INPUTS', 'COMMAND_BOUND', 'wheel_speeds', 'yaw_rate_steering',
+           'speed_step_acceleration']
 
 STEERING_INPUTS = ('yaw_rate', 'angle')
 """How a Twist's angular.z drives the bicycle: as a yaw rate, or directly as the angle phi."""
@@ -39,6 +40,32 @@ def wheel_speeds(v: float, omega: float, p: Mapping[str, float]) -> tuple[float,
     r = p['wheel_radius']
     half_track = 0.5 * p['wheel_separation']
     return (v - omega * half_track) / r, (v + omega * half_track) / r
+
+
+def yaw_rate_steering(linear_x, angular_z, wheelbase, phi_prev):
+    """
+    Return the bicycle's steering angle for a yaw-rate twist: phi = atan(omega L / v) [rad].
+
+    The steering_controllers_library rule: ``phi_prev`` is held when v == 0; atan of a huge
+    ratio rounds to pi/2, where tan(phi) is meaningless, so phi stays just inside it. Floats,
+    or arrays (elementwise through libm's atan, as for one robot: numpy's SIMD arctan may
+    differ in the last bit).
+    """
+    if isinstance(linear_x, np.ndarray):
+        shape = np.broadcast_shapes(*(np.shape(a) for a in (linear_x, angular_z, wheelbase,
+                                                            phi_prev)))
+        rows = zip(*(np.broadcast_to(a, shape).tolist() for a in (linear_x, angular_z,
+                                                                  wheelbase, phi_prev)))
+        return np.array([yaw_rate_steering(*row) for row in rows], dtype=float).reshape(shape)
+    if linear_x == 0.0:
+        return phi_prev
+    phi = math.atan(angular_z * wheelbase / linear_x)
+    return max(-_MAX_STEER, min(_MAX_STEER, phi))
+
+
+def speed_step_acceleration(linear_x, speed, dt):
+    """Return the acceleration [m/s^2] reaching ``linear_x`` from ``speed`` in one step dt."""
+    return (linear_x - speed) / dt
 
 
 def twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, steering_input='yaw_rate',
@@ -77,12 +104,8 @@ def twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, steering_inp
         if steering_input == 'angle':
             phi = angular_z
         elif steering_input == 'yaw_rate':
-            if linear_x == 0.0:
-                phi = float(u_prev[1]) if u_prev is not None else 0.0
-            else:
-                phi = math.atan(angular_z * p['wheelbase'] / linear_x)
-                # atan of a huge ratio rounds to pi/2, where tan(phi) is meaningless.
-                phi = max(-_MAX_STEER, min(_MAX_STEER, phi))
+            phi = yaw_rate_steering(linear_x, angular_z, p['wheelbase'],
+                                    float(u_prev[1]) if u_prev is not None else 0.0)
         else:
             raise CoreError(f'unknown steering_input {steering_input!r}; expected one of '
                             f'{", ".join(STEERING_INPUTS)}')
@@ -92,7 +115,7 @@ def twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, steering_inp
                         f'acceleration, got {dt!r}')
     dt = float(dt)
     if name == 'unicycle_dynamic':
-        return np.array([angular_z, (linear_x - float(state[3])) / dt])
+        return np.array([angular_z, speed_step_acceleration(linear_x, float(state[3]), dt)])
     # double_integrator: body-frame forward velocity command along the current velocity.
     vx, vy = float(state[2]), float(state[3])
     speed = math.hypot(vx, vy)

@@ -34,11 +34,19 @@ import math
 
 import numpy as np
 
-from .engine import RobotSpec, TickEngine, TickResult
+from .commands import speed_step_acceleration, wheel_speeds, yaw_rate_steering
+from .engine import _INPUT, RobotSpec, TickEngine, TickResult
 from .errors import CoreError
-from .integrators import _advance
-from .models import arc_displacement, Model
+from .integrators import _advance, wrap_angle
+from .limits import limit_input, limit_twist
+from .models import arc_displacement, body_velocity, body_velocity_scalar, Model
+from .simulator import hold_expiry, noise_increment
 from .world import gate_steps
+
+_NAN = math.nan
+_NO_TWIST_LIMITS = (_NAN,) * 6
+#: Models whose per-robot rules the fleet evaluates on arrays (the others robot by robot).
+_ROW_MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic')
 
 __all__ = ['FleetEngine', 'batch_step']
 
@@ -204,6 +212,14 @@ class FleetEngine:
                 step, refusal = engine.simulator.step_or_hold(u_cmd, dt)
                 pending.append((name, engine, step, refusal, twist_clipped, timed_out))
             return
+        rows = [name for name in names if self._in_rows(engines[name])]
+        if len(rows) >= self.min_batch:
+            with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+                self._tick_rows(rows, method, dt, t_ns, results, pending)
+            if len(rows) == len(names):
+                return
+            chosen = set(rows)
+            names = [name for name in names if name not in chosen]
         prepared = []  # (name, engine, u, clipped, twist_clipped, timed_out)
         states = []
         inputs = []
@@ -232,6 +248,155 @@ class FleetEngine:
             except CoreError as exc:
                 step, refusal = sim.hold_after_refusal(exc, dt)
             pending.append((name, engine, step, refusal, twist_clipped, timed_out))
+
+    @staticmethod
+    def _in_rows(engine: TickEngine) -> bool:
+        """Whether this tick of the robot is evaluated on arrays (``_tick_rows``)."""
+        return engine.model.name in _ROW_MODELS and engine._radius == 0.0 and \
+            not engine.odometry_drifts and engine.map_to_odom == (0.0, 0.0, 0.0)
+
+    def _tick_rows(self, names: list[str], method: str, dt: float, t_ns: int, results: dict,
+                   pending: list) -> None:
+        """
+        Tick a group's robots with every rule evaluated on arrays, one row per robot.
+
+        The rules are the single robot's own functions, called on (B,) / (B, m) arrays: the
+        hold's timeout (``simulator.hold_expiry``), the twist limits (``limits.limit_twist``),
+        the mapping (``commands``), the input limits (``limits.limit_input``), the model's
+        input domain, the integration (``batch_step``), the noise (``simulator.
+        noise_increment``, each robot's own generator drawing its own row) and the heading
+        wrap; then each robot's engine and Simulator take their row. Robots without a
+        footprint, without odometry errors and with map -> odom the identity (``_in_rows``).
+        A robot whose command or step the core refuses finishes robot by robot, as
+        ``Simulator.step_or_hold`` does (the last applied input, else a hold).
+        """
+        engines = [self._engines[name] for name in names]
+        sims = [e._sim for e in engines]
+        holds = [e._hold for e in engines]
+        model = engines[0].model
+        mname = model.name
+        m = model.n_inputs
+        p = self._params(model, engines)
+        x = np.array([s._x for s in sims])
+        u_prev = np.array([s._u for s in sims])
+        # --- decide: the hold and its timeout (TickEngine.decide, CommandHold.current) ---
+        has = np.array([h._u is not None for h in holds])
+        held = np.array([h._u if h._u is not None else (0.0, 0.0) for h in holds], dtype=float)
+        age = t_ns * 1e-9 - np.array([h._t if h._t is not None else 0.0 for h in holds])
+        timeout = np.array([h.timeout for h in holds])
+        expired, timed_out = hold_expiry(age, timeout, np.array([h._expired_after
+                                                                 for h in holds]))
+        timed_out &= has
+        values = np.where((has & ~timed_out)[:, None], held, 0.0)
+        as_input = np.array([e._kind is _INPUT for e in engines]) & ~timed_out
+        # A twist; or no command yet, or timed out: a zero twist (limited, then mapped).
+        lin, ang = values[:, 0], values[:, 1]
+        bounds = [e._twist_limits.bounds if e._twist_limits is not None else _NO_TWIST_LIMITS
+                  for e in engines]
+        twist_clipped = np.zeros(len(names), dtype=bool)
+        if any(b is not _NO_TWIST_LIMITS for b in bounds):
+            bounds = np.array(bounds, dtype=float).T
+            prev = None
+            if np.any(bounds[4:] == bounds[4:]):  # an acceleration bound: the applied twist
+                if mname == 'bicycle':  # np.tan one robot at a time, as for one robot
+                    prev = np.array([body_velocity_scalar(model, xi, ui, s._params)
+                                     for xi, ui, s in zip(x.tolist(), u_prev.tolist(), sims)])
+                    prev = (prev[:, 0], prev[:, 2])
+                else:
+                    v_prev, _, w_prev = body_velocity(model, x, u_prev, p)
+                    prev = (v_prev, w_prev)
+            has_rate = np.array([e._twist_limits is not None and e._twist_limits.has_rate
+                                 for e in engines])
+            lin_l, ang_l, twist_clipped = limit_twist(
+                lin, ang, None if prev is None else np.where(has_rate, prev[0], _NAN),
+                None if prev is None else np.where(has_rate, prev[1], _NAN), dt, bounds)
+            lin, ang = lin_l, ang_l
+        if mname == 'unicycle':
+            mapped = np.stack((lin, ang), axis=1)
+        elif mname == 'diff_drive':
+            omega_l, omega_r = wheel_speeds(lin, ang, p)
+            mapped = np.stack((omega_r, omega_l), axis=1) + np.zeros((len(names), 1))
+        elif mname == 'bicycle':
+            angle = np.array([e._steering == 'angle' for e in engines])
+            phi = np.where(angle, ang, yaw_rate_steering(lin, ang, p['wheelbase'],
+                                                         u_prev[:, 1]))
+            mapped = np.stack((lin, phi), axis=1)
+        else:  # unicycle_dynamic
+            mapped = np.stack((ang, speed_step_acceleration(lin, x[:, 3], dt)), axis=1)
+        twist_clipped &= ~as_input
+        u_cmd = np.where(as_input[:, None], values[:, :m], mapped)
+        # --- the decision's bookkeeping (TickEngine.decide) ---
+        for e, h, exp, out in zip(engines, holds, expired.tolist(), timed_out.tolist()):
+            h._expired_after = exp
+            if out and not e._timed_out:
+                e.counts.timeouts += 1
+            e._timed_out = out
+            e._before = None
+        # --- prepare (Simulator.prepare_step): input limits, the model's domain ---
+        ok = np.isfinite(u_cmd).all(axis=1)
+        u = u_cmd
+        clipped = np.zeros(len(names), dtype=bool)
+        on = np.array([s._limits_on for s in sims])
+        if on.any():
+            lower = np.array([s.limits.lower for s in sims])
+            upper = np.array([s.limits.upper for s in sims])
+            rate = np.array([s.limits.rate for s in sims])
+            limited = limit_input(u_cmd, u_prev, lower, upper, rate, dt)
+            u = np.where(on[:, None], limited, u_cmd)
+            clipped = (u != u_cmd).any(axis=1)
+        for j, lo, hi in sims[0]._domain:
+            ok &= (lo < u[:, j]) & (u[:, j] < hi)
+        # --- integrate, check, noise, wrap (Simulator.finish_step) ---
+        x_new = np.full_like(x, _NAN)
+        if ok.any():
+            x_new[ok] = batch_step(model, method, x[ok], u[ok], dt,
+                                   {k: v[ok] if isinstance(v, np.ndarray) else v
+                                    for k, v in p.items()})
+        finite = np.isfinite(x_new).all(axis=1)
+        noisy = [k for k, s in enumerate(sims) if s._noise_on and finite[k]]
+        if noisy:
+            draws = np.array([sims[k]._rng.standard_normal(model.n_states) for k in noisy])
+            std = np.array([sims[k].noise_std for k in noisy])
+            x_new[noisy] = noise_increment(x_new[noisy], std, math.sqrt(dt), draws)
+            finite = np.isfinite(x_new).all(axis=1)
+        hi_ = model.heading_index
+        if hi_ is not None:
+            x_new[:, hi_] = wrap_angle(x_new[:, hi_])
+        ok &= finite
+        # --- commit and complete (Simulator.finish_step, TickEngine.complete) ---
+        if mname == 'bicycle':  # np.tan one robot at a time, as TickEngine.complete does
+            twists = [body_velocity_scalar(model, xi, ui, s._params)
+                      for xi, ui, s in zip(x_new.tolist(), u.tolist(), sims)]
+        else:
+            vx, vy, wz = body_velocity(model, x_new, u, p)
+            twists = list(zip(vx.tolist(), vy.tolist(), wz.tolist()))
+        cmd_rows = u_cmd.tolist()
+        for k, (name, e, s, xi, ui, tw, good, cl, tcl, out) in enumerate(zip(
+                names, engines, sims, x_new.tolist(), u.tolist(), twists, ok.tolist(),
+                clipped.tolist(), twist_clipped.tolist(), timed_out.tolist())):
+            if not good:  # refused: robot by robot, with the refusal's own message
+                try:
+                    s.prepare_step(cmd_rows[k], dt)
+                    s._check_finite([_NAN], dt, ui)
+                except CoreError as exc:
+                    step, refusal = s.hold_after_refusal(exc, dt)
+                pending.append((name, e, step, refusal, tcl, out))
+                continue
+            s._x = xi
+            s._u = ui
+            s.ticks += 1
+            s.time += dt
+            counts = e.counts
+            fresh = e._fresh
+            clip = cl or tcl
+            if clip:
+                counts.limited_ticks += 1
+                if fresh:
+                    counts.clipped += 1
+            e._fresh = False
+            counts.steps += 1
+            results[name] = TickResult(xi, ui, tw, clip, out, None, fresh, e.epoch, list(xi),
+                                       tw, False, (0.0, 0.0, 0.0))
 
     @staticmethod
     def _params(model: Model, engines: list[TickEngine]) -> dict:

@@ -15,7 +15,7 @@ from .errors import CoreError
 from .models import get_model
 
 __all__ = ['InputLimits', 'TwistLimits', 'apply_limits', 'apply_limits_scalar',
-           'validate_limits']
+           'validate_limits', 'clip', 'limit_input', 'limit_twist']
 
 _NAN = float('nan')
 
@@ -135,29 +135,68 @@ def apply_limits(limits, u_cmd, u_prev, dt):
     return u, bool(np.any(u != u_cmd))
 
 
+def clip(value, lower, upper):
+    """
+    Return ``value`` clipped to [lower, upper], a NaN bound off (the comparison is False).
+
+    Elementwise: plain floats for one robot, arrays (broadcast) for a batch (``core.fleet``);
+    the same comparisons and selections either way, so the same bits.
+    """
+    if isinstance(value, np.ndarray) or isinstance(lower, np.ndarray) or \
+            isinstance(upper, np.ndarray):
+        value = np.where(value < lower, lower, value)
+        return np.where(value > upper, upper, value)
+    if value < lower:
+        return lower
+    if value > upper:
+        return upper
+    return value
+
+
+def limit_input(value, prev, lower, upper, rate, dt):
+    """
+    Apply one input component's limits: the rate limit relative to ``prev``, then the bounds.
+
+    A NaN rate or bound is off (NaN limits of the rate give NaN bounds: no clip). Floats or
+    arrays (elementwise), the rule of both ``apply_limits_scalar`` and the fleet's batch.
+    """
+    value = clip(value, prev - rate * dt, prev + rate * dt)
+    return clip(value, lower, upper)
+
+
 def apply_limits_scalar(limits, u_cmd, u_prev, dt):
     """Apply validated limits like apply_limits, on lists of floats (the single-robot hot path)."""
     u = list(u_cmd)
     clipped = False
     for j, value in enumerate(u):
-        r = limits.rate[j]
-        if r == r:  # not NaN
-            lo = u_prev[j] - r * dt
-            hi = u_prev[j] + r * dt
-            if value < lo:
-                value = lo
-            elif value > hi:
-                value = hi
-        lo = limits.lower[j]
-        hi = limits.upper[j]
-        if value < lo:  # False for NaN
-            value = lo
-        elif value > hi:
-            value = hi
+        value = limit_input(value, u_prev[j], limits.lower[j], limits.upper[j], limits.rate[j],
+                            dt)
         if value != u[j]:
             clipped = True
             u[j] = value
     return u, clipped
+
+
+def limit_twist(linear_x, angular_z, prev_linear, prev_angular, dt, bounds):
+    """
+    Apply a twist's limits (``TwistLimits``' rule); floats or arrays (elementwise).
+
+    The acceleration bounds relative to the previous twist, then the velocity bounds; NaN =
+    off.
+
+    :param prev_linear: the previously applied linear.x (None: no acceleration bound).
+    :param bounds: (linear_lower, linear_upper, angular_lower, angular_upper, linear_rate,
+        angular_rate), floats or arrays.
+    :returns: (linear_x, angular_z, clipped).
+    """
+    lin_lo, lin_hi, ang_lo, ang_hi, lin_rate, ang_rate = bounds
+    lin, ang = linear_x, angular_z
+    if prev_linear is not None and dt is not None:
+        lin = clip(lin, prev_linear - lin_rate * dt, prev_linear + lin_rate * dt)
+        ang = clip(ang, prev_angular - ang_rate * dt, prev_angular + ang_rate * dt)
+    lin = clip(lin, lin_lo, lin_hi)
+    ang = clip(ang, ang_lo, ang_hi)
+    return lin, ang, (lin != linear_x) | (ang != angular_z)
 
 
 @dataclass(frozen=True)
@@ -214,20 +253,13 @@ class TwistLimits:
             acceleration bounds are skipped without it (or without dt).
         :param dt: the step [s] the acceleration bounds allow a change over.
         """
-        lin, ang = linear_x, angular_z
-        if prev is not None and dt is not None:
-            lin = _clip(lin, prev[0] - self.linear_rate * dt, prev[0] + self.linear_rate * dt)
-            ang = _clip(ang, prev[1] - self.angular_rate * dt,
-                        prev[1] + self.angular_rate * dt)
-        lin = _clip(lin, self.linear_lower, self.linear_upper)
-        ang = _clip(ang, self.angular_lower, self.angular_upper)
-        return lin, ang, (lin != linear_x or ang != angular_z)
+        prev_linear, prev_angular = (None, None) if prev is None else prev
+        lin, ang, clipped = limit_twist(linear_x, angular_z, prev_linear, prev_angular, dt,
+                                        self.bounds)
+        return lin, ang, bool(clipped)
 
-
-def _clip(value: float, lower: float, upper: float) -> float:
-    """Clip value to [lower, upper]; a NaN bound is off (the comparison is False)."""
-    if value < lower:
-        return lower
-    if value > upper:
-        return upper
-    return value
+    @property
+    def bounds(self) -> tuple[float, ...]:
+        """Return the fields in ``limit_twist``'s order (bounds, then rates)."""
+        return (self.linear_lower, self.linear_upper, self.angular_lower, self.angular_upper,
+                self.linear_rate, self.angular_rate)

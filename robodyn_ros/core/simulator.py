@@ -19,7 +19,8 @@ from .limits import apply_limits_scalar, validate_limits
 from .models import get_model, resolve_params
 from .noise import validate_noise_std
 
-__all__ = ['Simulator', 'StepResult', 'CommandHold', 'NS_PER_S', 'tick_period_ns']
+__all__ = ['Simulator', 'StepResult', 'CommandHold', 'NS_PER_S', 'tick_period_ns', 'hold_expiry',
+           'noise_increment']
 
 NS_PER_S = 1_000_000_000
 
@@ -69,6 +70,29 @@ def tick_period_ns(publish_rate: float) -> int:
     if not (math.isfinite(rate) and rate > 0.0):
         raise ValueError(f'publish_rate must be a finite positive rate [Hz], got {publish_rate}')
     return max(1, round(NS_PER_S / rate))
+
+
+def hold_expiry(age, timeout, expired_after):
+    """
+    Apply the hold's timeout rule to a held command of ``age`` [s] (``CommandHold.current``).
+
+    :param timeout: [s] (<= 0: disabled).
+    :param expired_after: the age fixed by the first tick past the timeout, NaN while none.
+    :returns: (expired_after, timed_out): a timeout is fixed by the first age beyond it and
+        then final (a later change of ``timeout`` does not restart the robot). Floats for one
+        command, arrays (elementwise) for a batch (``core.fleet``).
+    """
+    fix = (expired_after != expired_after) & (timeout > 0.0) & (age > timeout)
+    if isinstance(fix, np.ndarray):
+        expired_after = np.where(fix, timeout, expired_after)
+    elif fix:
+        expired_after = timeout
+    return expired_after, (expired_after == expired_after) & (age > expired_after)
+
+
+def noise_increment(x, std, scale, draw):
+    """Return a state component (or array) plus its noise: ``x + std * sqrt(dt) * draw``."""
+    return x + std * scale * draw
 
 
 class StepResult(NamedTuple):
@@ -280,7 +304,8 @@ class Simulator:
         if self._noise_on:
             draw = self._rng.standard_normal(self._n)
             scale = math.sqrt(dt)
-            x = [xi + si * scale * di for xi, si, di in zip(x, self.noise_std, draw.tolist())]
+            x = [noise_increment(xi, si, scale, di)
+                 for xi, si, di in zip(x, self.noise_std, draw.tolist())]
             self._check_finite(x, dt, u)
         hi = self.model.heading_index
         if hi is not None:
@@ -349,7 +374,7 @@ class CommandHold:
         self._zero = np.zeros(m)
         self._u = None
         self._t = None
-        self._expired_after = None  # [s] the age past which the held command stays expired
+        self._expired_after = math.nan  # [s] the age past which the held command stays expired
 
     def accept(self, u, t: float) -> None:
         """
@@ -363,7 +388,7 @@ class CommandHold:
             raise CoreError(f'command {u.tolist()} at t = {t} is not finite; not accepted')
         self._u = u
         self._t = t
-        self._expired_after = None
+        self._expired_after = math.nan
 
     def current(self, t: float):
         """
@@ -376,10 +401,9 @@ class CommandHold:
         """
         if self._u is None:
             return self._zero.copy(), False
-        t = float(t)
-        if self._expired_after is None and self.timeout > 0.0 and t - self._t > self.timeout:
-            self._expired_after = self.timeout
-        if self._expired_after is not None and t - self._t > self._expired_after:
+        self._expired_after, timed_out = hold_expiry(float(t) - self._t, self.timeout,
+                                                     self._expired_after)
+        if timed_out:
             return np.zeros_like(self._u), True
         return self._u.copy(), False
 
@@ -399,4 +423,4 @@ class CommandHold:
         """Forget the held command (as before the first one)."""
         self._u = None
         self._t = None
-        self._expired_after = None
+        self._expired_after = math.nan
