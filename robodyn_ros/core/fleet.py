@@ -1,14 +1,18 @@
 """
-A fleet of robots ticked together: one batched integration per (model, method) group.
+A fleet of robots ticked together: one batch per (model, method) group, rules on arrays.
 
-``FleetEngine`` owns one ``TickEngine`` per named robot and ticks them all at one stamp. Every
-rule of a tick stays per robot, in the robot's own engine and Simulator (``TickEngine.decide``:
-hold, timeout, stale stamps, twist limits and mapping; ``Simulator.prepare_step``: command
-checks, input limits, the model's input domain; ``Simulator.finish_step``: finiteness, the
-robot's own seeded noise draw, heading wrap), so each robot's limits, timeout, noise and seed
-are its own. Only the integration is shared: the robots of a group (same model, method and
-dt) are advanced by ONE core call on a (B, n) state with (B, m) inputs, per-robot model
-parameters as (B,) arrays.
+``FleetEngine`` owns one ``TickEngine`` per named robot and ticks them all at one stamp. The
+robots of a group (same model, method and dt) are one batch: every per-robot rule of the tick
+(the hold and its timeout, twist limits, mapping, input limits, the input domain, noise,
+heading wrap) is evaluated on arrays with one row per robot (``_tick_rows``), through the
+single robot's own rule functions, written elementwise (``simulator.hold_expiry``,
+``limits.limit_twist``, ``limits.limit_input``, ``commands.wheel_speeds``,
+``commands.yaw_rate_steering``, ``simulator.noise_increment``, ``integrators.wrap_angle``),
+and the robots are advanced by ONE core call on a (B, n) state with (B, m) inputs, per-robot
+model parameters as (B,) arrays; each robot's limits, timeout, noise generator and seed are
+its own row. Robots with a footprint, odometry errors or a moved map -> odom take the robot-by-
+robot parts of their engine (``TickEngine.decide``, ``Simulator.prepare_step`` /
+``finish_step``, ``TickEngine.complete``) around the same batched integration.
 
 A robot in a fleet ticks bit for bit as the same robot alone in a ``TickEngine`` fed the same
 commands (test_core_fleet proves it, noise included): the batched formulas are the single-robot
