@@ -108,6 +108,10 @@ def test_drive_publishes_each_kind(tmp_path):
                          'the final stop on /cmd_vel_stamped')
         values = [(m.twist.linear.x, m.twist.angular.z) for m in stamped]
         assert values[0] == (0.1, 0.0) and (0.2, 0.4) in values and values[-1] == (0.0, 0.0)
-        assert values.index((0.2, 0.4)) >= 10  # 0.3 s at 50 Hz
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in stamped]
+        # The file's second line from 0.3 s on: by the stamps (a loaded machine runs drive's
+        # timer late, so the count of messages before it is not 15), within one period.
+        first = values.index((0.2, 0.4))
+        assert set(values[:first]) == {(0.1, 0.0)}
+        assert stamps[first] - stamps[0] >= 0.3 - 0.02
         assert all(before < s < time.time() for s in stamps)

@@ -35,9 +35,12 @@ def test_default_topics_include_tf_and_tf_static(tmp_path):
         with rosproc.RosProcess(probe.context.get_domain_id(), rosproc.exe_path('record'),
                                 args=['-o', str(bag)]) as rec:
             rec.wait_for_output('recording')
+            # The recorder on /odom too (the probe's own reader is the other one): the 40 ticks
+            # counted below are then ticks it can record on both topics.
             probe.wait_until(lambda: probe.node.count_subscribers('/tf_static') > 0
-                             and probe.node.count_subscribers('/tf') > 0, 10.0,
-                             'the recorder on /tf and /tf_static')
+                             and probe.node.count_subscribers('/tf') > 0
+                             and probe.node.count_subscribers('/odom') > 1, rosproc.DEADLINE,
+                             'the recorder on /tf, /tf_static and /odom')
             probe.clear('odom')
             probe.wait_for('odom', Odometry, count=40, timeout=20.0)
             assert rec.stop() == 0, rec.output()
