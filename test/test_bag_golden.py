@@ -33,6 +33,7 @@ GOLDEN = {
     'bicycle_ackermann': ('bicycle', '/ackermann_cmd'),  # command_type: ackermann
 }
 LEGACY = 'legacy_unicycle_limits'  # recorded before cmd_input_applied (kept as it was)
+FLEET = 'fleet_mixed'  # a fleet node's bag: two robots (test_bag_fleet.py replays it)
 
 
 def _replay(name: str, command: str):
@@ -48,9 +49,11 @@ def _replay(name: str, command: str):
 
 def test_golden_bags_are_small():
     total = sum(f.stat().st_size for f in DATA.rglob('*') if f.is_file())
-    # 800 KiB: each bag holds cmd_input_applied besides cmd_vel_applied, and the legacy bag.
-    assert total < 800 * 1024
-    assert sorted(p.name for p in DATA.iterdir() if p.is_dir()) == sorted([*GOLDEN, LEGACY])
+    # 800 KiB: each bag holds cmd_input_applied besides cmd_vel_applied, and the legacy bag;
+    # 200 more for the fleet bag (two robots' topics).
+    assert total < 1000 * 1024
+    assert sorted(p.name for p in DATA.iterdir() if p.is_dir()) == \
+        sorted([*GOLDEN, LEGACY, FLEET])
 
 
 @pytest.mark.parametrize('name', sorted(GOLDEN))

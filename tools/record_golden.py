@@ -6,7 +6,10 @@ project's ``record`` (types given, so it is subscribed before the node exists; t
 file is embedded in the bag), start ``sim_node`` with that file, run ``drive`` with the case's
 profile until it ends, give the node time to time out and stop, end the recorder with SIGINT,
 then check the bag with ``regress`` (cmd_input_applied exact, raw commands within the
-quantisation bound). Every process runs on its own ROS domain (test/rosproc.py leases).
+quantisation bound). A fleet case runs config/fleet.yaml with some of its robots, records
+every robot's topics (the parameter file lists the robots) and drives each robot on its own
+``NAME/cmd_vel``; regress checks every robot. Every process runs on its own ROS domain
+(test/rosproc.py leases).
 
     tools/record_golden.sh [CASE ...]      # default: all cases
 """
@@ -14,6 +17,7 @@ quantisation bound). Every process runs on its own ROS domain (test/rosproc.py l
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 from pathlib import Path
 import signal
@@ -64,6 +68,18 @@ CASES: dict[str, tuple[str, dict, str, list[str]]] = {
          '--period', '2.0', '--rate', '20', '--duration', '5.0']),
 }
 
+# A fleet in one node: name: (config, the robots kept and each one's drive arguments). The
+# node runs config/fleet.yaml with only these robots; each is driven on its own NAME/cmd_vel.
+FLEET_CASES: dict[str, tuple[str, dict[str, list[str]]]] = {
+    'fleet_mixed': (
+        'fleet.yaml', {
+            'tb0': ['--profile', 'figure-eight', '--linear', '0.2', '--radius', '0.25',
+                    '--rate', '20', '--duration', '8.0'],
+            'car0': ['--profile', 'slalom', '--linear', '1.0', '--angular', '1.2',
+                     '--period', '2.0', '--rate', '20', '--duration', '6.0'],
+        }),
+}
+
 
 def _wait_for(proc: object, text: str, timeout: float) -> None:
     end = time.monotonic() + timeout
@@ -75,12 +91,27 @@ def _wait_for(proc: object, text: str, timeout: float) -> None:
 
 def record_case(name: str, tmp: Path) -> None:
     """Record one golden bag and check it with regress."""
-    config, overrides, cmd_type, drive_args = CASES[name]
-    document = yaml.safe_load((REPO / 'config' / config).read_text())
-    document['robodyn_sim']['ros__parameters'].update(overrides)
+    if name in FLEET_CASES:
+        config, drives = FLEET_CASES[name]
+        document = yaml.safe_load((REPO / 'config' / config).read_text())
+        params_in = document['robodyn_sim']['ros__parameters']
+        params_in['robots'] = list(drives)
+        for robot in [k for k, v in params_in.items() if isinstance(v, dict)]:
+            if robot not in drives and robot not in ('linear', 'angular', 'initial_pose'):
+                del params_in[robot]  # the robots of the file that this case leaves out
+        header = f'# Parameters of golden bag {name}: config/{config}, robots {list(drives)}\n'
+        cmd_type = TWIST
+        runs = [(f'{robot}/cmd_vel', args) for robot, args in drives.items()]
+        robots = list(drives)
+    else:
+        config, overrides, cmd_type, drive_args = CASES[name]
+        document = yaml.safe_load((REPO / 'config' / config).read_text())
+        document['robodyn_sim']['ros__parameters'].update(overrides)
+        header = (f'# Parameters of golden bag {name}: config/{config}'
+                  + (f' with {overrides}' if overrides else '') + '\n')
+        runs = [(None, drive_args)]
+        robots = []
     params = tmp / f'{name}.yaml'
-    header = (f'# Parameters of golden bag {name}: config/{config}'
-              + (f' with {overrides}' if overrides else '') + '\n')
     params.write_text(header + yaml.safe_dump(document, sort_keys=False))
     command_topic = COMMAND_TOPICS[cmd_type]
     topics = [command_topic, 'cmd_vel_applied', 'cmd_input_applied', 'odom']
@@ -90,6 +121,7 @@ def record_case(name: str, tmp: Path) -> None:
     bag = DATA / name
     with rosproc.allocate_domain() as lease:
         domain = lease.domain_id
+        # A fleet's parameter file lists its robots: record takes each robot's topics.
         rec_args = ['-o', str(bag), '--overwrite', '--compress', '--params-file', str(params),
                     *topics]
         for topic, msgtype in types.items():
@@ -97,20 +129,24 @@ def record_case(name: str, tmp: Path) -> None:
         with rosproc.RosProcess(domain, rosproc.exe_path('record'), args=rec_args) as rec:
             _wait_for(rec, 'recording', 30.0)
             with rosproc.RosProcess(domain, params_files=[str(params)]) as node:
-                drive = rosproc.RosProcess(
-                    domain, rosproc.exe_path('drive'),
-                    args=[*drive_args, '--wait-subscribers', '30', '--min-subscribers', '2'])
-                with drive:
-                    code = drive.wait(120.0)
-                    if code != 0:
-                        raise RuntimeError(f'drive failed ({code}):\n{drive.output()}')
+                with contextlib.ExitStack() as stack:
+                    drivers = [stack.enter_context(rosproc.RosProcess(
+                        domain, rosproc.exe_path('drive'),
+                        args=[*args, *(['--topic', topic] if topic else []),
+                              '--wait-subscribers', '30', '--min-subscribers', '2']))
+                        for topic, args in runs]
+                    for drive in drivers:
+                        code = drive.wait(120.0)
+                        if code != 0:
+                            raise RuntimeError(f'drive failed ({code}):\n{drive.output()}')
                 time.sleep(1.0)  # the node times out and stops; the recorder sees it
                 code = rec.stop(signal.SIGINT, timeout=20.0)
                 if code != 0:
                     raise RuntimeError(f'record failed ({code}):\n{rec.output()}')
                 print(rec.output().strip().splitlines()[-1])
                 node.stop()
-    _check_start(bag, command_topic)
+    for robot in robots or ['']:
+        _check_start(bag, f'/{robot}/' if robot else '/', command_topic)
     for command in ('cmd_input_applied', command_topic):
         run = subprocess.run([sys.executable, '-m', 'robodyn_ros.cli.regress', str(bag),
                               '--command', command], capture_output=True, text=True)
@@ -123,23 +159,24 @@ class LateStart(RuntimeError):
     """The recording's odometry starts after the first command (a slow DDS match)."""
 
 
-def _check_start(bag: Path, command_topic: str) -> None:
+def _check_start(bag: Path, prefix: str, command_topic: str) -> None:
     """Refuse a bag whose odometry starts after its first command (the run's start is lost)."""
     from robodyn_ros.bag import BagReader
+    odom, command = prefix + 'odom', prefix + command_topic
     with BagReader(bag) as reader:
         first = {name: next((t for _, t, _ in reader.messages([name])), None)
-                 for name in ('/odom', '/' + command_topic)}
-    if first['/odom'] is None or first['/' + command_topic] is None \
-            or first['/odom'] > first['/' + command_topic]:
-        raise LateStart(f'{bag}: odom recorded from {first["/odom"]}, after the first command '
-                        f'({first["/" + command_topic]})')
+                 for name in (odom, command)}
+    if first[odom] is None or first[command] is None or first[odom] > first[command]:
+        raise LateStart(f'{bag}: {odom} recorded from {first[odom]}, after the first command '
+                        f'({first[command]})')
 
 
 def main() -> int:
     """Record the chosen cases (default: all)."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('cases', nargs='*', choices=[[]] + list(CASES), default=[])
-    cases = parser.parse_args().cases or list(CASES)
+    parser.add_argument('cases', nargs='*', choices=[[]] + list(CASES) + list(FLEET_CASES),
+                        default=[])
+    cases = parser.parse_args().cases or list(CASES) + list(FLEET_CASES)
     with tempfile.TemporaryDirectory(prefix='robodyn-golden-') as tmp:
         for name in cases:
             for attempt in range(1, 4):

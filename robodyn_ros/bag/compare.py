@@ -50,9 +50,14 @@ class Comparison:
         return (self.max_position_error <= self.tolerance_position
                 and self.max_heading_error <= self.tolerance_heading)
 
+    @property
+    def verdict(self) -> str:
+        """PASS or FAIL."""
+        return 'PASS' if self.passed else 'FAIL'
+
     def lines(self) -> list[str]:
         """Return a human-readable summary, one finding per line."""
-        verdict = 'PASS' if self.passed else 'FAIL'
+        verdict = self.verdict
         return [
             f'ticks compared: {self.ticks} over {self.duration:.3f} s',
             f'max position error: {self.max_position_error:.3e} m at '

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
@@ -18,13 +19,15 @@ import sys
 from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
+from robodyn_ros.bag.fleet import detect_robots, robot_topics, RobotBag
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.replay import (
     load_odometry, load_recording, odometry_spec, replay, ReplayResult)
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
 from robodyn_ros.node.params import (
-    build_config, check_type, defaults, ParamError, SimConfig, SPECS)
+    build_config, check_type, defaults, fleet_configs, ParamError, ParamSpec, robot_row,
+    ROBOTS, SimConfig, SPECS)
 from robodyn_ros.node.sim_node import NODE_NAME
 import yaml
 
@@ -95,8 +98,20 @@ def parse_params_yaml(text: str, source: str) -> dict[str, Any]:
     return values
 
 
+def _row(name: str, fleet: bool = True) -> ParamSpec | None:
+    """
+    Return the table's row of a parameter: the node's, or in a fleet a robot's ``<robot>.<x>``.
+
+    As the node: in a fleet the per-robot forms of robots it does not list are known (kept for
+    a live add, ignored here); without robots they are unknown.
+    """
+    if name in SPECS:
+        return SPECS[name]
+    return robot_row(name) if fleet else None
+
+
 def _coerce(name: str, text: str) -> Any:
-    default = SPECS[name].default
+    default = _row(name).default
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError:
@@ -107,14 +122,74 @@ def _coerce(name: str, text: str) -> Any:
 
 
 def load_spec(params_file: str | None, overrides: Sequence[str] = (),
-              embedded: str | None = None) -> tuple[RobotSpec, str]:
+              embedded: str | None = None, robot: str | None = None) -> tuple[RobotSpec, str]:
     """
     Build the robot spec the node would run with, and say where the parameters came from.
 
-    ``load_config`` with the robot's part of the configuration.
+    ``load_config`` with the robot's part of the configuration; with ``robot``, that robot's
+    of a fleet (``load_fleet``).
     """
+    if robot is not None:
+        configs, source = load_fleet(params_file, overrides, embedded, robots=[robot])
+        return configs[robot].robot, source
     config, source = load_config(params_file, overrides, embedded)
     return config.robot, source
+
+
+def load_values(params_file: str | None, overrides: Sequence[str] = (),
+                embedded: str | None = None, robots: Sequence[str] = ()
+                ) -> tuple[dict[str, Any], str]:
+    """
+    Return the parameter values the node would start with, and where they came from.
+
+    The table's defaults, then the parameter file (or the one embedded in the bag), then the
+    ``-p`` overrides. A fleet's per-robot values (``tb0.wheel_radius``) are kept beside the
+    node's when the values list ``robots`` or ``robots`` is given (else they are unknown, as
+    the node's single robot has no per-robot parameters).
+
+    :param params_file: A parameter YAML; None uses ``embedded`` or the table's defaults.
+    :param overrides: ``NAME:=VALUE`` (or ``NAME=VALUE``) items applied last.
+    :param embedded: Parameter YAML stored in the bag by ``record --params-file``.
+    :raises CliError: unreadable file or unknown parameter.
+    :raises ParamError: a value of the wrong type (the node would refuse it too).
+    """
+    values = defaults()
+    source = 'the parameter table defaults'
+    read: dict[str, Any] = {}
+    where = ''
+    if params_file is not None:
+        try:
+            text = Path(params_file).read_text()
+        except OSError as err:
+            raise CliError(f'{params_file}: cannot read parameter file: {err.strerror}') \
+                from None
+        read, where = parse_params_yaml(text, params_file), params_file
+        source = params_file
+    elif embedded:
+        read, where = parse_params_yaml(embedded, 'bag'), 'the bag'
+        source = 'the parameters embedded in the bag'
+    values.update(read)
+    for item in overrides:
+        name, sep, text = item.partition(':=')
+        if not sep:
+            name, sep, text = item.partition('=')
+        if not sep or _row(name) is None:
+            raise CliError(f'bad parameter override {item!r}; use NAME:=VALUE with a sim_node '
+                           'parameter name (or ROBOT.NAME for a robot of a fleet)')
+        values[name] = _coerce(name, text)
+    if overrides:
+        source += ', with ' + ' '.join(f'-p {item}' for item in overrides)
+    fleet = bool(robots) or bool(values[ROBOTS]) and isinstance(values[ROBOTS], list)
+    _check_names(read, where, fleet)
+    _check_names({item.partition('=')[0].rstrip(':'): None for item in overrides},
+                 'parameter override', fleet)
+    for name, value in list(values.items()):
+        row = _row(name, fleet)
+        if row is not None and value is not None:
+            check_type(row, value)
+            if isinstance(row.default, float) and isinstance(value, int):
+                values[name] = float(value)
+    return values, source
 
 
 def load_config(params_file: str | None, overrides: Sequence[str] = (),
@@ -122,41 +197,36 @@ def load_config(params_file: str | None, overrides: Sequence[str] = (),
     """
     Build the configuration the node would run with, and say where the parameters came from.
 
-    :param params_file: A parameter YAML; None uses ``embedded`` or the table's defaults.
-    :param overrides: ``NAME:=VALUE`` (or ``NAME=VALUE``) items applied last.
-    :param embedded: Parameter YAML stored in the bag by ``record --params-file``.
+    The values of ``load_values`` through the node's ``build_config`` (for a fleet: the node's
+    own values, which every robot not setting its own follows; ``load_fleet`` gives each
+    robot's).
+
     :raises CliError: unreadable file or unknown parameter.
     :raises ParamError: an invalid value (the node would refuse it too).
     """
-    values = defaults()
-    source = 'the parameter table defaults'
-    if params_file is not None:
-        try:
-            text = Path(params_file).read_text()
-        except OSError as err:
-            raise CliError(f'{params_file}: cannot read parameter file: {err.strerror}') \
-                from None
-        values.update(_check_names(parse_params_yaml(text, params_file), params_file))
-        source = params_file
-    elif embedded:
-        values.update(_check_names(parse_params_yaml(embedded, 'bag'), 'the bag'))
-        source = 'the parameters embedded in the bag'
-    for item in overrides:
-        name, sep, text = item.partition(':=')
-        if not sep:
-            name, sep, text = item.partition('=')
-        if not sep or name not in SPECS:
-            raise CliError(f'bad parameter override {item!r}; use NAME:=VALUE with a sim_node '
-                           'parameter name')
-        values[name] = _coerce(name, text)
-    if overrides:
-        source += ', with ' + ' '.join(f'-p {item}' for item in overrides)
-    for name, value in list(values.items()):
-        if name in SPECS:
-            check_type(SPECS[name], value)
-            if isinstance(SPECS[name].default, float) and isinstance(value, int):
-                values[name] = float(value)
-    return build_config(values), source
+    values, source = load_values(params_file, overrides, embedded)
+    return build_config({n: v for n, v in values.items() if n in SPECS}), source
+
+
+def load_fleet(params_file: str | None, overrides: Sequence[str] = (),
+               embedded: str | None = None, robots: Sequence[str] | None = None
+               ) -> tuple[dict[str, SimConfig], str]:
+    """
+    Build each robot's configuration as the fleet node does (``fleet_configs``), by name.
+
+    :param robots: the robots (default: the values' ``robots``); a robot the values do not
+        list follows the node's values (as a robot added live without parameters of its own).
+    :returns: robot name -> configuration (empty for a one-robot configuration), and where the
+        parameters came from.
+    :raises CliError: unreadable file or unknown parameter.
+    :raises ParamError: an invalid value, naming ``<robot>.<parameter>``.
+    """
+    values, source = load_values(params_file, overrides, embedded, robots or ())
+    node = {n: v for n, v in values.items() if n in SPECS}
+    if robots is not None:
+        node[ROBOTS] = list(robots)
+    own = {n: v for n, v in values.items() if n not in SPECS}
+    return fleet_configs(node, own), source
 
 
 def load_grid(config: SimConfig) -> Any:
@@ -173,11 +243,10 @@ def load_grid(config: SimConfig) -> Any:
         raise CliError(f"parameter 'map': {exc}") from None
 
 
-def _check_names(values: dict[str, Any], source: str) -> dict[str, Any]:
-    unknown = sorted(set(values) - set(SPECS))
+def _check_names(values: dict[str, Any], source: str, fleet: bool) -> None:
+    unknown = sorted(name for name in values if _row(name, fleet) is None)
     if unknown:
         raise CliError(f'{source}: unknown sim_node parameter(s): {", ".join(unknown)}')
-    return values
 
 
 def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
@@ -204,6 +273,10 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
                              'the seeded stream is aligned to it); config: from the '
                              'configured initial pose, the first recorded odom being the '
                              'first tick of the node; auto (default) = bag')
+    parser.add_argument('--robot', dest='robots', action='append', default=[], metavar='NAME',
+                        help='a fleet bag: this robot only (repeatable; default: every robot '
+                             'of the fleet, each reported on its own; its topics are '
+                             'NAME/odom, NAME/cmd_input_applied, ...)')
 
 
 class ProgressBar:
@@ -232,39 +305,117 @@ LONG_REPLAY_TICKS = 20_000
 """Replays of more ticks than this show a progress bar (when attached to a terminal)."""
 
 
+@dataclass
+class RobotReplay:
+    """One robot's replay: ``robot`` '' for a one-robot bag, its topic prefix in the bag."""
+
+    robot: str
+    prefix: str
+    result: ReplayResult
+
+    def topic(self, local: str) -> str:
+        """Return the bag's name of one of the robot's topics (``/odom`` -> ``/tb0/odom``)."""
+        return self.prefix + local.lstrip('/') if self.robot else local
+
+
 def run_replay(args: argparse.Namespace, *, label: str = 'replay',
                require_odom: bool = True) -> ReplayResult:
     """
-    Open the bag named in ``args``, build the spec and replay it (raises user errors).
+    Open the one-robot bag named in ``args``, build the spec and replay it (raises user errors).
 
     With ``args.odometry_only`` the odometry's own twist drives the model (no command topic,
     no limits, noise or timeout: ``odometry_spec``). Notes on how the topics were chosen are
-    printed on stderr, one line each.
+    printed on stderr, one line each. A fleet bag is refused (``run_replays`` replays it).
+    """
+    runs = run_replays(args, label=label, require_odom=require_odom)
+    if runs[0].robot:
+        raise CliError(f'{args.bag} is a fleet bag ({", ".join(r.robot for r in runs)}); '
+                       'replay its robots with run_replays')
+    return runs[0].result
+
+
+def fleet_robots(reader: BagReader, args: argparse.Namespace,
+                 listed: Sequence[str]) -> dict[str, str] | None:
+    """
+    Return robot -> topic prefix of a fleet bag (the ``--robot`` ones), None for one robot.
+
+    The robots are those chosen with ``--robot``, else the parameters' ``robots``, else (a
+    bag without parameters and without the one robot's odometry) the robots its topics show
+    (``bag.fleet.detect_robots``).
+
+    :raises CliError: a ``--robot`` that the parameters do not list.
+    :raises TopicNotFoundError: a robot without odometry in the bag.
+    """
+    chosen = list(dict.fromkeys(getattr(args, 'robots', None) or []))
+    unknown = [robot for robot in chosen if listed and robot not in listed]
+    if unknown:
+        raise CliError(f'--robot {unknown[0]}: not a robot of this fleet; its robots: '
+                       f'{", ".join(listed)}')
+    names = chosen or list(listed)
+    if not names:
+        if _has_messages(reader, args.odom):
+            return None
+        names = detect_robots(reader, args.odom)
+        if not names:
+            return None
+    return robot_topics(reader, names, args.odom)
+
+
+def _has_messages(reader: BagReader, topic: str) -> bool:
+    info = reader.topics.get('/' + topic.lstrip('/')) or reader.topics.get(topic.lstrip('/'))
+    return info is not None and info.message_count > 0
+
+
+def run_replays(args: argparse.Namespace, *, label: str = 'replay',
+                require_odom: bool = True) -> list[RobotReplay]:
+    """
+    Replay the bag named in ``args``: its one robot, or each robot of a fleet bag.
+
+    A fleet bag's robots (``fleet_robots``) are each replayed through its own namespace
+    (``bag.fleet.RobotBag``: ``odom`` is ``/tb0/odom``) with its own spec from the fleet's
+    parameters (``load_fleet``), exactly as one robot's bag is. Raises user errors (a robot's
+    names the robot).
     """
     path = os.fspath(args.bag)
+    runs = []
     with BagReader(path) as reader:
         for warning in reader.warnings:
             print(f'{label}: warning: {warning}', file=sys.stderr)
         embedded = reader.custom_data.get(EMBEDDED_PARAMS_KEY)
-        config, source = load_config(args.params_file, args.overrides, embedded)
-        spec = config.robot
-        grid = load_grid(config)
-        if getattr(args, 'odometry_only', False):
-            if args.command:
-                raise CliError('--odometry-only replays no command topic; drop --command')
-            rec = load_odometry(reader, odom_topic=args.odom)
-            spec = odometry_spec(spec)
-        else:
-            rec = load_recording(reader, command_topic=args.command, odom_topic=args.odom,
-                                 timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
-                                 model=spec.model, require_odom=require_odom)
-    args.params_source = source
+        values, source = load_values(args.params_file, args.overrides, embedded)
+        robots = fleet_robots(reader, args, values[ROBOTS])
+        args.params_source = source
+        if robots is None:
+            config, _ = load_config(args.params_file, args.overrides, embedded)
+            result = _replay_one(reader, args, config, label, require_odom)
+            return [RobotReplay('', '/', result)]
+        configs, _ = load_fleet(args.params_file, args.overrides, embedded, robots=list(robots))
+        for robot, prefix in robots.items():
+            view = RobotBag(reader, robot, prefix)
+            runs.append(RobotReplay(robot, prefix, _replay_one(
+                view, args, configs[robot], f'{label}: robot {robot}', require_odom)))
+    return runs
+
+
+def _replay_one(reader: Any, args: argparse.Namespace, config: SimConfig, label: str,
+                require_odom: bool) -> ReplayResult:
+    """Load one robot's recording from ``reader`` (a bag, or a robot's view) and replay it."""
+    spec = config.robot
+    grid = load_grid(config)
+    if getattr(args, 'odometry_only', False):
+        if args.command:
+            raise CliError('--odometry-only replays no command topic; drop --command')
+        rec = load_odometry(reader, odom_topic=args.odom)
+        spec = odometry_spec(spec)
+        grid = None
+    else:
+        rec = load_recording(reader, command_topic=args.command, odom_topic=args.odom,
+                             timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
+                             model=spec.model, require_odom=require_odom)
     for note in rec.notes:
         print(f'{label}: note: {note}', file=sys.stderr)
     long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS
     bar = ProgressBar(label) if long else None
-    if getattr(args, 'odometry_only', False):
-        grid = None
     return replay(rec, spec, start=args.start, progress=bar, grid=grid)
 
 
@@ -283,4 +434,21 @@ def describe(result: ReplayResult) -> list[str]:
         lines.append(result.spacing.line())
     if len(rec.odom_ns):
         lines.append(rec.clock.line())
+    return lines
+
+
+def fleet_summary(runs: Sequence[RobotReplay], comparisons: Sequence[Any]) -> list[str]:
+    """Return the closing table of a fleet bag's comparisons: one row per robot, the verdict."""
+    failed = [run.robot for run, c in zip(runs, comparisons) if not c.passed]
+    rows = [('robot', 'model', 'ticks', 'max position [m]', 'max heading [rad]',
+             'tolerance [m]', 'tolerance [rad]', 'result')]
+    rows += [(run.robot, run.result.spec.model, str(c.ticks), f'{c.max_position_error:.3e}',
+              f'{c.max_heading_error:.3e}', f'{c.tolerance_position:.3e}',
+              f'{c.tolerance_heading:.3e}', c.verdict) for run, c in zip(runs, comparisons)]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = [f'fleet: {len(runs)} robot(s), '
+             + (f'{len(failed)} failed: {", ".join(failed)}' if failed else 'all passed')]
+    lines += ['  ' + '  '.join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip()
+              for row in rows]
+    lines.append(f'result: {"FAIL" if failed else "PASS"}')
     return lines

@@ -6,12 +6,15 @@
 Four panels: the XY path (recorded and replayed), heading and speed against time, and the
 position and heading error against time with both tolerances. A bag of commands without
 odometry draws the replayed trajectory alone; a bag without a command topic (such as the
-output of ``replay -o``) draws its odometry against its own twist (``--odometry-only``).
+output of ``replay -o``) draws its odometry against its own twist (``--odometry-only``). A
+fleet bag draws every robot (or those of ``--robot NAME``) in one figure: every path, and each
+robot's heading, speed and error, one colour per robot.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import sys
 
 import matplotlib
@@ -20,7 +23,8 @@ import numpy as np
 from robodyn_ros.bag.compare import compare, errors
 from robodyn_ros.bag.errors import TopicNotFoundError
 from robodyn_ros.bag.replay import ReplayResult
-from robodyn_ros.cli.common import add_replay_arguments, CliError, EXIT_OK, run_main, run_replay
+from robodyn_ros.cli.common import (
+    add_replay_arguments, CliError, EXIT_OK, RobotReplay, run_main, run_replays)
 
 matplotlib.use('Agg')  # headless: before pyplot is imported
 import matplotlib.pyplot as plt  # noqa: E402, I100, I202 - the backend must be chosen first
@@ -126,13 +130,64 @@ def _draw_errors(ax: plt.Axes, result: ReplayResult) -> None:
     ax.grid(True, alpha=0.3)
 
 
+def draw_fleet(runs: Sequence[RobotReplay], title: str) -> plt.Figure:
+    """
+    Return the figure of a fleet bag's replays: every robot's path, speed and error.
+
+    One colour per robot: the path panel draws every recorded path (thick) and replayed path
+    (dashed) with each start and the robot's name; the others draw heading, speed and the
+    position error (log scale, with each robot's tolerance) of every robot against time.
+    """
+    fig, axes = plt.subplots(2, 2, figsize=(13, 9))
+    path, heading, speed, error = axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]
+    floor = 1e-17  # exact replays are 0 at many ticks: draw them at the floor of a log axis
+    for k, run in enumerate(runs):
+        color = f'C{k % 10}'
+        result = run.result
+        replayed = result.pose
+        recorded = result.recorded_pose if len(result.recorded_pose) == len(replayed) else None
+        shown = recorded if recorded is not None else replayed
+        if recorded is not None:
+            path.plot(recorded[:, 0], recorded[:, 1], color=color, lw=3, alpha=0.4,
+                      label=f'{run.robot} recorded')
+        path.plot(replayed[:, 0], replayed[:, 1], color=color, lw=1.2, ls='--',
+                  label=f'{run.robot} replayed')
+        path.plot(shown[:1, 0], shown[:1, 1], 'o', color=color, ms=4)
+        path.annotate(run.robot, shown[0, :2], textcoords='offset points', xytext=(4, 4),
+                      fontsize='small', color=color)
+        heading.plot(result.t, np.unwrap(replayed[:, 2]), color=color, lw=1.2,
+                     label=run.robot)
+        speed.plot(result.t, result.twist[:, 0], color=color, lw=1.2, label=f'{run.robot} v')
+        if recorded is not None:
+            position_error, _ = errors(result)
+            comparison = compare(result)
+            error.semilogy(result.t, np.maximum(position_error, floor), color=color, lw=1,
+                           label=f'{run.robot}: max {comparison.max_position_error:.1e} m '
+                                 f'({comparison.verdict})')
+            error.axhline(comparison.tolerance_position, color=color, ls=':', lw=1)
+    path.set_aspect('equal', adjustable='datalim')
+    _finish(path, 'x [m]', 'y [m]', 'every path (thick: recorded, dashed: replayed)')
+    _finish(heading, 't [s]', 'heading (unwrapped) [rad]', 'heading, replayed')
+    _finish(speed, 't [s]', 'v [m/s]', 'speed, replayed')
+    if error.lines:
+        _finish(error, 't [s]', 'position error [m]',
+                'position error, log scale (dotted: each tolerance)')
+    else:
+        error.text(0.5, 0.5, 'no recorded odometry:\nthe replayed trajectories alone',
+                   ha='center', va='center', transform=error.transAxes)
+        error.set_axis_off()
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
         try:
-            result = run_replay(args, label=PROG, require_odom=False)
+            runs = run_replays(args, label=PROG, require_odom=False)
         except TopicNotFoundError as err:
             if args.command or args.odometry_only or 'command topic' not in str(err):
                 raise
@@ -140,19 +195,27 @@ def main(argv: list[str] | None = None) -> int:
             print(f'{PROG}: note: no command topic in the bag; drawing {args.odom} against its '
                   'own twist (--odometry-only)', file=sys.stderr)
             args.odometry_only = True
-            result = run_replay(args, label=PROG)
+            runs = run_replays(args, label=PROG)
+        result = runs[0].result
         rec = result.recording
         what = 'odometry only' if rec.command_kind == 'odometry' else rec.command_topic
-        title = (f'{args.bag}: {what} replayed through {result.spec.model} '
-                 f'({result.spec.method}, {1.0 / result.dt:g} Hz)')
-        fig = draw(result, title)
+        if runs[0].robot:
+            models = ', '.join(dict.fromkeys(run.result.spec.model for run in runs))
+            title = (f'{args.bag}: {len(runs)} robot(s) ({models}), {what} replayed '
+                     f'({1.0 / result.dt:g} Hz)')
+            fig = draw_fleet(runs, title)
+        else:
+            title = (f'{args.bag}: {what} replayed through {result.spec.model} '
+                     f'({result.spec.method}, {1.0 / result.dt:g} Hz)')
+            fig = draw(result, title)
         try:
             fig.savefig(args.output, dpi=args.dpi)
         except (OSError, ValueError) as err:
             raise CliError(f'cannot write {args.output}: {err}') from None
         finally:
             plt.close(fig)
-        print(f'wrote {args.output}')
+        print(f'wrote {args.output}' + (f': {", ".join(r.robot for r in runs)}'
+                                        if runs[0].robot else ''))
         return EXIT_OK
 
     return run_main(PROG, body)

@@ -55,8 +55,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from robodyn_ros.bag.errors import BagError, BagExistsError, BagWriteError
 from robodyn_ros.bag.qos import QosSpec
 from robodyn_ros.bag.writer import BagWriter, STORAGES
-from robodyn_ros.cli.common import EMBEDDED_PARAMS_KEY, EXIT_ERROR, EXIT_FAIL, EXIT_OK
+from robodyn_ros.cli.common import (
+    CliError, EMBEDDED_PARAMS_KEY, EXIT_ERROR, EXIT_FAIL, EXIT_OK, parse_params_yaml)
 from robodyn_ros.node.cmdline import init_rclpy, split_ros_args, stop_on_signals, StopRequest
+from robodyn_ros.node.params import check_robot_names, ParamError, robot_row, ROBOTS, SPECS
+import yaml
 
 PROG = 'record'
 DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'cmd_input_applied', 'wheel_speeds',
@@ -65,6 +68,11 @@ DEFAULT_TOPICS = ('cmd_vel', 'cmd_vel_applied', 'cmd_input_applied', 'wheel_spee
 #: Topics recorded when present without a warning when absent (most graphs have no static TF;
 #: scan and map only exist where the simulator has a map).
 QUIET_WHEN_ABSENT = frozenset({'/tf_static', '/scan', '/map'})
+#: The default topics a fleet node shares between its robots; the others are each robot's.
+FLEET_SHARED = ('/tf', '/tf_static', 'map')
+#: A robot's topics recorded when present, without a warning when absent.
+ROBOT_QUIET = ('scan', 'ground_truth')
+FLEET_NODE = 'robodyn_sim'
 GRAPH_POLL = 0.1  # [s]
 DRAIN_LIMIT = 2.0  # [s] at most spent taking already delivered messages after a stop
 QUEUE_DEPTH = 1000  # deep subscriber queues: a burst is buffered, not dropped
@@ -247,7 +255,13 @@ class Recorder(Node):
             self.stop_requested = True
 
 
-def _parse_hints(items: list[str], topics: list[str]) -> dict[str, str]:
+def _parse_hints(items: list[str], topics: list[str],
+                 robots: list[str] | None = None) -> dict[str, str]:
+    """
+    Return topic -> type of the ``--type`` items; in a fleet a relative TOPIC is each robot's.
+
+    :raises ValueError: a malformed item, a type not installed or a topic not recorded.
+    """
     hints: dict[str, str] = {}
     for item in items:
         name, sep, msgtype = item.partition(':=')
@@ -255,12 +269,125 @@ def _parse_hints(items: list[str], topics: list[str]) -> dict[str, str]:
             name, sep, msgtype = item.partition('=')
         if not sep or not name or not msgtype:
             raise ValueError(f'bad --type {item!r}; use TOPIC:=pkg/msg/Type')
-        name = _absolute(name)
-        if name not in topics:
-            raise ValueError(f'--type for {name}, which is not among the recorded topics')
+        names = [_absolute(name)]
+        if robots and not name.startswith('/') and _absolute(name) not in topics:
+            names = [f'/{robot}/{name}' for robot in robots]
+        for topic in names:
+            if topic not in topics:
+                raise ValueError(f'--type for {topic}, which is not among the recorded topics')
         message_type(msgtype)
-        hints[name] = msgtype if msgtype.count('/') == 2 else msgtype.replace('/', '/msg/')
+        for topic in names:
+            hints[topic] = msgtype if msgtype.count('/') == 2 else \
+                msgtype.replace('/', '/msg/')
     return hints
+
+
+def fleet_topics(robots: list[str], topics: list[str] | None) -> list[str]:
+    """
+    Return the topics recorded for a fleet: each relative topic under every robot's name.
+
+    Default topics: every robot's ``<name>/cmd_vel`` ... ``<name>/odom`` ... (the node's
+    relative names under the robot's namespace), and the shared ``/tf``, ``/tf_static`` and
+    ``map``. Given topics: a relative one (``odom``) is each robot's (``tb0/odom``,
+    ``car0/odom``), an absolute one (``/tf``) is recorded once.
+    """
+    if topics:
+        shared = [t for t in topics if t.startswith('/')]
+        own = [t for t in topics if not t.startswith('/')]
+    else:
+        shared = list(FLEET_SHARED)
+        own = [t for t in DEFAULT_TOPICS if t not in FLEET_SHARED]
+    names = [f'/{robot}/{topic}' for robot in robots for topic in own]
+    return list(dict.fromkeys(names + [_absolute(t) for t in shared]))
+
+
+def parse_robots(items: list[str]) -> list[str]:
+    """
+    Return the robot names of ``--robots`` items (comma-separated, repeatable), checked.
+
+    :raises ValueError: an invalid or repeated name (the node's own rule).
+    """
+    names = [name.strip() for item in items for name in item.split(',') if name.strip()]
+    try:
+        return check_robot_names(names)
+    except ParamError as err:
+        raise ValueError(f'--robots: {err}') from None
+
+
+def file_robots(text: str, source: str) -> list[str]:
+    """Return the ``robots`` of a sim_node parameter file ([] for one robot)."""
+    try:
+        robots = parse_params_yaml(text, source).get(ROBOTS) or []
+    except CliError as err:
+        raise ValueError(str(err)) from None
+    if not isinstance(robots, list):
+        raise ValueError(f"{source}: parameter 'robots' is not a list of names")
+    return parse_robots([str(r) for r in robots]) if robots else []
+
+
+def query_fleet(node_name: str, timeout: float) -> tuple[list[str], str]:
+    """
+    Ask a running fleet node for its ``robots`` and parameters (its parameter services).
+
+    :returns: the robot names and the node's parameters as a parameter file (the table's rows
+        and the per-robot values that are set), for the bag's custom data.
+    :raises ValueError: no such node answered within ``timeout`` [s], or it has no robots.
+    """
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+    node = Node('robodyn_record_fleet_query')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        client = AsyncParameterClient(node, node_name)
+        deadline = time.monotonic() + timeout
+
+        def wait(future: Any, what: str) -> Any:
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise ValueError(f'--fleet: node {node_name} did not answer ({what}) '
+                                     f'within {timeout:g} s; start the fleet node first, or '
+                                     'name the robots with --robots')
+                executor.spin_once(timeout_sec=0.05)
+            return future.result()
+
+        while not client.services_are_ready():
+            if time.monotonic() > deadline:
+                raise ValueError(f'--fleet: no node {node_name} within {timeout:g} s (its '
+                                 'parameter services); start the fleet node first, or name '
+                                 'the robots with --robots')
+            executor.spin_once(timeout_sec=0.05)
+        listed = wait(client.list_parameters(), 'list_parameters').result.names
+        if ROBOTS not in listed:
+            raise ValueError(f'--fleet: node {node_name} has no parameter {ROBOTS!r}; not a '
+                             'robodyn_ros sim_node')
+        names = sorted(n for n in listed if n in SPECS or robot_row(n) is not None)
+        types = wait(client.get_parameter_types(names), 'get_parameter_types').types
+        # Type 0, NOT_SET: a per-robot value that follows the node's (GetParameters would
+        # refuse the whole request for it).
+        names = [name for name, type_ in zip(names, types) if type_]
+        values = wait(client.get_parameters(names), 'get_parameters').values
+        if len(values) != len(names):
+            raise ValueError(f'--fleet: node {node_name} returned {len(values)} of '
+                             f'{len(names)} parameters')
+        params = {name: parameter_value_to_python(value) for name, value in zip(names, values)}
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()
+    robots = list(params.get(ROBOTS) or [])
+    if not robots:
+        raise ValueError(f'--fleet: node {node_name} has no robots (robots is empty: one '
+                         'robot); record without --fleet')
+    text = (f'# Parameters of the fleet node {node_name}, read by record --fleet\n'
+            + yaml.safe_dump({FLEET_NODE: {'ros__parameters': params}}, sort_keys=False))
+    return robots, text
+
+
+def _quiet(name: str) -> bool:
+    """Whether a topic is recorded when present without a warning when absent."""
+    robot, _, topic = name.lstrip('/').rpartition('/')
+    return name in QUIET_WHEN_ABSENT or bool(robot) and topic in ROBOT_QUIET
 
 
 def _absolute(name: str) -> str:
@@ -285,7 +412,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--discovery-timeout', type=float, default=5.0, metavar='S',
                         help='warn about topics without a publisher after S seconds')
     parser.add_argument('--params-file', metavar='YAML',
-                        help='store this sim_node parameter file in the bag (for replay)')
+                        help='store this sim_node parameter file in the bag (for replay); a '
+                             "fleet's file (robots: [...]) records each robot's topics")
+    parser.add_argument('--robots', action='append', default=[], metavar='NAME[,NAME...]',
+                        help="a fleet: record each robot's topics (NAME/odom, NAME/cmd_vel, "
+                             "...; a relative TOPIC is each robot's) and the shared /tf")
+    parser.add_argument('--fleet', nargs='?', const=FLEET_NODE, metavar='NODE',
+                        help='a running fleet node (default: robodyn_sim): take its robots and '
+                             'store its parameters in the bag (unless --params-file)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an existing bag (once the new one is closed)')
     parser.add_argument('--use-sim-time', action='store_true',
@@ -312,7 +446,7 @@ def _record_until_stopped(opts: argparse.Namespace, recorder: 'Recorder',
             if not warned and now - start >= opts.discovery_timeout:
                 warned = True
                 missing = [t.name for t in recorder.topics.values()
-                           if t.subscription is None and t.name not in QUIET_WHEN_ABSENT]
+                           if t.subscription is None and not _quiet(t.name)]
                 if missing:
                     print(f'{PROG}: warning: no publisher yet for {", ".join(missing)} '
                           f'after {opts.discovery_timeout:g} s; still watching',
@@ -339,21 +473,26 @@ def main(args: list[str] | None = None) -> int:
         print(f'{PROG}: error: {message}', file=sys.stderr)
         return EXIT_ERROR
 
-    topics = list(dict.fromkeys(_absolute(t) for t in (opts.topics or DEFAULT_TOPICS)))
     try:
-        hints = _parse_hints(opts.types, topics)
+        robots = parse_robots(opts.robots)
     except ValueError as err:
         return usage_error(str(err))
     if opts.duration is not None and not opts.duration > 0.0:
         return usage_error('--duration must be > 0')
     if opts.max_messages is not None and opts.max_messages < 1:
         return usage_error('--max-messages must be >= 1')
+    if opts.fleet is not None and robots:
+        return usage_error('--fleet takes the robots from the node; drop --robots')
     params_text = None
     if opts.params_file:
         try:
             params_text = Path(opts.params_file).read_text()
+            if not robots and opts.fleet is None:
+                robots = file_robots(params_text, opts.params_file)
         except OSError as err:
             return usage_error(f'{opts.params_file}: {err.strerror}')
+        except ValueError as err:
+            return usage_error(str(err))
     output = opts.output or datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
     # rclpy first: bad --ros-args must not leave a half-made bag behind.
     # Signals are stop requests from the start (run_main) to the end: a second Ctrl-C while
@@ -362,6 +501,20 @@ def main(args: list[str] | None = None) -> int:
     reason = init_rclpy(['record'] + ros_args)
     if reason is not None:
         return usage_error(f'invalid --ros-args: {reason}')
+    if opts.fleet is not None:
+        try:
+            robots, node_params = query_fleet(opts.fleet, opts.discovery_timeout)
+        except ValueError as err:
+            rclpy.try_shutdown()
+            return usage_error(str(err))
+        params_text = params_text if params_text is not None else node_params
+    topics = fleet_topics(robots, opts.topics) if robots else \
+        list(dict.fromkeys(_absolute(t) for t in (opts.topics or DEFAULT_TOPICS)))
+    try:
+        hints = _parse_hints(opts.types, topics, robots)
+    except ValueError as err:
+        rclpy.try_shutdown()
+        return usage_error(str(err))
     try:
         writer = BagWriter(output, storage=opts.storage, overwrite=opts.overwrite,
                            compress=opts.compress)

@@ -9,6 +9,10 @@ two ticks to compare). Tolerances: 1e-9 m / rad replaying ``cmd_vel_applied``; f
 commands the one-step quantisation bound of doc/bags.md, and for ``--odometry-only`` (the
 odometry's own twist through the model, any recording with odometry) its one-interval bound,
 each computed per bag from the changes and the recorded spacing, unless given.
+
+A fleet bag (a node's ``robots``): every robot (or those chosen with ``--robot NAME``) is
+replayed through its own namespace and parameters and reported on its own; exit 1 if any
+robot fails.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import sys
 
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.cli.common import (
-    add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
+    add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, fleet_summary, run_main, run_replays)
 
 PROG = 'regress'
 
@@ -39,18 +43,28 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
-        result = run_replay(args, label=PROG)
-        comparison = compare(result, tolerance_position=args.tolerance_position,
-                             tolerance_heading=args.tolerance_heading)
-        print(f'{args.bag}: {result.recording.command_topic} through {result.spec.model} '
-              f'({result.spec.method}) at {1.0 / result.dt:g} Hz, start from {result.start}, '
-              f'parameters from {args.params_source}')
-        for line in describe(result):
-            print(line)
-        print(result.events_line())
-        for line in comparison.lines():
-            print(line)
-        return EXIT_OK if comparison.passed else EXIT_FAIL
+        runs = run_replays(args, label=PROG)
+        comparisons = []
+        for run in runs:
+            result = run.result
+            comparison = compare(result, tolerance_position=args.tolerance_position,
+                                 tolerance_heading=args.tolerance_heading)
+            if run.robot:
+                print(f'== robot {run.robot}: {comparison.verdict}')
+            where = f'{args.bag} robot {run.robot}' if run.robot else f'{args.bag}'
+            print(f'{where}: {run.topic(result.recording.command_topic)} through '
+                  f'{result.spec.model} ({result.spec.method}) at {1.0 / result.dt:g} Hz, '
+                  f'start from {result.start}, parameters from {args.params_source}')
+            for line in describe(result):
+                print(line)
+            print(result.events_line())
+            for line in comparison.lines():
+                print(line)
+            comparisons.append(comparison)
+        if runs[0].robot:
+            for line in fleet_summary(runs, comparisons):
+                print(line)
+        return EXIT_OK if all(c.passed for c in comparisons) else EXIT_FAIL
 
     return run_main(PROG, body)
 

@@ -8,7 +8,9 @@ timeout; no DDS, faster than real time. Prints the comparison with the recorded 
 outside the tolerance); ``-o`` writes the replayed ``odom`` and ``pose`` to a new bag (an
 existing one is refused before replaying). A bag without odometry (commands only) ticks at
 ``publish_rate`` from its first command until the timeout after its last;
-``--odometry-only`` drives the model by the odometry's own twist.
+``--odometry-only`` drives the model by the odometry's own twist. A fleet bag: each robot
+(or those of ``--robot NAME``) is replayed and reported on its own; ``-o`` writes one chosen
+robot's replay under its names (``NAME/odom``, ``NAME/pose``).
 """
 
 from __future__ import annotations
@@ -17,13 +19,15 @@ import argparse
 from pathlib import Path
 import sys
 import time
+from typing import Any
 
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.bag.errors import BagExistsError
 from robodyn_ros.bag.output import write_replay
 from robodyn_ros.bag.writer import STORAGES
 from robodyn_ros.cli.common import (
-    add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
+    add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK, fleet_summary, RobotReplay,
+    run_main, run_replays)
 
 PROG = 'replay'
 
@@ -41,6 +45,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _report(args: argparse.Namespace, run: RobotReplay, wall: float) -> tuple[int, Any]:
+    """Print one robot's replay; return its exit code and comparison (None: no odometry)."""
+    result = run.result
+    rec = result.recording
+    simulated = float(result.t_ns[-1] - result.t_ns[0]) * 1e-9 + result.dt \
+        if len(result.t_ns) else 0.0
+    lines = describe(result)
+    print(f'replayed {lines[0]}; {len(result.t_ns)} ticks, model {result.spec.model}, '
+          f'start from {result.start}, parameters from {args.params_source}')
+    for line in lines[1:]:
+        print(line)
+    print(f'{simulated:.2f} s simulated in {wall:.3f} s wall '
+          f'({simulated / max(wall, 1e-9):.0f}x real time)')
+    print(result.events_line())
+    if len(rec.odom_ns):
+        comparison = compare(result)
+        for line in comparison.lines():
+            print(line)
+        return (EXIT_OK if comparison.passed else EXIT_FAIL), comparison
+    x, y, yaw = result.pose[-1]
+    print(f'no recorded {run.topic(args.odom)}: ticked at {1.0 / result.dt:g} Hz from the '
+          f'first command; final pose x={x:.4f} m, y={y:.4f} m, yaw={yaw:.4f} rad')
+    if not args.output:
+        print(f'{PROG}: nothing compared; pass -o BAG to keep the replayed odom',
+              file=sys.stderr)
+    return EXIT_OK, None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
@@ -50,37 +82,28 @@ def main(argv: list[str] | None = None) -> int:
             raise BagExistsError(f'{args.output} exists already, not overwriting (pass '
                                  '--overwrite to replace it)')  # before the replay, not after
         wall = time.perf_counter()
-        result = run_replay(args, label=PROG, require_odom=False)
+        runs = run_replays(args, label=PROG, require_odom=False)
         wall = time.perf_counter() - wall
-        rec = result.recording
-        simulated = float(result.t_ns[-1] - result.t_ns[0]) * 1e-9 + result.dt \
-            if len(result.t_ns) else 0.0
-        lines = describe(result)
-        print(f'replayed {lines[0]}; {len(result.t_ns)} ticks, model {result.spec.model}, '
-              f'start from {result.start}, parameters from {args.params_source}')
-        for line in lines[1:]:
-            print(line)
-        print(f'{simulated:.2f} s simulated in {wall:.3f} s wall '
-              f'({simulated / max(wall, 1e-9):.0f}x real time)')
-        print(result.events_line())
-        code = EXIT_OK
-        if len(rec.odom_ns):
-            comparison = compare(result)
-            for line in comparison.lines():
+        if args.output and len(runs) > 1:
+            raise CliError(f'-o writes one robot of a fleet bag ({len(runs)} replayed); choose '
+                           'it with --robot NAME')
+        codes, comparisons = [], []
+        for run in runs:
+            if run.robot:
+                print(f'== robot {run.robot}')
+            code, comparison = _report(args, run, wall / len(runs))
+            codes.append(code)
+            if comparison is not None:
+                comparisons.append(comparison)
+            if args.output:
+                count = write_replay(run.result, args.output, storage=args.storage,
+                                     overwrite=args.overwrite, odom_topic=run.topic('/odom'),
+                                     pose_topic=run.topic('/pose'))
+                print(f'wrote {count} messages to {args.output} ({args.storage})')
+        if runs[0].robot and len(comparisons) == len(runs):
+            for line in fleet_summary(runs, comparisons):
                 print(line)
-            code = EXIT_OK if comparison.passed else EXIT_FAIL
-        else:
-            x, y, yaw = result.pose[-1]
-            print(f'no recorded {args.odom}: ticked at {1.0 / result.dt:g} Hz from the first '
-                  f'command; final pose x={x:.4f} m, y={y:.4f} m, yaw={yaw:.4f} rad')
-            if not args.output:
-                print(f'{PROG}: nothing compared; pass -o BAG to keep the replayed odom',
-                      file=sys.stderr)
-        if args.output:
-            count = write_replay(result, args.output, storage=args.storage,
-                                 overwrite=args.overwrite)
-            print(f'wrote {count} messages to {args.output} ({args.storage})')
-        return code
+        return max(codes)
 
     return run_main(PROG, body)
 
