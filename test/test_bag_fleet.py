@@ -21,8 +21,9 @@ import matplotlib.image
 import pytest
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.compare import compare, path_length
-from robodyn_ros.bag.fleet import detect_robots, robot_topics, RobotBag
-from robodyn_ros.bag.replay import load_recording, replay
+from robodyn_ros.bag.fleet import detect_robots, robot_topics
+from robodyn_ros.bag.recording import load_recording
+from robodyn_ros.bag.replay import replay
 from robodyn_ros.cli import record
 from robodyn_ros.cli.common import (
     CliError, EMBEDDED_PARAMS_KEY, load_fleet, load_spec, load_values, parse_params_yaml)
@@ -52,7 +53,7 @@ def _replays(command):
         results = {}
         for robot, config in configs.items():
             spec = config.robot
-            rec = load_recording(RobotBag(reader, robot, prefixes[robot]), command_topic=command,
+            rec = load_recording(reader, command_topic=command, robot=prefixes[robot].strip('/'),
                                  timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
                                  model=spec.model)
             results[robot] = replay(rec, spec)
@@ -67,7 +68,7 @@ def test_fleet_golden_bag_replays_every_robot_exactly():
         result = results[robot]
         assert result.spec.model == model
         comparison = compare(result)
-        assert comparison.tolerance_source == 'cmd_input_applied: exact'
+        assert comparison.tolerance_source == f'{robot}/cmd_input_applied: exact'
         assert comparison.ticks > 300
         assert comparison.max_position_error <= 1e-9, comparison.lines()
         assert comparison.max_heading_error <= 1e-9, comparison.lines()

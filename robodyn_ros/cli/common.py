@@ -19,10 +19,10 @@ import sys
 from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
-from robodyn_ros.bag.fleet import detect_robots, robot_topics, RobotBag
+from robodyn_ros.bag.fleet import detect_robots, robot_topics
 from robodyn_ros.bag.reader import BagReader
-from robodyn_ros.bag.replay import (
-    load_odometry, load_recording, odometry_spec, replay, ReplayResult)
+from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec
+from robodyn_ros.bag.replay import replay, ReplayResult
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
 from robodyn_ros.node.params import (
@@ -372,7 +372,7 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay',
     Replay the bag named in ``args``: its one robot, or each robot of a fleet bag.
 
     A fleet bag's robots (``fleet_robots``) are each replayed through its own namespace
-    (``bag.fleet.RobotBag``: ``odom`` is ``/tb0/odom``) with its own spec from the fleet's
+    (``load_recording(..., robot=)``: ``odom`` is ``/tb0/odom``) with its own spec from the fleet's
     parameters (``load_fleet``), exactly as one robot's bag is. Raises user errors (a robot's
     names the robot).
     """
@@ -391,27 +391,28 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay',
             return [RobotReplay('', '/', result)]
         configs, _ = load_fleet(args.params_file, args.overrides, embedded, robots=list(robots))
         for robot, prefix in robots.items():
-            view = RobotBag(reader, robot, prefix)
             runs.append(RobotReplay(robot, prefix, _replay_one(
-                view, args, configs[robot], f'{label}: robot {robot}', require_odom)))
+                reader, args, configs[robot], f'{label}: robot {robot}', require_odom,
+                prefix)))
     return runs
 
 
-def _replay_one(reader: Any, args: argparse.Namespace, config: SimConfig, label: str,
-                require_odom: bool) -> ReplayResult:
-    """Load one robot's recording from ``reader`` (a bag, or a robot's view) and replay it."""
+def _replay_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
+                require_odom: bool, prefix: str = '') -> ReplayResult:
+    """Load one robot's recording (a fleet robot's: the topics under ``prefix``), replay it."""
     spec = config.robot
     grid = load_grid(config)
+    robot = prefix.strip('/')  # bag.topics: relative names under the robot's namespace
     if getattr(args, 'odometry_only', False):
         if args.command:
             raise CliError('--odometry-only replays no command topic; drop --command')
-        rec = load_odometry(reader, odom_topic=args.odom)
+        rec = load_odometry(reader, odom_topic=args.odom, robot=robot)
         spec = odometry_spec(spec)
         grid = None
     else:
         rec = load_recording(reader, command_topic=args.command, odom_topic=args.odom,
                              timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
-                             model=spec.model, require_odom=require_odom)
+                             model=spec.model, require_odom=require_odom, robot=robot)
     for note in rec.notes:
         print(f'{label}: note: {note}', file=sys.stderr)
     long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS

@@ -23,6 +23,7 @@ import numpy as np
 from robodyn_ros.bag.compare import compare, errors
 from robodyn_ros.bag.errors import TopicNotFoundError
 from robodyn_ros.bag.replay import ReplayResult
+from robodyn_ros.bag.topics import relative_name
 from robodyn_ros.cli.common import (
     add_replay_arguments, CliError, EXIT_OK, RobotReplay, run_main, run_replays)
 
@@ -200,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
         rec = result.recording
         what = 'odometry only' if rec.command_kind == 'odometry' else rec.command_topic
         if runs[0].robot:
+            what = relative_name(what, runs[0].prefix)
             models = ', '.join(dict.fromkeys(run.result.spec.model for run in runs))
             title = (f'{args.bag}: {len(runs)} robot(s) ({models}), {what} replayed '
                      f'({1.0 / result.dt:g} Hz)')

@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
             if run.robot:
                 print(f'== robot {run.robot}: {comparison.verdict}')
             where = f'{args.bag} robot {run.robot}' if run.robot else f'{args.bag}'
-            print(f'{where}: {run.topic(result.recording.command_topic)} through '
+            print(f'{where}: {result.recording.command_topic} through '
                   f'{result.spec.model} ({result.spec.method}) at {1.0 / result.dt:g} Hz, '
                   f'start from {result.start}, parameters from {args.params_source}')
             for line in describe(result):
