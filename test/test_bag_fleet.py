@@ -270,3 +270,40 @@ def _twist(v, w):
     msg.linear.x = v
     msg.angular.z = w
     return msg
+
+
+def test_a_namespaced_fleet_bag_each_robot_on_its_closed_form_arc(tmp_path):
+    """A fleet node under /sim: each robot's /sim/NAME/... topics, its own model parameters."""
+    from closed_forms import arc
+    from robodyn_ros.bag.synthetic import robot_messages, write_messages
+    t0, dt_ns = 1_700_000_000_000_000_000, 20_000_000
+    robots = {'r1': (0.5, 0.4, (0.0, 0.0, 0.0)), 'r2': (0.3, -0.2, (1.0, 2.0, 0.5))}
+    events, types = [], {}
+    for name, (v, w, start) in robots.items():
+        odom = [(t0 + k * dt_ns, *arc(start, v, w, k * dt_ns * 1e-9), v, w)
+                for k in range(1, 201)]
+        more, kinds = robot_messages(robot=f'sim/{name}', odom=odom,
+                                     cmd_vel_applied=[(r[0], v, w, v, w) for r in odom])
+        events += more
+        types.update(kinds)
+    write_messages(tmp_path / 'ns', events, types)
+    params = tmp_path / 'fleet.yaml'
+    params.write_text('robodyn_sim:\n  ros__parameters:\n    robots: [r1, r2]\n'
+                      '    model: unicycle\n    r2:\n      model: diff_drive\n')
+    run = _cli('regress', tmp_path / 'ns', '--params-file', params)
+    # r2 runs diff_drive here, whose applied input (wheel speeds) is not (v, w): it fails.
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert '== robot r1: PASS' in run.stdout and '== robot r2: FAIL' in run.stdout
+    assert 'robot r1: /sim/r1/cmd_vel_applied through unicycle' in run.stdout
+    params.write_text('robodyn_sim:\n  ros__parameters:\n    robots: [r1, r2]\n'
+                      '    model: unicycle\n')
+    run = _cli('regress', tmp_path / 'ns', '--params-file', params)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert 'fleet: 2 robot(s), all passed' in run.stdout
+    assert 'cmd_vel_applied: exact' in run.stdout
+    # A robot the parameters list but the bag does not hold: one line, exit 2.
+    params.write_text('robodyn_sim:\n  ros__parameters:\n    robots: [r1, r3]\n')
+    bad = _cli('regress', tmp_path / 'ns', '--params-file', params)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    assert "robot 'r3' has no odometry" in bad.stderr
+    assert 'odometry topics in the bag: /sim/r1/odom, /sim/r2/odom' in bad.stderr

@@ -37,10 +37,10 @@ def robot_topics(reader: BagReader, robots: Sequence[str], odom: str = 'odom') -
                        if ('/' + t.name.lstrip('/')).endswith(tail) and t.msgtype == ODOMETRY
                        and t.message_count > 0)
         if not found:
+            present = sorted(t.name for t in reader.topics.values() if t.msgtype == ODOMETRY)
             raise TopicNotFoundError(
                 f'{reader.path}: robot {robot!r} has no odometry (no topic .../{robot}/'
-                f'{relative}); robots with odometry: '
-                f'{", ".join(detect_robots(reader, relative)) or "none"}')
+                f'{relative}); odometry topics in the bag: {", ".join(present) or "none"}')
         if len(found) > 1:
             raise TopicNotFoundError(f'{reader.path}: robot {robot!r} has several odometry '
                                      f'topics: {", ".join(found)}')
