@@ -158,8 +158,8 @@ def test_record_sim_node_and_regress(tmp_path):
     raw = ['--command', 'cmd_vel']
     expect_raw = 'one-tick quantisation bound'
     if max(shifts) > 1:
-        raw += ['--tolerance-position', repr(tol_position),
-                '--tolerance-heading', repr(tol_heading)]
+        raw += ['--tolerance-position', repr(float(tol_position)),
+                '--tolerance-heading', repr(float(tol_heading))]
         expect_raw = '(given)'
     for args, expect in ((['--command', 'cmd_input_applied'], 'cmd_input_applied: exact'),
                          (raw, expect_raw)):
