@@ -301,6 +301,9 @@ def test_a_namespaced_fleet_bag_each_robot_on_its_closed_form_arc(tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     assert 'fleet: 2 robot(s), all passed' in run.stdout
     assert 'cmd_vel_applied: exact' in run.stdout
+    odometry = _cli('regress', tmp_path / 'ns', '--params-file', params, '--odometry-only')
+    assert odometry.returncode == 0, odometry.stdout + odometry.stderr
+    assert odometry.stdout.count('odometry only: the body twist of /sim/r') == 2
     # A robot the parameters list but the bag does not hold: one line, exit 2.
     params.write_text('robodyn_sim:\n  ros__parameters:\n    robots: [r1, r3]\n')
     bad = _cli('regress', tmp_path / 'ns', '--params-file', params)
