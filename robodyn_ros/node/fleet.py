@@ -254,10 +254,11 @@ class NodeFleet:
                           f'{robot.name}: command not applied: {result.refusal}')
             if result.blocked:
                 node.warn(f'collision {robot.name}',
-                          f'{robot.name}: collision: the footprint would hit the map or another '
-                          f'robot at x={result.state[0]:.3f} y={result.state[1]:.3f}; step not '
-                          f'taken ({robot.engine.counts.collisions} so far)')
-        node.middleware_call(self._publish, stamp_ns, out, tf_batch)
+                          f'{robot.name}: collision at x={result.state[0]:.3f} '
+                          f'y={result.state[1]:.3f}; step not taken '
+                          f'({robot.engine.counts.collisions} so far)')
+        if node.middleware_call(self._publish, stamp_ns, out, tf_batch):
+            node.middleware_call(self._publish_world, stamp_ns, out)
         t2 = time.perf_counter_ns()
         self._step_ns.append(t1 - t0)
         self._publish_ns.append(t2 - t1)
@@ -271,12 +272,16 @@ class NodeFleet:
                     robot.outputs.joint_state(results[robot.name])
 
     def _publish(self, stamp_ns: int, out: list, tf_batch: Any) -> None:
-        discs, rows = self._bodies(out)
         for robot, result, wheel in out:
             robot.outputs.publish(stamp_ns, result, wheel)
-            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1))
         if tf_batch is not None:
             self._tf_pub.publish(tf_batch)
+
+    def _publish_world(self, stamp_ns: int, out: list) -> None:
+        """Publish every robot's ground truth and due scan (the others in it as discs)."""
+        discs, rows = self._bodies(out)
+        for robot, result, _ in out:
+            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1))
 
     def _bodies(self, out: list) -> tuple[Any, dict[str, int]]:
         """
