@@ -244,3 +244,21 @@ def test_wheel_speed_commands_and_joint_rates():
     assert (left, right) == pytest.approx(((0.5 - 0.2 * 0.08) / 0.033,
                                            (0.5 + 0.2 * 0.08) / 0.033))
     assert wheel_rates('double_integrator', None, (1.0, 1.0), {}) == (0.0, 0.0)
+
+
+def test_noise_is_one_draw_per_noisy_step_from_the_seeded_generator():
+    # Independent truth: numpy's generator of the same seed drawing n normals per noisy step,
+    # added as std * sqrt(dt) * draw (no motion under a zero input). Across the blocks the
+    # Simulator draws at once, with the noise switched off (no draws) for a while.
+    std, dt, seed = (0.1, 0.2, 0.01), 0.02, 11
+    sim = Simulator('unicycle', noise_std=std, noise_seed=seed)
+    rng = np.random.default_rng(seed)
+    x = [0.0, 0.0, 0.0]
+    for k in range(300):
+        noisy = not 70 <= k < 85
+        sim.set_noise_std(std if noisy else None)
+        got = sim.step([0.0, 0.0], dt).state.tolist()
+        if noisy:
+            draw = rng.standard_normal(3).tolist()
+            x = [xi + si * math.sqrt(dt) * di for xi, si, di in zip(x, std, draw)]
+        assert [v.hex() for v in got] == [v.hex() for v in x], k

@@ -49,6 +49,7 @@ from .world import gate_steps
 
 _NAN = math.nan
 _NO_TWIST_LIMITS = (_NAN,) * 6
+_IDENTITY = (0.0, 0.0, 0.0)
 #: Models whose per-robot rules the fleet evaluates on arrays (the others robot by robot).
 _ROW_MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic')
 
@@ -256,8 +257,9 @@ class FleetEngine:
     @staticmethod
     def _in_rows(engine: TickEngine) -> bool:
         """Whether this tick of the robot is evaluated on arrays (``_tick_rows``)."""
-        return engine.model.name in _ROW_MODELS and engine._radius == 0.0 and \
-            not engine.odometry_drifts and engine.map_to_odom == (0.0, 0.0, 0.0)
+        odometry = engine._odometry
+        return engine._radius == 0.0 and odometry._sim is None and \
+            odometry.map_to_odom == _IDENTITY and engine._model.name in _ROW_MODELS
 
     def _tick_rows(self, names: list[str], method: str, dt: float, t_ns: int, results: dict,
                    pending: list) -> None:
@@ -359,7 +361,7 @@ class FleetEngine:
         finite = np.isfinite(x_new).all(axis=1)
         noisy = [k for k, s in enumerate(sims) if s._noise_on and finite[k]]
         if noisy:
-            draws = np.array([sims[k]._rng.standard_normal(model.n_states) for k in noisy])
+            draws = np.array([sims[k].noise_draw() for k in noisy])
             std = np.array([sims[k].noise_std for k in noisy])
             x_new[noisy] = noise_increment(x_new[noisy], std, math.sqrt(dt), draws)
             finite = np.isfinite(x_new).all(axis=1)

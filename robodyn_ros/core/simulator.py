@@ -24,6 +24,9 @@ __all__ = ['Simulator', 'StepResult', 'CommandHold', 'NS_PER_S', 'tick_period_ns
 
 NS_PER_S = 1_000_000_000
 
+NOISE_BLOCK = 64
+"""Steps of noise a Simulator draws from its generator at once (``Simulator.noise_draw``)."""
+
 # Values float() would take but that are not numbers here (the string '0.5', True).
 _NOT_NUMBERS = (str, bytes, bool, np.bool_)
 
@@ -167,6 +170,21 @@ class Simulator:
             raise CoreError(f'noise seed must be a non-negative integer or None, got {seed!r}')
         self.noise_seed = seed
         self._rng = np.random.default_rng(seed)
+        self._draws: list = []  # the stream's next draws, last first (noise_draw)
+
+    def noise_draw(self) -> list:
+        """
+        Return the next step's noise draw: n standard normals from the robot's generator.
+
+        Drawn in blocks of ``NOISE_BLOCK`` steps (one generator call, the same values in the
+        same order as one call per step: a normal takes the generator's next numbers, nothing
+        is cached between calls), served one step at a time.
+        """
+        draws = self._draws
+        if not draws:
+            draws = self._draws = self._rng.standard_normal((NOISE_BLOCK, self._n)).tolist()
+            draws.reverse()
+        return draws.pop()
 
     @property
     def params(self) -> dict:
@@ -302,10 +320,9 @@ class Simulator:
         # node's noise stream would drift from a replay of its applied inputs.
         self._check_finite(x, dt, u)
         if self._noise_on:
-            draw = self._rng.standard_normal(self._n)
             scale = math.sqrt(dt)
             x = [noise_increment(xi, si, scale, di)
-                 for xi, si, di in zip(x, self.noise_std, draw.tolist())]
+                 for xi, si, di in zip(x, self.noise_std, self.noise_draw())]
             self._check_finite(x, dt, u)
         hi = self.model.heading_index
         if hi is not None:
