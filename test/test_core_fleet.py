@@ -103,9 +103,9 @@ def offer(rng, name, engine, k):
         engine.offer_twist(rng.uniform(-0.5, 0.5), 0.0, now)
 
 
-def drive(specs, ticks, seed=1, min_batch=1):
+def drive(specs, ticks, seed=1, min_batch=1, min_rows=1):
     """Drive a fleet and each robot's single twin with the same commands; return both."""
-    fleet = FleetEngine(specs, min_batch=min_batch)
+    fleet = FleetEngine(specs, min_batch=min_batch, min_rows=min_rows)
     singles = {name: TickEngine(spec) for name, spec in specs.items()}
     fleet_out = {name: [] for name in specs}
     single_out = {name: [] for name in specs}
@@ -121,11 +121,14 @@ def drive(specs, ticks, seed=1, min_batch=1):
     return fleet, singles, fleet_out, single_out
 
 
-@pytest.mark.parametrize('min_batch', [1, FleetEngine.MIN_BATCH])
-def test_a_mixed_fleet_ticks_bit_for_bit_as_single_engines_including_noise(min_batch):
-    # min_batch 1: every group, even of one robot, is one batched core call.
+@pytest.mark.parametrize('min_batch, min_rows', [(1, 1), (FleetEngine.MIN_BATCH, 1),
+                                                 (1, FleetEngine.MIN_ROWS)])
+def test_a_mixed_fleet_ticks_bit_for_bit_as_single_engines_including_noise(min_batch, min_rows):
+    # min_batch 1: every group, even of one robot, is one batched core call; min_rows 1: with
+    # every rule on arrays (_tick_rows), else (groups below MIN_ROWS) robot by robot.
     specs = mixed_specs()
-    fleet, singles, fleet_out, single_out = drive(specs, 400, min_batch=min_batch)
+    fleet, singles, fleet_out, single_out = drive(specs, 400, min_batch=min_batch,
+                                                  min_rows=min_rows)
     for name in specs:
         assert fleet_out[name] == single_out[name], name
         assert vars(fleet[name].counts) == vars(singles[name].counts), name
@@ -270,7 +273,7 @@ def test_rows_of_one_batch_keep_their_own_timeouts_resets_and_clipping(monkeypat
         twist_limits=TwistLimits(angular_upper=0.4, linear_rate=1.0) if i == 6 else None,
         noise_std=(0.01, 0.01, 0.02) if i == 4 else None, noise_seed=i, x0=(i, 0.0, 0.1 * i))
         for i in range(8)}
-    fleet = FleetEngine(specs)
+    fleet = FleetEngine(specs, min_rows=8)
     singles = {name: TickEngine(spec) for name, spec in specs.items()}
     outs = []
     for k in range(1, 101):

@@ -94,15 +94,19 @@ class FleetEngine:
     :param specs: robot name -> RobotSpec, in the order results are reported.
     :param min_batch: a group of fewer robots steps robot by robot (``Simulator.step_or_hold``
         on plain floats, the same bits), where building the batch costs more than it saves.
+    :param min_rows: a group of fewer robots (that could) takes its rules robot by robot
+        around the batched integration, not on arrays (``_tick_rows``), for the same reason.
     :raises CoreError: a spec does not build a TickEngine, or its model is time-varying.
     """
 
     MIN_BATCH = 4
+    MIN_ROWS = 24
 
     def __init__(self, specs: Mapping[str, RobotSpec] | None = None, *,
-                 min_batch: int = MIN_BATCH) -> None:
+                 min_batch: int = MIN_BATCH, min_rows: int = MIN_ROWS) -> None:
         self._engines: dict[str, TickEngine] = {}
         self.min_batch = int(min_batch)
+        self.min_rows = int(min_rows)
         self._groups: list | None = None
         for name, spec in (specs or {}).items():
             self.add(name, spec)
@@ -217,8 +221,9 @@ class FleetEngine:
                 step, refusal = engine.simulator.step_or_hold(u_cmd, dt)
                 pending.append((name, engine, step, refusal, twist_clipped, timed_out))
             return
-        rows = [name for name in names if self._in_rows(engines[name])]
-        if len(rows) >= self.min_batch:
+        rows = [name for name in names if self._in_rows(engines[name])] \
+            if len(names) >= self.min_rows else []
+        if rows and len(rows) >= max(self.min_batch, self.min_rows):
             with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
                 self._tick_rows(rows, method, dt, t_ns, results, pending)
             if len(rows) == len(names):
