@@ -49,6 +49,7 @@ from .world import gate_steps
 
 _NAN = math.nan
 _NO_TWIST_LIMITS = (_NAN,) * 6
+_IDENTITY = (0.0, 0.0, 0.0)
 #: Models whose per-robot rules the fleet evaluates on arrays (the others robot by robot).
 _ROW_MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic')
 
@@ -93,15 +94,19 @@ class FleetEngine:
     :param specs: robot name -> RobotSpec, in the order results are reported.
     :param min_batch: a group of fewer robots steps robot by robot (``Simulator.step_or_hold``
         on plain floats, the same bits), where building the batch costs more than it saves.
+    :param min_rows: a group of fewer robots (that could) takes its rules robot by robot
+        around the batched integration, not on arrays (``_tick_rows``), for the same reason.
     :raises CoreError: a spec does not build a TickEngine, or its model is time-varying.
     """
 
     MIN_BATCH = 4
+    MIN_ROWS = 24
 
     def __init__(self, specs: Mapping[str, RobotSpec] | None = None, *,
-                 min_batch: int = MIN_BATCH) -> None:
+                 min_batch: int = MIN_BATCH, min_rows: int = MIN_ROWS) -> None:
         self._engines: dict[str, TickEngine] = {}
         self.min_batch = int(min_batch)
+        self.min_rows = int(min_rows)
         self._groups: list | None = None
         for name, spec in (specs or {}).items():
             self.add(name, spec)
@@ -216,8 +221,9 @@ class FleetEngine:
                 step, refusal = engine.simulator.step_or_hold(u_cmd, dt)
                 pending.append((name, engine, step, refusal, twist_clipped, timed_out))
             return
-        rows = [name for name in names if self._in_rows(engines[name])]
-        if len(rows) >= self.min_batch:
+        rows = [name for name in names if self._in_rows(engines[name])] \
+            if len(names) >= self.min_rows else []
+        if rows and len(rows) >= max(self.min_batch, self.min_rows):
             with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
                 self._tick_rows(rows, method, dt, t_ns, results, pending)
             if len(rows) == len(names):
@@ -256,8 +262,9 @@ class FleetEngine:
     @staticmethod
     def _in_rows(engine: TickEngine) -> bool:
         """Whether this tick of the robot is evaluated on arrays (``_tick_rows``)."""
-        return engine.model.name in _ROW_MODELS and engine._radius == 0.0 and \
-            not engine.odometry_drifts and engine.map_to_odom == (0.0, 0.0, 0.0)
+        odometry = engine._odometry
+        return engine._radius == 0.0 and odometry._sim is None and \
+            odometry.map_to_odom == _IDENTITY and engine._model.name in _ROW_MODELS
 
     def _tick_rows(self, names: list[str], method: str, dt: float, t_ns: int, results: dict,
                    pending: list) -> None:
@@ -359,7 +366,7 @@ class FleetEngine:
         finite = np.isfinite(x_new).all(axis=1)
         noisy = [k for k, s in enumerate(sims) if s._noise_on and finite[k]]
         if noisy:
-            draws = np.array([sims[k]._rng.standard_normal(model.n_states) for k in noisy])
+            draws = np.array([sims[k].noise_draw() for k in noisy])
             std = np.array([sims[k].noise_std for k in noisy])
             x_new[noisy] = noise_increment(x_new[noisy], std, math.sqrt(dt), draws)
             finite = np.isfinite(x_new).all(axis=1)
