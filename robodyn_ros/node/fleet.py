@@ -267,7 +267,8 @@ class NodeFleet:
                           f'{robot.name}: collision: the footprint would hit the map or another '
                           f'robot at x={result.state[0]:.3f} y={result.state[1]:.3f}; step not '
                           f'taken ({robot.engine.counts.collisions} so far)')
-        node.middleware_call(self._publish, stamp_ns, out, tf_batch, batch)
+        if node.middleware_call(self._publish, stamp_ns, out, tf_batch, batch):
+            node.middleware_call(self._publish_world, stamp_ns, out)
         t2 = time.perf_counter_ns()
         self._step_ns.append(t1 - t0)
         self._publish_ns.append(t2 - t1)
@@ -282,18 +283,20 @@ class NodeFleet:
 
     def _publish(self, stamp_ns: int, out: list, tf_batch: Any,
                  batch: FleetOutputs | None) -> None:
-        discs, rows = self._bodies(out)
         if batch is not None and batch.covers([item[0].outputs for item in out]):
             batch.publish(stamp_ns, [item[1] for item in out], [item[2] for item in out],
                           self._tf_pub)
-            for robot, result, _ in out:
-                robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1))
             return
         for robot, result, wheel in out:
             robot.outputs.publish(stamp_ns, result, wheel)
-            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1))
         if tf_batch is not None:
             self._tf_pub.publish(tf_batch)
+
+    def _publish_world(self, stamp_ns: int, out: list) -> None:
+        """Publish every robot's ground truth and due scan (the others in it as discs)."""
+        discs, rows = self._bodies(out)
+        for robot, result, _ in out:
+            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1))
 
     def _bodies(self, out: list) -> tuple[Any, dict[str, int]]:
         """
