@@ -15,10 +15,12 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import time
 
 from geometry_msgs.msg import Twist
 import matplotlib.image
 import pytest
+from rclpy.duration import Duration
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.compare import compare, path_length
 from robodyn_ros.bag.fleet import detect_robots, robot_topics
@@ -237,6 +239,24 @@ def test_record_a_live_fleet_and_regress_every_robot(tmp_path):
                 for robot, pub in pubs.items():  # node, and the recorder once it saw pub
                     probe.wait_until(lambda: pub.get_subscription_count() >= 2, 30.0,
                                      f'node and recorder on {robot}/cmd_vel')
+                # A writer-side match does not mean the readers matched too (the commands were
+                # lost that way under load: nothing moved). Zero commands until each robot's
+                # status counts one, then every reader (the recorder's too) acknowledged them.
+                from diagnostic_msgs.msg import DiagnosticArray
+                diagnostics = probe.subscribe('/diagnostics', DiagnosticArray)
+
+                def accepted(robot):
+                    return any(int(rosproc.diagnostic_values(
+                        type(d)(status=[st]))['commands accepted']) > 0
+                        for d in diagnostics for st in d.status if st.name.endswith(f': {robot}'))
+                deadline = time.monotonic() + rosproc.DEADLINE
+                while not all(accepted(robot) for robot in commands):
+                    assert time.monotonic() < deadline, 'a robot never took a command'
+                    for pub in pubs.values():
+                        pub.publish(Twist())
+                    probe.spin_for(0.05)
+                for pub in pubs.values():
+                    assert pub.wait_for_all_acked(Duration(seconds=10.0)), 'warm-up not acked'
                 for _ in range(30):  # 1.5 s, each robot its own command
                     for robot, (v, w) in commands.items():
                         pubs[robot].publish(_twist(v, w))
