@@ -187,3 +187,45 @@ def test_two_robots_of_a_fleet_driven_head_on_stop_at_their_footprints():
     for k in range(1, 200):
         results = ghosts.tick(T0 + k * DT_NS)
     assert results['a'].state[0] == pytest.approx(199 * v * DT, abs=1e-12)
+
+
+def test_advance_is_tick_without_the_result():
+    """
+    ``advance`` (the replay's lean tick) leaves the engine as ``tick`` does, bit for bit.
+
+    Two engines under the same commands, one ticked, one advanced: through twist limits,
+    process and encoder noise, timeouts, a collision with the wall and sub-steps of another
+    length, the returned odometry, input, odometry twist and timeout, and the counts, agree.
+    """
+    spec = RobotSpec(model='diff_drive', cmd_vel_timeout=0.3, footprint_radius=0.2,
+                     x0=(0.1, 0.0, 0.0), noise_std=(1e-3, 1e-3, 1e-3), noise_seed=4,
+                     encoder_std=(0.02, 0.03), encoder_seed=5)
+    ticked, advanced = TickEngine(spec), TickEngine(spec)
+    for engine in (ticked, advanced):
+        engine.set_grid(wall_grid())
+    rng = np.random.default_rng(2)
+    collided = timed_out = 0
+    for k in range(1, 400):
+        t = T0 + k * DT_NS
+        if k % 7 == 1 and k < 300:  # then silence: the hold times out
+            v, w = rng.uniform(-0.2, 0.5), rng.uniform(-1.0, 1.0)
+            assert ticked.offer_twist(v, w, t) == advanced.offer_twist(v, w, t)
+        dt = DT if k % 5 else 0.013
+        result = ticked.tick(t, dt)
+        assert advanced.advance(t, dt) == (result.odom, result.u_applied, result.odom_twist,
+                                           result.timed_out)
+        collided += result.blocked
+        timed_out += result.timed_out
+    assert collided > 0 and timed_out > 0
+    assert ticked.counts == advanced.counts and ticked.state == advanced.state
+
+
+def test_the_odometry_integrates_over_the_step_taken():
+    """A replay's sub-step (dt given) is the odometry's step too: a scale error scales it."""
+    engine = TickEngine(RobotSpec(model='diff_drive', cmd_vel_timeout=0.0,
+                                  encoder_scale=(0.1, 0.1)))
+    engine.offer_twist(0.4, 0.0, T0)
+    for k in range(1, 101):
+        result = engine.tick(T0 + k * DT_NS, 0.013)
+    assert result.state[0] == pytest.approx(100 * 0.4 * 0.013, rel=1e-12)
+    assert result.odom[0] == pytest.approx(1.1 * result.state[0], rel=1e-12)

@@ -33,15 +33,16 @@ class Feed:
         self.dt = dt
         # Raw twists are limited and mapped by the engine at each tick; applied inputs and wheel
         # speeds (mapped on arrival by load_recording) are model inputs, held as they are.
+        # ``offer(row, now_ns, stamp_ns)``, a row being the recorded command's two values.
         if rec.command_kind in ('twist', 'odometry'):
-            self.offer = engine.offer_twist
+            self.offer = _pair_offer(engine.offer_twist)
         elif rec.command_kind == 'ackermann':
-            self.offer = engine.offer_ackermann
+            self.offer = _pair_offer(engine.offer_ackermann)
         else:
-            self.offer = _input_offer(engine)
+            self.offer = engine.offer_input
         self.cmd_ns = rec.command_ns.tolist()
         self.stamps = [0 if stamp == AT_TICK else stamp for stamp in rec.accept_ns.tolist()]
-        self.cmd = rec.command.tolist()
+        self.cmd = [tuple(row) for row in rec.command.tolist()]
         self.epochs = rec.epoch.tolist() if rec.epoch is not None else [0.0] * len(self.cmd_ns)
         self.epoch = self.epochs[0] if self.epochs else 0.0
         self.j = 0
@@ -56,16 +57,21 @@ class Feed:
         """Offer the commands received up to the first recorded tick (already in the hold)."""
         cmd_ns, j = self.cmd_ns, self.j
         while j < len(cmd_ns) and cmd_ns[j] <= t_first:
-            self.offer(*self.cmd[j], t_first, self.stamps[j])
+            self.offer(self.cmd[j], t_first, self.stamps[j])
             self.epoch = self.epochs[j]
             j += 1
         self._advance(j)
 
-    def until(self, t_ns: int) -> None:
-        """Offer every command received up to ``t_ns``, as the node's tick at ``t_ns`` takes."""
+    def until(self, t_ns: int) -> int:
+        """
+        Offer every command received up to ``t_ns``, as the node's tick at ``t_ns`` takes.
+
+        :returns: the receive time of the next command (``next_ns``), ``NEVER`` if none is left.
+        """
         cmd_ns, j, n = self.cmd_ns, self.j, len(self.cmd_ns)
+        epochs, offer, cmd, stamps = self.epochs, self.offer, self.cmd, self.stamps
         while j < n and cmd_ns[j] <= t_ns:
-            if self.epochs[j] != self.epoch:  # the node was reset just before this tick's step
+            if epochs[j] != self.epoch:  # the node was reset just before this tick's step
                 self.epoch = self.epochs[j]
                 pose = reset_pose(self.rec, t_ns, self.dt)
                 if pose is None:
@@ -73,9 +79,11 @@ class Feed:
                 else:
                     self.engine.teleport(*pose)
                 self.resets += 1
-            self.offer(*self.cmd[j], t_ns, self.stamps[j])  # refused when stale at this tick
+            offer(cmd[j], t_ns, stamps[j])  # refused when stale at this tick
             j += 1
-        self._advance(j)
+        self.j = j
+        self.next_ns = next_ns = cmd_ns[j] if j < n else NEVER
+        return next_ns
 
 
 def reset_pose(rec: Recording, t_ns: int, dt: float) -> list[float] | None:
@@ -93,8 +101,8 @@ def reset_pose(rec: Recording, t_ns: int, dt: float) -> list[float] | None:
     return None
 
 
-def _input_offer(engine: TickEngine) -> Callable[[float, float, int, int], Any]:
-    """Return ``offer(u0, u1, now_ns, stamp_ns)`` handing a recorded model input to the engine."""
-    def offer(u0: float, u1: float, now_ns: int, stamp_ns: int) -> Any:
-        return engine.offer_input((u0, u1), now_ns, stamp_ns)
-    return offer
+def _pair_offer(offer: Callable[..., Any]) -> Callable[[tuple[float, float], int, int], Any]:
+    """Return ``offer(row, now_ns, stamp_ns)`` calling a two-value offer of the engine."""
+    def offer_row(row: tuple[float, float], now_ns: int, stamp_ns: int) -> Any:
+        return offer(row[0], row[1], now_ns, stamp_ns)
+    return offer_row

@@ -54,7 +54,7 @@ from robodyn_ros.bag.feed import Feed
 from robodyn_ros.bag.recording import Recording
 from robodyn_ros.bag.spacing import Spacing, substep_dt, substeps
 from robodyn_ros.bag.start import engine_at_start
-from robodyn_ros.core import CoreError, get_model, RobotSpec, tick_period_ns
+from robodyn_ros.core import CoreError, get_model, RobotSpec, tick_period_ns, TickEngine
 
 PROGRESS_STEP = 5000
 """Ticks between two calls of replay's progress callback."""
@@ -177,53 +177,10 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
     if start == 'bag':  # commands up to the first recorded tick are already in the hold
         feed.before_start(int(rec.odom_ns[0]))
     period_ns = tick_period_ns(spec.publish_rate)
-    nominal = spec.dt
+    last = rec.odom_twist[0] if start == 'bag' else (0.0, 0.0)
+    loop = _loop(engine, feed, ticks, previous, period_ns, spec.dt,
+                 (float(last[0]), float(last[1])), progress)
     n_ticks = len(ticks)
-    states = np.empty((n_ticks, model.n_states))
-    inputs = np.empty((n_ticks, model.n_inputs))
-    twist = np.empty((n_ticks, 2))
-    change = np.zeros((n_ticks, 2))
-    intervals = np.zeros(n_ticks, dtype=np.int64)
-    last_v, last_w = (rec.odom_twist[0] if start == 'bag' else (0.0, 0.0))
-    last_v, last_w = float(last_v), float(last_w)
-    state, u_applied = engine.odom_state, engine.u_applied
-    timed_out_ticks = 0
-    steps = 0
-    tick = engine.tick
-    until = feed.until
-    t_sub = previous
-    try:
-        for k, t_ns in enumerate(ticks.tolist()):
-            interval = t_ns - previous
-            n = substeps(interval, period_ns)
-            dt = substep_dt(interval, n, period_ns, nominal) if n else 0.0
-            cv = cw = 0.0
-            for i in range(1, n + 1):
-                t_sub = t_ns if i == n else previous + interval * i // n
-                if feed.next_ns <= t_sub:
-                    until(t_sub)
-                result = tick(t_sub, dt)
-                # What the node publishes on odom: the truth unless the odometry errors are on.
-                v, w = result.odom_twist[0], result.odom_twist[2]
-                cv += dt * abs(v - last_v)
-                cw += dt * abs(w - last_w)
-                last_v, last_w = v, w
-                state, u_applied = result.odom, result.u_applied
-                if result.timed_out:
-                    timed_out_ticks += 1
-            steps += n
-            if n == 0:
-                until(t_ns)  # a repeated stamp: no step, the commands up to it are taken
-            states[k] = state
-            inputs[k] = u_applied
-            twist[k] = last_v, last_w
-            change[k] = cv, cw
-            intervals[k] = interval
-            previous = t_ns
-            if progress is not None and (k + 1) % PROGRESS_STEP == 0 and k + 1 < n_ticks:
-                progress(k + 1, n_ticks)  # the last tick's call follows the loop, once
-    except CoreError as err:
-        raise ReplayError(f'tick at t={t_sub * 1e-9:.9f} s: {err}') from None
     if progress is not None:
         progress(n_ticks, n_ticks)
     applied = engine.counts.accepted
@@ -234,9 +191,98 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
             f'ticks at {ticks[0] * 1e-9:.9g}..{ticks[-1] * 1e-9:.9g} s); nothing was replayed')
     first = 1 if start == 'bag' else 0
     return ReplayResult(
-        spec=spec, recording=rec, start=start, dt=nominal, t_ns=np.asarray(ticks),
+        spec=spec, recording=rec, start=start, dt=spec.dt, t_ns=np.asarray(ticks),
         recorded_pose=rec.odom_pose[first:], recorded_twist=rec.odom_twist[first:],
-        state=states, u_applied=inputs, twist=twist, timeouts=engine.counts.timeouts,
-        resets=feed.resets, noise_skip=noise_skip, change=change,
-        spacing=Spacing.of(intervals, period_ns, steps), applied_commands=applied,
-        timed_out_ticks=timed_out_ticks)
+        state=_rows(loop.states, model.n_states), u_applied=_rows(loop.inputs, model.n_inputs),
+        twist=_rows(loop.twist, 2), timeouts=engine.counts.timeouts, resets=feed.resets,
+        noise_skip=noise_skip, change=_rows(loop.change, 2),
+        spacing=Spacing.of(loop.intervals, period_ns, loop.steps), applied_commands=applied,
+        timed_out_ticks=loop.timed_out_ticks)
+
+
+@dataclass
+class _Loop:
+    """What the loop kept of each compared tick, as lists (one array each at the end)."""
+
+    states: list[list[float]]
+    inputs: list[list[float]]
+    twist: list[tuple[float, float]]
+    change: list[tuple[float, float]]
+    intervals: np.ndarray
+    steps: int
+    timed_out_ticks: int
+
+
+def _rows(rows: list, width: int) -> np.ndarray:
+    return np.array(rows, dtype=float).reshape(len(rows), width)
+
+
+def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, period_ns: int,
+          nominal: float, last: tuple[float, float],
+          progress: Callable[[int, int], None] | None) -> _Loop:
+    """
+    Tick the engine through the compared ticks: the commands fed up to each step's time.
+
+    Each interval is stepped in ``bag.spacing``'s sub-steps (one step of the nominal dt on the
+    node's grid, the common case, taken without the sub-step arithmetic). Per compared tick it
+    keeps the odometry's state, the applied input and body twist (v_x, omega_z) at its end and
+    the sum of step * |change| of that twist into it (the quantisation bound's input).
+
+    :raises ReplayError: a step failed (the message names its time).
+    """
+    t_list = ticks.tolist()
+    starts = np.concatenate([[previous], ticks[:-1]]).astype(np.int64) if len(ticks) \
+        else np.zeros(0, dtype=np.int64)
+    intervals = np.asarray(ticks, dtype=np.int64) - starts
+    states: list[list[float]] = []
+    inputs: list[list[float]] = []
+    twist: list[tuple[float, float]] = []
+    change: list[tuple[float, float]] = []
+    last_v, last_w = last
+    state, u_applied = engine.odom_state, engine.u_applied
+    advance = engine.advance
+    until = feed.until
+    n_ticks = len(t_list)
+    steps = timed_out_ticks = 0
+    t_sub = previous
+    next_ns = feed.next_ns  # receive time of the next command
+    try:
+        for k, (t_ns, interval) in enumerate(zip(t_list, intervals.tolist())):
+            if interval == period_ns:  # one step of exactly the node's dt
+                t_sub = t_ns
+                if next_ns <= t_ns:
+                    next_ns = until(t_ns)
+                state, u_applied, odom_twist, timed_out = advance(t_ns, nominal)
+                v, w = odom_twist[0], odom_twist[2]
+                change.append((nominal * abs(v - last_v), nominal * abs(w - last_w)))
+                last_v, last_w = v, w
+                timed_out_ticks += timed_out
+                steps += 1
+            else:
+                start = t_ns - interval
+                n = substeps(interval, period_ns)
+                dt = substep_dt(interval, n, period_ns, nominal) if n else 0.0
+                cv = cw = 0.0
+                for i in range(1, n + 1):
+                    t_sub = t_ns if i == n else start + interval * i // n
+                    if next_ns <= t_sub:
+                        next_ns = until(t_sub)
+                    state, u_applied, odom_twist, timed_out = advance(t_sub, dt)
+                    # What the node publishes on odom: the truth unless odometry errors are on.
+                    v, w = odom_twist[0], odom_twist[2]
+                    cv += dt * abs(v - last_v)
+                    cw += dt * abs(w - last_w)
+                    last_v, last_w = v, w
+                    timed_out_ticks += timed_out
+                steps += n
+                if n == 0:
+                    next_ns = until(t_ns)  # a repeated stamp: no step, its commands taken
+                change.append((cv, cw))
+            states.append(state)
+            inputs.append(u_applied)
+            twist.append((last_v, last_w))
+            if progress is not None and (k + 1) % PROGRESS_STEP == 0 and k + 1 < n_ticks:
+                progress(k + 1, n_ticks)  # the last tick's call follows the loop, once
+    except CoreError as err:
+        raise ReplayError(f'tick at t={t_sub * 1e-9:.9f} s: {err}') from None
+    return _Loop(states, inputs, twist, change, intervals, steps, timed_out_ticks)

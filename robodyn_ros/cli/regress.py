@@ -9,6 +9,11 @@ two ticks to compare). Tolerances: 1e-9 m / rad replaying ``cmd_vel_applied``; f
 commands the one-step quantisation bound of doc/bags.md, and for ``--odometry-only`` (the
 odometry's own twist through the model, any recording with odometry) its one-interval bound,
 each computed per bag from the changes and the recorded spacing, unless given.
+
+``--drift`` replays nothing: it measures the recorded odometry against the recorded
+``ground_truth`` of the same run (the encoder-noise drift, ``bag.drift``): position, yaw and
+travelled-distance drift over time and their random-walk rates; exit 1 only when a given
+``--tolerance-position`` / ``--tolerance-heading`` is exceeded.
 """
 
 from __future__ import annotations
@@ -17,8 +22,10 @@ import argparse
 import sys
 
 from robodyn_ros.bag.compare import compare
+from robodyn_ros.bag.drift import GROUND_TRUTH_TOPIC, load_drift
+from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.cli.common import (
-    add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
+    add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
 
 PROG = 'regress'
 
@@ -31,7 +38,29 @@ def build_parser() -> argparse.ArgumentParser:
                         help='position tolerance [m] (default: see above)')
     parser.add_argument('--tolerance-heading', type=float, metavar='RAD',
                         help='heading tolerance [rad] (default: see above)')
+    parser.add_argument('--drift', action='store_true',
+                        help='compare the recorded odometry (--odom) with the recorded ground '
+                             'truth instead of replaying: its drift over time')
+    parser.add_argument('--ground-truth', default=GROUND_TRUTH_TOPIC, metavar='TOPIC',
+                        help=f'the true state for --drift (default: {GROUND_TRUTH_TOPIC})')
     return parser
+
+
+def drift_report(args: argparse.Namespace) -> int:
+    """Print the odometry's drift from the ground truth; exit 1 past a given tolerance."""
+    if args.command or args.odometry_only:
+        raise CliError('--drift replays nothing; drop --command / --odometry-only')
+    with BagReader(args.bag) as reader:
+        drift = load_drift(reader, truth_topic=args.ground_truth, odom_topic=args.odom,
+                           robot=getattr(args, 'robot', None) or '')
+    print(f'{args.bag}: ' + '\n'.join(drift.lines()))
+    if args.tolerance_position is None and args.tolerance_heading is None:
+        return EXIT_OK
+    failed = drift.exceeds(args.tolerance_position, args.tolerance_heading)
+    limits = ((args.tolerance_position, 'm'), (args.tolerance_heading, 'rad'))
+    given = [f'{value:.3e} {unit}' for value, unit in limits if value is not None]
+    print(f'tolerance: {", ".join(given)} (given)\nresult: {"FAIL" if failed else "PASS"}')
+    return EXIT_FAIL if failed else EXIT_OK
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
+        if args.drift:
+            return drift_report(args)
         result = run_replay(args, label=PROG)
         comparison = compare(result, tolerance_position=args.tolerance_position,
                              tolerance_heading=args.tolerance_heading)

@@ -281,7 +281,7 @@ class TickEngine:
         if refusal is None:
             try:
                 u = twist_to_input(self._model, values[0], values[1], self._params,
-                                   self._sim.state, self._sim.u_applied,
+                                   self._sim.state_list, self._sim.u_applied_list,
                                    steering_input=self._steering, dt=self._dt)
             except CoreError as exc:
                 return self._refuse('non_finite', f'not mappable ({exc}): {list(values)}')
@@ -301,7 +301,7 @@ class TickEngine:
 
     def offer_input(self, u: Sequence[float], now_ns: int, stamp_ns: int = 0) -> Refusal | None:
         """Offer a model input (held as it is, limited by the input limits at each tick)."""
-        return self._offer(_INPUT, tuple(float(v) for v in u), now_ns, stamp_ns)
+        return self._offer(_INPUT, tuple(map(float, u)), now_ns, stamp_ns)
 
     def offer_ackermann(self, speed: float, steering_angle: float, now_ns: int,
                         stamp_ns: int = 0) -> Refusal | None:
@@ -335,7 +335,7 @@ class TickEngine:
 
     def _offer(self, kind: str, values: tuple[float, ...], now_ns: int,
                stamp_ns: int) -> Refusal | None:
-        if not all(math.isfinite(v) for v in values):
+        if not all(map(math.isfinite, values)):
             return self._refuse('non_finite', f'a NaN or Inf value: {list(values)}')
         t_ns = now_ns
         if stamp_ns:
@@ -368,6 +368,23 @@ class TickEngine:
         step, refusal = self._sim.step_or_hold(u_cmd, step_dt)
         return self.complete(step, refusal, twist_clipped, timed_out)
 
+    def advance(self, t_ns: int, dt: float | None = None) -> tuple:
+        """
+        Run ``tick`` and return only what the offline replay keeps of it (no ``TickResult``).
+
+        The same decide, step and commit as ``tick`` (the same counts, odometry, collisions
+        and noise draws: bit for bit the same engine afterwards); only the result is lean,
+        because a replay ticks some 10^5 times and keeps a few numbers of each.
+
+        :returns: (odom, u_applied, odom_twist, timed_out): ``TickResult.odom``,
+            ``.u_applied``, ``.odom_twist`` and ``.timed_out`` of that tick.
+        """
+        step_dt = self._dt if dt is None else dt
+        u_cmd, twist_clipped, timed_out = self.decide(t_ns, step_dt)
+        step, _ = self._sim.step_or_hold(u_cmd, step_dt)
+        x, u, odom, u_measured, blocked, _, _ = self._commit(step, twist_clipped, False)
+        return odom, u, self._twists(x, u, odom, u_measured, blocked)[1], timed_out
+
     # ``tick`` in two halves around the step, so that core.fleet can step many robots' decided
     # inputs in one batch and still give each robot exactly this tick:
     # decide (hold, timeout, twist limits, mapping) -> step -> complete (counts, result).
@@ -388,12 +405,13 @@ class TickEngine:
         sim = self._sim
         # Where the robot stays if the world refuses the step (only with a footprint).
         self._before = sim.state if self._radius > 0.0 else None
+        self._step_dt = self._dt if dt is None else dt  # what the odometry integrates over
         if self._kind is _INPUT and not timed_out:
             return values, False, timed_out
         # A twist; or no command yet, or timed out: a zero twist.
         u_cmd, twist_clipped = limited_twist_to_input(
-            self._model, float(values[0]), float(values[1]), self._params, sim.state,
-            sim.u_applied, twist_limits=self._twist_limits, steering_input=self._steering,
+            self._model, float(values[0]), float(values[1]), self._params, sim.state_list,
+            sim.u_applied_list, twist_limits=self._twist_limits, steering_input=self._steering,
             dt=self._dt if dt is None else dt)
         return u_cmd, twist_clipped, timed_out
 
@@ -418,6 +436,18 @@ class TickEngine:
         :param refused_by_others: the step would take the footprint into another robot's
             (``core.fleet``'s verdict): it is not taken, as one into the map.
         """
+        x, u, odom, u_measured, blocked, clipped, fresh = self._commit(
+            step, twist_clipped, refused_by_others)
+        twist, odom_twist = self._twists(x, u, odom, u_measured, blocked)
+        return TickResult(x, u, twist, clipped, timed_out, refusal, fresh, self.epoch, odom,
+                          odom_twist, blocked, self._odometry.map_to_odom)
+
+    def _commit(self, step, twist_clipped: bool, refused_by_others: bool) -> tuple:
+        """
+        Gate, count and measure a stepped tick (``complete`` and ``advance`` share it).
+
+        :returns: (x, u, odom, u_measured, blocked, clipped, fresh).
+        """
         counts = self.counts
         sim = self._sim
         blocked = False
@@ -437,17 +467,19 @@ class TickEngine:
                 counts.clipped += 1
         self._fresh = False
         counts.steps += 1
-        x = sim.state.tolist()
-        u = step.u_applied.tolist()
-        odom, u_measured = self._odometry.update(x, u, self._dt, moved=not blocked)
+        x = sim.state_list
+        u = step.u_applied_list
+        odom, u_measured = self._odometry.update(x, u, self._step_dt, moved=not blocked)
+        return x, u, odom, u_measured, blocked, clipped, fresh
+
+    def _twists(self, x: list[float], u: list[float], odom: list[float],
+                u_measured: list[float], blocked: bool) -> tuple:
+        """Return (true body twist, the odometry's) of a committed tick; zero if blocked."""
         if blocked:
-            twist = odom_twist = (0.0, 0.0, 0.0)
-        else:
-            twist = body_velocity_scalar(self._model, x, u, self._params)
-            odom_twist = twist if u_measured == u else \
-                body_velocity_scalar(self._model, odom, u_measured, self._params)
-        return TickResult(x, u, twist, clipped, timed_out, refusal, fresh, self.epoch, odom,
-                          odom_twist, blocked, self._odometry.map_to_odom)
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        twist = body_velocity_scalar(self._model, x, u, self._params)
+        return twist, twist if u_measured == u else \
+            body_velocity_scalar(self._model, odom, u_measured, self._params)
 
     @property
     def simulator(self) -> Simulator:

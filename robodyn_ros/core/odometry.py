@@ -180,6 +180,8 @@ class WheelOdometry:
         collisions.
         """
         if self._sim is None:
+            if self.map_to_odom == (0.0, 0.0, 0.0):  # in_odom, without the call (per tick)
+                return list(x_map), list(u_applied)
             return self.in_odom(x_map), list(u_applied)
         u = self.noise.measure(u_applied, dt, self._rng)
         if moved:

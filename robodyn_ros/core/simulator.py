@@ -9,7 +9,6 @@ allocation), the other methods through the generic numpy integrators.
 """
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -71,15 +70,67 @@ def tick_period_ns(publish_rate: float) -> int:
     return max(1, round(NS_PER_S / rate))
 
 
-class StepResult(NamedTuple):
-    """Outcome of one Simulator.step."""
+class StepResult:
+    """
+    Outcome of one Simulator.step: ``state``, ``u_applied`` (arrays) and ``clipped``.
 
-    state: np.ndarray
-    """State after the step, heading in (-pi, pi]."""
-    u_applied: np.ndarray
-    """Input actually applied over the step (after limits)."""
-    clipped: bool
-    """Whether the limits changed the command."""
+    Unpacks and indexes like the tuple ``(state, u_applied, clipped)``. The two arrays are
+    built when first read: building them costs a third of a step, and the per-tick callers
+    (the tick engine, hence the node and the replay) read the plain floats
+    (``state_list``, ``u_applied_list``) instead.
+    """
+
+    __slots__ = ('_x', '_u', 'clipped', '_state', '_u_applied')
+    _fields = ('state', 'u_applied', 'clipped')
+
+    def __init__(self, state, u_applied, clipped: bool) -> None:
+        """Keep the state and input (sequences of floats, not changed afterwards)."""
+        self._x = state
+        self._u = u_applied
+        self.clipped = clipped  # whether the limits changed the command
+        self._state = None
+        self._u_applied = None
+
+    @property
+    def state(self) -> np.ndarray:
+        """State after the step, heading in (-pi, pi]."""
+        if self._state is None:
+            self._state = np.array(self._x, dtype=float)
+        return self._state
+
+    @property
+    def u_applied(self) -> np.ndarray:
+        """Input actually applied over the step (after limits)."""
+        if self._u_applied is None:
+            self._u_applied = np.array(self._u, dtype=float)
+        return self._u_applied
+
+    @property
+    def state_list(self) -> list:
+        """Return the state as a new list of floats (no array built)."""
+        return [float(v) for v in self._x] if isinstance(self._x, np.ndarray) else list(self._x)
+
+    @property
+    def u_applied_list(self) -> list:
+        """Return the applied input as a new list of floats (no array built)."""
+        return [float(v) for v in self._u] if isinstance(self._u, np.ndarray) else list(self._u)
+
+    def __iter__(self):
+        """Yield state, u_applied and clipped, as the tuple did."""
+        return iter((self.state, self.u_applied, self.clipped))
+
+    def __len__(self) -> int:
+        """Return 3, the tuple's length."""
+        return 3
+
+    def __getitem__(self, index):
+        """Return ``(state, u_applied, clipped)[index]``."""
+        return (self.state, self.u_applied, self.clipped)[index]
+
+    def __repr__(self) -> str:
+        """Return the tuple's representation."""
+        return (f'StepResult(state={self.state!r}, u_applied={self.u_applied!r}, '
+                f'clipped={self.clipped!r})')
 
 
 class Simulator:
@@ -214,6 +265,11 @@ class Simulator:
         """Return the input applied over the last step (a copy); zeros before the first."""
         return np.array(self._u)
 
+    @property
+    def u_applied_list(self) -> list:
+        """Return a copy of the last applied input as a list of floats (no array built)."""
+        return list(self._u)
+
     def step(self, u_cmd, dt) -> StepResult:
         """
         Advance one tick of dt [s] under the command u_cmd (shape (m,)).
@@ -291,7 +347,7 @@ class Simulator:
         self._u = u
         self.ticks += 1
         self.time += dt
-        return StepResult(np.array(x), np.array(u), clipped)
+        return StepResult(x, u, clipped)
 
     def step_or_hold(self, u_cmd, dt) -> tuple:
         """
@@ -359,7 +415,10 @@ class CommandHold:
         """
         u = np.array(u, dtype=float)
         t = float(t)
-        if not (np.isfinite(u).all() and math.isfinite(t)):
+        # math.isfinite on the floats of a 1-d command: np.isfinite(u).all() costs more than
+        # the rest of accepting it.
+        finite = all(map(math.isfinite, u.tolist())) if u.ndim == 1 else np.isfinite(u).all()
+        if not (finite and math.isfinite(t)):
             raise CoreError(f'command {u.tolist()} at t = {t} is not finite; not accepted')
         self._u = u
         self._t = t

@@ -1,0 +1,99 @@
+"""
+regress --drift on recordings made here (real DDS): the odometry against the ground truth.
+
+sim_node steps on request (step_mode), diff_drive straight ahead, while ``record`` keeps odom
+and ground_truth. With encoder noise on, the drift's random-walk rates are what the noise
+parameters give in closed form (per tick of dt: heading increment variance
+2 (r / b)^2 sigma^2 dt, distance increment variance r^2 sigma^2 dt / 2, so the rates are
+sqrt(2) r sigma / b rad / sqrt(s) and r sigma / sqrt(2) m / sqrt(s)); with it off the
+odometry is the truth bit for bit: zero drift.
+"""
+
+import math
+import subprocess
+
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from robodyn_ros.bag import BagReader
+from robodyn_ros.bag.drift import load_drift
+from rosproc import allocate_domain, deliver, exe_path, NODE_NAME, Probe, RosProcess
+from std_srvs.srv import Trigger
+
+pytestmark = pytest.mark.dds
+R, B, V, DT = 0.033, 0.16, 0.3, 0.02  # [m], [m], [m/s], [s]
+
+
+def record_straight_run(bag, batches, sigma):
+    """Record ``batches`` x 50 stepped ticks of diff_drive at V, encoder noise ``sigma``."""
+    params = {'model': 'diff_drive', 'publish_clock': True, 'step_mode': True,
+              'step_count': 50, 'cmd_vel_timeout': 0.0, 'odom_noise.wheel_speed_std': sigma,
+              'odom_noise.seed': 7, 'publish_joint_states': False, 'publish_scan': False}
+    with allocate_domain() as lease, RosProcess(lease.domain_id, params=params) as proc, \
+            Probe(lease.domain_id, 'drift_probe') as probe:
+        odom = probe.subscribe('/odom', Odometry)
+        probe.wait_until(lambda: probe.node.count_publishers('/odom') > 0, 15.0,
+                         f'the node to start:\n{proc.output()}')
+        with RosProcess(lease.domain_id, exe_path('record'),
+                        args=['-o', str(bag), 'odom', 'ground_truth']) as rec:
+            rec.wait_for_output('recording')
+            probe.wait_until(lambda: probe.node.count_subscribers('/odom') > 1
+                             and probe.node.count_subscribers('/ground_truth') > 0, 10.0,
+                             'the recorder on odom and ground_truth')
+            probe.wait_for_subscriber('cmd_vel', Twist)
+            pub = probe.publisher('cmd_vel', Twist)
+            msg = Twist()
+            msg.linear.x = V
+            pub.publish(msg)
+            deliver(pub)
+            for k in range(1, batches + 1):
+                assert probe.call(Trigger, f'/{NODE_NAME}/step', Trigger.Request()).success
+                probe.wait_until(lambda: len(odom) >= 50 * k, 10.0, f'batch {k}')
+            assert rec.stop() == 0, rec.output()
+
+
+def _regress(*args):
+    return subprocess.run([exe_path('regress'), *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_drift_of_the_encoder_noise_matches_its_parameters(tmp_path):
+    sigma = 0.04  # [rad/s per sqrt(s)] wheel speed noise
+    bag = tmp_path / 'noisy'
+    record_straight_run(bag, 30, sigma)
+    with BagReader(bag) as reader:
+        drift = load_drift(reader)
+    assert drift.ticks >= 1400 and drift.spacing == pytest.approx(DT, abs=1e-9)
+    # ~1500 increments: a sample std is within 4 of its relative std 1 / sqrt(2 (n - 1)).
+    tol = 4 / math.sqrt(2 * (drift.ticks - 2))
+    assert drift.yaw_walk / (math.sqrt(2) * R * sigma / B) == pytest.approx(1.0, abs=tol)
+    assert drift.distance_walk / (R * sigma / math.sqrt(2)) == pytest.approx(1.0, abs=tol)
+    assert drift.travelled[-1] == pytest.approx(V * DT * (drift.ticks - 1), rel=1e-9)
+    assert np.max(drift.position) > 1e-3 and np.max(np.abs(drift.yaw)) > 1e-3  # it drifted
+    report = _regress(str(bag), '--drift')
+    assert report.returncode == 0, report.stdout + report.stderr
+    assert f'{drift.ticks} paired ticks' in report.stdout
+    assert f'yaw {drift.yaw_walk:.3e} rad/sqrt(s)' in report.stdout
+    assert '| t [s] | travelled [m] | position drift [m] | yaw drift [rad] |' in report.stdout
+    strict = _regress(str(bag), '--drift', '--tolerance-position', '1e-6')
+    assert strict.returncode == 1 and 'result: FAIL' in strict.stdout
+    loose = _regress(str(bag), '--drift', '--tolerance-position', '10', '--tolerance-heading',
+                     '10')
+    assert loose.returncode == 0 and 'result: PASS' in loose.stdout
+
+
+def test_no_encoder_noise_no_drift(tmp_path):
+    bag = tmp_path / 'exact'
+    record_straight_run(bag, 4, 0.0)
+    with BagReader(bag) as reader:
+        drift = load_drift(reader)
+    assert drift.ticks >= 150
+    assert not np.any(drift.position) and not np.any(drift.yaw) and not np.any(drift.distance)
+    assert drift.yaw_walk == 0.0 and drift.distance_walk == 0.0
+    strict = _regress(str(bag), '--drift', '--tolerance-position', '0', '--tolerance-heading',
+                      '0')
+    assert strict.returncode == 0 and 'result: PASS' in strict.stdout
+    missing = _regress(str(bag), '--drift', '--ground-truth', 'truth')
+    assert missing.returncode == 2 and missing.stderr.count('\n') == 1
+    assert 'no topic truth' in missing.stderr
