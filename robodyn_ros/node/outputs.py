@@ -85,15 +85,17 @@ class _PatchedArray:
 
 
 def tf_message_type(node: Any) -> Any:
-    """Return tf2_msgs/TFMessage, or None (logged once per call) where it does not import."""
+    """Return tf2_msgs/TFMessage, or None (logged once per node) where it does not import."""
     try:
         from tf2_msgs.msg import TFMessage
     except ImportError:
-        node.get_logger().info(
-            'tf2_msgs is not importable here: the odom -> base TF is not published '
-            '(enable_odom_tf has no effect; ./robodyn setup builds tf2_msgs where cmake and '
-            'a C++ compiler are installed); odom, pose and joint_states are published as '
-            'usual')
+        if not getattr(node, '_tf2_msgs_missing_logged', False):
+            node._tf2_msgs_missing_logged = True
+            node.get_logger().info(
+                'tf2_msgs is not importable here: the odom -> base TF is not published '
+                '(enable_odom_tf has no effect), nor the base -> scan transform on /tf_static '
+                '(./robodyn setup builds tf2_msgs where cmake and a C++ compiler are '
+                'installed); odom, pose and joint_states are published as usual')
         return None
     return TFMessage
 
@@ -105,8 +107,9 @@ class RobotOutputs:
     :param node: the rclpy node the publishers are created on (topic names relative to it).
     :param cfg: the node's configuration (frames, covariances, joints, which outputs).
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
-    :param shared_tf: the node publishes this robot's transform (``transform``) in one
-        TFMessage with the other robots' (a fleet); else this robot publishes its own on /tf.
+    :param shared_tf: the node publishes this robot's transforms (``transforms``: odom ->
+        base and map -> odom) in one TFMessage with the other robots' (a fleet); else this
+        robot publishes its own on /tf.
     """
 
     def __init__(self, node: Any, cfg: SimConfig, *, prefix: str = '',
@@ -135,6 +138,11 @@ class RobotOutputs:
         """Return the reused TransformStamped a tick writes (None without TF)."""
         return self._tf_msg
 
+    @property
+    def transforms(self) -> list:
+        """Return the reused transforms a tick writes: odom -> base, then map -> odom if on."""
+        return [t for t in (self._tf_msg, self._map_tf) if t is not None]
+
     def remove(self) -> None:
         """Destroy this robot's publishers (a fleet's robot removed)."""
         for pub in (self._odom_pub, self._pose_pub, self._joint_pub, self._applied_pub,
@@ -152,7 +160,7 @@ class RobotOutputs:
         self._tf_msg = TransformStamped()
         self._tf_msg.header.stamp = self._stamp
         self._tf_msg.transform.rotation.w = 1.0
-        if cfg.world.publish_map_odom_tf and not self._shared_tf:
+        if cfg.world.publish_map_odom_tf:
             # map -> odom, the second transform of the same message, with the same stamp.
             self._map_tf = TransformStamped()
             self._map_tf.header.stamp = self._stamp
@@ -160,10 +168,8 @@ class RobotOutputs:
         self._set_tf_frames(cfg)
         if self._shared_tf:
             return
-        # The message holds a reference to the reused transform: a tick writes the transform.
-        self._tf_batch = tf_message(transforms=[self._tf_msg])
-        if self._map_tf is not None:
-            self._tf_batch.transforms = [self._tf_msg, self._map_tf]
+        # The message holds references to the reused transforms: a tick writes them.
+        self._tf_batch = tf_message(transforms=self.transforms)
         self._tf = self._node.create_publisher(tf_message, '/tf', TF_QOS)
 
     def configure(self, cfg: SimConfig) -> None:
