@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from robodyn_ros.bag import BagReader
 from robodyn_ros.bag.drift import load_drift
-from rosproc import allocate_domain, deliver, exe_path, NODE_NAME, Probe, RosProcess
+from rosproc import deliver, exe_path, NODE_NAME, RosProcess, sim_session
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.dds
@@ -27,15 +27,14 @@ R, B, V, DT = 0.033, 0.16, 0.3, 0.02  # [m], [m], [m/s], [s]
 
 def record_straight_run(bag, batches, sigma):
     """Record ``batches`` x 50 stepped ticks of diff_drive at V, encoder noise ``sigma``."""
-    params = {'model': 'diff_drive', 'publish_clock': True, 'step_mode': True,
-              'step_count': 50, 'cmd_vel_timeout': 0.0, 'odom_noise.wheel_speed_std': sigma,
-              'odom_noise.seed': 7, 'publish_joint_states': False, 'publish_scan': False}
-    with allocate_domain() as lease, RosProcess(lease.domain_id, params=params) as proc, \
-            Probe(lease.domain_id, 'drift_probe') as probe:
+    stepped = {'model': 'diff_drive', 'publish_clock': True, 'step_mode': True,
+               'cmd_vel_timeout': 0.0, 'publish_joint_states': False, 'publish_scan': False}
+    noise = {'odom_noise.wheel_speed_std': sigma, 'odom_noise.seed': 7}
+    with sim_session({**stepped, **noise, 'step_count': 50}, ready_topic=None) as (node, probe):
         odom = probe.subscribe('/odom', Odometry)
         probe.wait_until(lambda: probe.node.count_publishers('/odom') > 0, 15.0,
-                         f'the node to start:\n{proc.output()}')
-        with RosProcess(lease.domain_id, exe_path('record'),
+                         'the node to start', detail=node.output)
+        with RosProcess(probe.context.get_domain_id(), exe_path('record'),
                         args=['-o', str(bag), 'odom', 'ground_truth']) as rec:
             rec.wait_for_output('recording')
             probe.wait_until(lambda: probe.node.count_subscribers('/odom') > 1

@@ -213,7 +213,7 @@ def test_advance_is_tick_without_the_result():
         dt = DT if k % 5 else 0.013
         result = ticked.tick(t, dt)
         assert advanced.advance(t, dt) == (result.odom, result.u_applied, result.odom_twist,
-                                           result.timed_out)
+                                           result.timed_out, result.state)
         collided += result.blocked
         timed_out += result.timed_out
     assert collided > 0 and timed_out > 0

@@ -44,9 +44,13 @@ class _Template:
 
 def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage: str = 'mcap',
                  overwrite: bool = False, odom_topic: str = '/odom',
-                 pose_topic: str = '/pose') -> int:
+                 pose_topic: str = '/pose',
+                 extra: tuple[str, str, list[tuple[int, bytes]]] | None = None) -> int:
     """
     Write the replayed odometry and pose, stamped with the tick times, to a new bag.
+
+    :param extra: (topic, message type, [(stamp [ns], CDR), ...]) written beside them (the
+        replayed scans).
 
     :returns: the number of messages written.
     :raises BagExistsError: ``path`` exists and ``overwrite`` is false.
@@ -87,10 +91,20 @@ def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage:
     with BagWriter(path, storage=storage, overwrite=overwrite) as writer:
         writer.add_topic(odom_topic, ODOMETRY, qos=[RELIABLE_10])
         writer.add_topic(pose_topic, POSE_STAMPED, qos=[RELIABLE_10])
+        pending = list(extra[2]) if extra is not None else []
+        if extra is not None:
+            writer.add_topic(extra[0], extra[1], qos=[RELIABLE_10])
         for t_ns, (x, y, yaw), (v, w) in zip(result.t_ns.tolist(), result.pose.tolist(),
                                              result.twist.tolist()):
+            while pending and pending[0][0] <= t_ns:
+                stamp, data = pending.pop(0)
+                writer.write(extra[0], stamp, data)
+                count += 1
             values = [x, y, *yaw_to_quaternion(yaw)[2:], v, w]
             writer.write(odom_topic, t_ns, odom_template.render(t_ns, values))
             writer.write(pose_topic, t_ns, pose_template.render(t_ns, values[:4]))
             count += 2
+        for stamp, data in pending:
+            writer.write(extra[0], stamp, data)
+            count += 1
     return count

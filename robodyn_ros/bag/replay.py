@@ -71,7 +71,7 @@ class ReplayResult:
     t_ns: np.ndarray  # (N,) tick times compared
     recorded_pose: np.ndarray  # (N, 3)
     recorded_twist: np.ndarray  # (N, 2)
-    state: np.ndarray  # (N, n) replayed state after each tick
+    state: np.ndarray  # (N, n) replayed state after each tick (the odometry's, as on odom)
     u_applied: np.ndarray  # (N, m)
     twist: np.ndarray  # (N, 2) replayed body (v_x, omega_z)
     timeouts: int = 0  # times the held command timed out (events, as the node counts them)
@@ -81,6 +81,7 @@ class ReplayResult:
     spacing: Spacing | None = None
     applied_commands: int = 0  # commands the engine accepted (stale ones at their tick not)
     timed_out_ticks: int = 0
+    truth: np.ndarray | None = None  # (N, n) replayed true state (map frame: scans, collisions)
 
     def events_line(self) -> str:
         """Return one line counting the replay's timeouts, resets and aligned noise draws."""
@@ -197,7 +198,7 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
         twist=_rows(loop.twist, 2), timeouts=engine.counts.timeouts, resets=feed.resets,
         noise_skip=noise_skip, change=_rows(loop.change, 2),
         spacing=Spacing.of(loop.intervals, period_ns, loop.steps), applied_commands=applied,
-        timed_out_ticks=loop.timed_out_ticks)
+        timed_out_ticks=loop.timed_out_ticks, truth=_rows(loop.truth, model.n_states))
 
 
 @dataclass
@@ -205,6 +206,7 @@ class _Loop:
     """What the loop kept of each compared tick, as lists (one array each at the end)."""
 
     states: list[list[float]]
+    truth: list[list[float]]
     inputs: list[list[float]]
     twist: list[tuple[float, float]]
     change: list[tuple[float, float]]
@@ -235,11 +237,12 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
         else np.zeros(0, dtype=np.int64)
     intervals = np.asarray(ticks, dtype=np.int64) - starts
     states: list[list[float]] = []
+    truth: list[list[float]] = []
     inputs: list[list[float]] = []
     twist: list[tuple[float, float]] = []
     change: list[tuple[float, float]] = []
     last_v, last_w = last
-    state, u_applied = engine.odom_state, engine.u_applied
+    state, u_applied, x = engine.odom_state, engine.u_applied, engine.state
     advance = engine.advance
     until = feed.until
     n_ticks = len(t_list)
@@ -252,7 +255,7 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
                 t_sub = t_ns
                 if next_ns <= t_ns:
                     next_ns = until(t_ns)
-                state, u_applied, odom_twist, timed_out = advance(t_ns, nominal)
+                state, u_applied, odom_twist, timed_out, x = advance(t_ns, nominal)
                 v, w = odom_twist[0], odom_twist[2]
                 change.append((nominal * abs(v - last_v), nominal * abs(w - last_w)))
                 last_v, last_w = v, w
@@ -267,7 +270,7 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
                     t_sub = t_ns if i == n else start + interval * i // n
                     if next_ns <= t_sub:
                         next_ns = until(t_sub)
-                    state, u_applied, odom_twist, timed_out = advance(t_sub, dt)
+                    state, u_applied, odom_twist, timed_out, x = advance(t_sub, dt)
                     # What the node publishes on odom: the truth unless odometry errors are on.
                     v, w = odom_twist[0], odom_twist[2]
                     cv += dt * abs(v - last_v)
@@ -279,10 +282,11 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
                     next_ns = until(t_ns)  # a repeated stamp: no step, its commands taken
                 change.append((cv, cw))
             states.append(state)
+            truth.append(x)
             inputs.append(u_applied)
             twist.append((last_v, last_w))
             if progress is not None and (k + 1) % PROGRESS_STEP == 0 and k + 1 < n_ticks:
                 progress(k + 1, n_ticks)  # the last tick's call follows the loop, once
     except CoreError as err:
         raise ReplayError(f'tick at t={t_sub * 1e-9:.9f} s: {err}') from None
-    return _Loop(states, inputs, twist, change, intervals, steps, timed_out_ticks)
+    return _Loop(states, truth, inputs, twist, change, intervals, steps, timed_out_ticks)

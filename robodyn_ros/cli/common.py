@@ -180,6 +180,22 @@ def _check_names(values: dict[str, Any], source: str) -> dict[str, Any]:
     return values
 
 
+def new_parser(prog: str, doc: str) -> argparse.ArgumentParser:
+    """Return an executable's parser: its name, the first paragraph of its docstring."""
+    return argparse.ArgumentParser(prog=prog, description=doc.split('\n\n')[0].strip())
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, output_help: str,
+                         storages: Sequence[str] = ()) -> None:
+    """Add ``-o/--output BAG``, ``--overwrite`` and, given storages, ``--storage``."""
+    parser.add_argument('-o', '--output', metavar='BAG', help=output_help)
+    if storages:
+        parser.add_argument('--storage', choices=tuple(storages), default=storages[0],
+                            help=f'storage of the output bag (default: {storages[0]})')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the output bag if it exists')
+
+
 def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the bag, parameter and topic options every replaying executable takes."""
     parser.add_argument('bag', help='bag directory, or a lone .mcap / .db3 file')
@@ -260,6 +276,7 @@ def run_replay(args: argparse.Namespace, *, label: str = 'replay',
                                  timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
                                  model=spec.model, require_odom=require_odom, robot=robot)
     args.params_source = source
+    args.config, args.grid = config, grid  # for what else the executable replays (scans)
     for note in rec.notes:
         print(f'{label}: note: {note}', file=sys.stderr)
     long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS

@@ -19,21 +19,19 @@ import time
 
 from robodyn_ros.bag.errors import BagExistsError, BagWriteError
 from robodyn_ros.bag.recover import recover
-from robodyn_ros.cli.common import EXIT_ERROR, EXIT_FAIL, EXIT_OK, run_main
+from robodyn_ros.cli.common import (
+    add_output_arguments, EXIT_ERROR, EXIT_FAIL, EXIT_OK, new_parser, run_main)
 
 PROG = 'recover'
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip())
+    parser = new_parser(PROG, __doc__)
     parser.add_argument('bag', help='bag directory, or a lone .mcap / .db3 file')
-    parser.add_argument('-o', '--output', metavar='BAG',
-                        help='bag to write (default: BAG_recovered beside the bag)')
+    add_output_arguments(parser, 'bag to write (default: BAG_recovered beside the bag)')
     parser.add_argument('--in-place', action='store_true',
                         help='replace BAG itself (once the recovered bag is closed)')
-    parser.add_argument('--overwrite', action='store_true',
-                        help='replace the output bag if it exists')
     return parser
 
 

@@ -9,6 +9,11 @@ outside the tolerance); ``-o`` writes the replayed ``odom`` and ``pose`` to a ne
 existing one is refused before replaying). A bag without odometry (commands only) ticks at
 ``publish_rate`` from its first command until the timeout after its last;
 ``--odometry-only`` drives the model by the odometry's own twist.
+
+With the node's map and scanner (``map``, ``publish_scan``, ``scan.*`` in the parameters) and
+a recorded ``scan``, the scans are recomputed from the replayed true pose (``bag.scans``),
+their range noise aligned to the recording, and compared (exit 1 beyond one float32 step);
+``-o`` writes them too.
 """
 
 from __future__ import annotations
@@ -17,27 +22,27 @@ import argparse
 from pathlib import Path
 import sys
 import time
+from typing import Any
 
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.bag.errors import BagExistsError
 from robodyn_ros.bag.output import write_replay
+from robodyn_ros.bag.reader import BagReader
+from robodyn_ros.bag.scans import LASER_SCAN, load_scans, replay_scans, scan_messages
 from robodyn_ros.bag.writer import STORAGES
 from robodyn_ros.cli.common import (
-    add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
+    add_output_arguments, add_replay_arguments, describe, EXIT_FAIL, EXIT_OK, new_parser,
+    run_main, run_replay)
+from robodyn_ros.core import tick_period_ns
 
 PROG = 'replay'
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip())
+    parser = new_parser(PROG, __doc__)
     add_replay_arguments(parser)
-    parser.add_argument('-o', '--output', metavar='BAG',
-                        help='write the replayed odom and pose to this new bag')
-    parser.add_argument('--storage', choices=STORAGES, default='mcap',
-                        help='storage of the output bag (default: mcap)')
-    parser.add_argument('--overwrite', action='store_true',
-                        help='replace the output bag if it exists')
+    add_output_arguments(parser, 'write the replayed odom and pose to this new bag', STORAGES)
     return parser
 
 
@@ -76,13 +81,33 @@ def main(argv: list[str] | None = None) -> int:
             if not args.output:
                 print(f'{PROG}: nothing compared; pass -o BAG to keep the replayed odom',
                       file=sys.stderr)
+        scans = _scans(args, result)
+        if scans is not None:
+            print(scans.line())
+            code = max(code, EXIT_OK if scans.passed else EXIT_FAIL)
         if args.output:
+            extra = (scans.recorded.topic, LASER_SCAN, scan_messages(scans)) \
+                if scans is not None else None
             count = write_replay(result, args.output, storage=args.storage,
-                                 overwrite=args.overwrite)
+                                 overwrite=args.overwrite, extra=extra)
             print(f'wrote {count} messages to {args.output} ({args.storage})')
         return code
 
     return run_main(PROG, body)
+
+
+def _scans(args: argparse.Namespace, result: Any) -> Any:
+    """Recompute the bag's scans from the replay, if the node scanned a map (else None)."""
+    world = args.config.world
+    if args.grid is None or world.laser is None or args.odometry_only or result.truth is None:
+        return None
+    with BagReader(args.bag) as reader:
+        recorded = load_scans(reader, getattr(args, 'robot', None) or '')
+    if recorded is None or not len(recorded.stamps):
+        return None
+    period_ns = tick_period_ns(result.spec.publish_rate) * world.scan_every
+    return replay_scans(recorded, result.t_ns, result.truth, args.grid, world.laser,
+                        seed=world.scan_noise_seed, scan_period_ns=period_ns)
 
 
 if __name__ == '__main__':

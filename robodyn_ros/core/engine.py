@@ -376,14 +376,14 @@ class TickEngine:
         and noise draws: bit for bit the same engine afterwards); only the result is lean,
         because a replay ticks some 10^5 times and keeps a few numbers of each.
 
-        :returns: (odom, u_applied, odom_twist, timed_out): ``TickResult.odom``,
-            ``.u_applied``, ``.odom_twist`` and ``.timed_out`` of that tick.
+        :returns: (odom, u_applied, odom_twist, timed_out, state): ``TickResult.odom``,
+            ``.u_applied``, ``.odom_twist``, ``.timed_out`` and ``.state`` of that tick.
         """
         step_dt = self._dt if dt is None else dt
         u_cmd, twist_clipped, timed_out = self.decide(t_ns, step_dt)
         step, _ = self._sim.step_or_hold(u_cmd, step_dt)
         x, u, odom, u_measured, blocked, _, _ = self._commit(step, twist_clipped, False)
-        return odom, u, self._twists(x, u, odom, u_measured, blocked)[1], timed_out
+        return odom, u, self._twists(x, u, odom, u_measured, blocked)[1], timed_out, x
 
     # ``tick`` in two halves around the step, so that core.fleet can step many robots' decided
     # inputs in one batch and still give each robot exactly this tick:
