@@ -211,6 +211,7 @@ class TickEngine:
         self._grid: OccupancyGrid | None = None
         self._hold = CommandHold(spec.cmd_vel_timeout, m=2)
         self._dt = spec.dt
+        self._step_dt = spec.dt  # the step the odometry integrates over (``decide`` sets it)
         self._kind: str | None = None  # of the held command; None: nothing held
         self._fresh = False
         self._timed_out = False
