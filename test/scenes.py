@@ -72,22 +72,3 @@ def disc_mask(cells, res, origin_xy, cx, cy, r):
     xs = origin_xy[0] + (np.arange(w) + 0.5) * res
     ys = origin_xy[1] + (np.arange(h) + 0.5) * res
     return (xs[None, :] - cx) ** 2 + (ys[:, None] - cy) ** 2 <= r * r
-
-
-def write_room_map(folder):
-    """
-    Write the room as a map_server map (binary PGM, top row first) in ``folder``.
-
-    Written by hand (the P5 header and the bytes), not through the map loader's library.
-    :returns: the YAML's path, as a string.
-    """
-    import pathlib
-    folder = pathlib.Path(folder)
-    pixels = np.where(room_mask(), 0, 254).astype(np.uint8)[::-1]
-    height, width = pixels.shape
-    (folder / 'room.pgm').write_bytes(f'P5\n{width} {height}\n255\n'.encode() + pixels.tobytes())
-    x0, y0, _ = ROOM_ORIGIN
-    (folder / 'room.yaml').write_text(
-        f'image: room.pgm\nresolution: {ROOM_RES}\norigin: [{x0}, {y0}, 0.0]\nnegate: 0\n'
-        'occupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n')
-    return str(folder / 'room.yaml')
