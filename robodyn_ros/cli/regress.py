@@ -10,6 +10,10 @@ commands the one-step quantisation bound of doc/bags.md, and for ``--odometry-on
 odometry's own twist through the model, any recording with odometry) its one-interval bound,
 each computed per bag from the changes and the recorded spacing, unless given.
 
+A fleet bag (a node's ``robots``): every robot (or those chosen with ``--robot NAME``) is
+replayed through its own namespace and parameters and reported on its own; exit 1 if any
+robot fails.
+
 ``--drift`` replays nothing: it measures the recorded odometry against the recorded
 ``ground_truth`` of the same run (the encoder-noise drift, ``bag.drift``): position, yaw and
 travelled-distance drift over time and their random-walk rates; exit 1 only when a given
@@ -25,7 +29,8 @@ from robodyn_ros.bag.compare import compare
 from robodyn_ros.bag.drift import GROUND_TRUTH_TOPIC, load_drift
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.cli.common import (
-    add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK, run_main, run_replay)
+    add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK, fleet_summary, run_main,
+    run_replays)
 
 PROG = 'regress'
 
@@ -50,9 +55,12 @@ def drift_report(args: argparse.Namespace) -> int:
     """Print the odometry's drift from the ground truth; exit 1 past a given tolerance."""
     if args.command or args.odometry_only:
         raise CliError('--drift replays nothing; drop --command / --odometry-only')
+    robots = getattr(args, 'robots', None) or []
+    if len(robots) > 1:
+        raise CliError('--drift measures one robot; give one --robot NAME')
     with BagReader(args.bag) as reader:
         drift = load_drift(reader, truth_topic=args.ground_truth, odom_topic=args.odom,
-                           robot=getattr(args, 'robot', None) or '')
+                           robot=robots[0] if robots else '')
     print(f'{args.bag}: ' + '\n'.join(drift.lines()))
     if args.tolerance_position is None and args.tolerance_heading is None:
         return EXIT_OK
@@ -70,18 +78,28 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         if args.drift:
             return drift_report(args)
-        result = run_replay(args, label=PROG)
-        comparison = compare(result, tolerance_position=args.tolerance_position,
-                             tolerance_heading=args.tolerance_heading)
-        print(f'{args.bag}: {result.recording.command_topic} through {result.spec.model} '
-              f'({result.spec.method}) at {1.0 / result.dt:g} Hz, start from {result.start}, '
-              f'parameters from {args.params_source}')
-        for line in describe(result):
-            print(line)
-        print(result.events_line())
-        for line in comparison.lines():
-            print(line)
-        return EXIT_OK if comparison.passed else EXIT_FAIL
+        runs = run_replays(args, label=PROG)
+        comparisons = []
+        for run in runs:
+            result = run.result
+            comparison = compare(result, tolerance_position=args.tolerance_position,
+                                 tolerance_heading=args.tolerance_heading)
+            if run.robot:
+                print(f'== robot {run.robot}: {comparison.verdict}')
+            where = f'{args.bag} robot {run.robot}' if run.robot else f'{args.bag}'
+            print(f'{where}: {result.recording.command_topic} through '
+                  f'{result.spec.model} ({result.spec.method}) at {1.0 / result.dt:g} Hz, '
+                  f'start from {result.start}, parameters from {args.params_source}')
+            for line in describe(result):
+                print(line)
+            print(result.events_line())
+            for line in comparison.lines():
+                print(line)
+            comparisons.append(comparison)
+        if runs[0].robot:
+            for line in fleet_summary(runs, comparisons):
+                print(line)
+        return EXIT_OK if all(c.passed for c in comparisons) else EXIT_FAIL
 
     return run_main(PROG, body)
 
