@@ -249,6 +249,22 @@ def _check_names(values: dict[str, Any], source: str, fleet: bool) -> None:
         raise CliError(f'{source}: unknown sim_node parameter(s): {", ".join(unknown)}')
 
 
+def new_parser(prog: str, doc: str) -> argparse.ArgumentParser:
+    """Return an executable's parser: its name, the first paragraph of its docstring."""
+    return argparse.ArgumentParser(prog=prog, description=doc.split('\n\n')[0].strip())
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, output_help: str,
+                         storages: Sequence[str] = ()) -> None:
+    """Add ``-o/--output BAG``, ``--overwrite`` and, given storages, ``--storage``."""
+    parser.add_argument('-o', '--output', metavar='BAG', help=output_help)
+    if storages:
+        parser.add_argument('--storage', choices=tuple(storages), default=storages[0],
+                            help=f'storage of the output bag (default: {storages[0]})')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the output bag if it exists')
+
+
 def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the bag, parameter and topic options every replaying executable takes."""
     parser.add_argument('bag', help='bag directory, or a lone .mcap / .db3 file')
@@ -312,6 +328,8 @@ class RobotReplay:
     robot: str
     prefix: str
     result: ReplayResult
+    config: Any = None  # the SimConfig it replayed with
+    grid: Any = None  # the map it replayed in (None: none)
 
     def topic(self, local: str) -> str:
         """Return the bag's name of one of the robot's topics (``/odom`` -> ``/tb0/odom``)."""
@@ -387,19 +405,19 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay',
         args.params_source = source
         if robots is None:
             config, _ = load_config(args.params_file, args.overrides, embedded)
-            result = _replay_one(reader, args, config, label, require_odom)
-            return [RobotReplay('', '/', result)]
+            result, grid = _replay_one(reader, args, config, label, require_odom)
+            return [RobotReplay('', '/', result, config, grid)]
         configs, _ = load_fleet(args.params_file, args.overrides, embedded, robots=list(robots))
         for robot, prefix in robots.items():
-            runs.append(RobotReplay(robot, prefix, _replay_one(
-                reader, args, configs[robot], f'{label}: robot {robot}', require_odom,
-                prefix)))
+            result, grid = _replay_one(reader, args, configs[robot], f'{label}: robot {robot}',
+                                       require_odom, prefix)
+            runs.append(RobotReplay(robot, prefix, result, configs[robot], grid))
     return runs
 
 
 def _replay_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
-                require_odom: bool, prefix: str = '') -> ReplayResult:
-    """Load one robot's recording (a fleet robot's: the topics under ``prefix``), replay it."""
+                require_odom: bool, prefix: str = '') -> tuple[ReplayResult, Any]:
+    """Load one robot's recording (its topics under ``prefix``), replay it; also its map."""
     spec = config.robot
     grid = load_grid(config)
     robot = prefix.strip('/')  # bag.topics: relative names under the robot's namespace
@@ -417,7 +435,7 @@ def _replay_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, 
         print(f'{label}: note: {note}', file=sys.stderr)
     long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS
     bar = ProgressBar(label) if long else None
-    return replay(rec, spec, start=args.start, progress=bar, grid=grid)
+    return replay(rec, spec, start=args.start, progress=bar, grid=grid), grid
 
 
 def describe(result: ReplayResult) -> list[str]:

@@ -11,6 +11,11 @@ existing one is refused before replaying). A bag without odometry (commands only
 ``--odometry-only`` drives the model by the odometry's own twist. A fleet bag: each robot
 (or those of ``--robot NAME``) is replayed and reported on its own; ``-o`` writes one chosen
 robot's replay under its names (``NAME/odom``, ``NAME/pose``).
+
+With the node's map and scanner (``map``, ``publish_scan``, ``scan.*`` in the parameters) and
+a recorded ``scan``, the scans are recomputed from the replayed true pose (``bag.scans``),
+their range noise aligned to the recording, and compared (exit 1 beyond one float32 step);
+``-o`` writes them too.
 """
 
 from __future__ import annotations
@@ -24,24 +29,22 @@ from typing import Any
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.bag.errors import BagExistsError
 from robodyn_ros.bag.output import write_replay
+from robodyn_ros.bag.reader import BagReader
+from robodyn_ros.bag.scans import LASER_SCAN, load_scans, replay_scans, scan_messages
 from robodyn_ros.bag.writer import STORAGES
 from robodyn_ros.cli.common import (
-    add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK, fleet_summary, RobotReplay,
-    run_main, run_replays)
+    add_output_arguments, add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK,
+    fleet_summary, new_parser, RobotReplay, run_main, run_replays)
+from robodyn_ros.core import tick_period_ns
 
 PROG = 'replay'
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip())
+    parser = new_parser(PROG, __doc__)
     add_replay_arguments(parser)
-    parser.add_argument('-o', '--output', metavar='BAG',
-                        help='write the replayed odom and pose to this new bag')
-    parser.add_argument('--storage', choices=STORAGES, default='mcap',
-                        help='storage of the output bag (default: mcap)')
-    parser.add_argument('--overwrite', action='store_true',
-                        help='replace the output bag if it exists')
+    add_output_arguments(parser, 'write the replayed odom and pose to this new bag', STORAGES)
     return parser
 
 
@@ -92,13 +95,19 @@ def main(argv: list[str] | None = None) -> int:
             if run.robot:
                 print(f'== robot {run.robot}')
             code, comparison = _report(args, run, wall / len(runs))
+            scans = _scans(args, run)
+            if scans is not None:
+                print(scans.line())
+                code = max(code, EXIT_OK if scans.passed else EXIT_FAIL)
             codes.append(code)
             if comparison is not None:
                 comparisons.append(comparison)
             if args.output:
+                extra = (scans.recorded.topic, LASER_SCAN, scan_messages(scans)) \
+                    if scans is not None else None
                 count = write_replay(run.result, args.output, storage=args.storage,
                                      overwrite=args.overwrite, odom_topic=run.topic('/odom'),
-                                     pose_topic=run.topic('/pose'))
+                                     pose_topic=run.topic('/pose'), extra=extra)
                 print(f'wrote {count} messages to {args.output} ({args.storage})')
         if runs[0].robot and len(comparisons) == len(runs):
             for line in fleet_summary(runs, comparisons):
@@ -106,6 +115,22 @@ def main(argv: list[str] | None = None) -> int:
         return max(codes)
 
     return run_main(PROG, body)
+
+
+def _scans(args: argparse.Namespace, run: RobotReplay) -> Any:
+    """Recompute a robot's recorded scans from its replay if the node scanned a map, else None."""
+    result = run.result
+    if run.grid is None or run.config is None or run.config.world.laser is None \
+            or args.odometry_only or result.truth is None:
+        return None
+    world = run.config.world
+    with BagReader(args.bag) as reader:
+        recorded = load_scans(reader, run.prefix.strip('/'))
+    if recorded is None or not len(recorded.stamps):
+        return None
+    period_ns = tick_period_ns(result.spec.publish_rate) * world.scan_every
+    return replay_scans(recorded, result.t_ns, result.truth, run.grid, world.laser,
+                        seed=world.scan_noise_seed, scan_period_ns=period_ns)
 
 
 if __name__ == '__main__':
