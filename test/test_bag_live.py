@@ -45,19 +45,20 @@ def runs(values):
     return [(i, v) for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
 
 
-def input_bound(node_u, replay_u):
+def input_bound(node_u, replay_u, dth0=0.0, p0=0.0):
     """
     Return per-tick (heading difference [rad], position bound [m]) of two input sequences.
 
     Unicycle: the input u_k = (v_k, omega_k), applied over the step that tick k closes, is
-    the body twist; both runs start from the same state at tick 0 and draw the same process
-    noise (additive), which cancels. The headings then differ by exactly
-    dth_n = sum_{k<=n} (omega1_k - omega2_k) dt, linear within each step, and with
+    the body twist; at tick 0 the runs differ by the heading ``dth0`` [rad] and a position
+    ``p0`` [m] apart, and draw the same process noise (additive), which cancels. The
+    headings then differ by exactly
+    dth_n = dth0 + sum_{k<=n} (omega1_k - omega2_k) dt, linear within each step, and with
     p1 - p2 = int (v1 - v2) e(th1) + v2 (e(th1) - e(th2)) dt and |e(a) - e(b)| <= |a - b|,
-    |p1 - p2|_n <= sum_{k<=n} dt (|v1_k - v2_k| + |v2_k| max(|dth_{k-1}|, |dth_k|)).
+    |p1 - p2|_n <= p0 + sum_{k<=n} dt (|v1_k - v2_k| + |v2_k| max(|dth_{k-1}|, |dth_k|)).
     A bound, not an estimate: no first-order term dropped, no assumption on the timing.
     """
-    dth, bound = [0.0], [0.0]
+    dth, bound = [dth0], [p0]
     for (v2, w2), (v1, w1) in zip(node_u[1:], replay_u[1:]):
         d = dth[-1] + (w1 - w2) * DT
         bound.append(bound[-1] + DT * (abs(v1 - v2) + abs(v2) * max(abs(dth[-1]), abs(d))))
@@ -129,15 +130,21 @@ def test_record_sim_node_and_regress(tmp_path):
     # The raw commands replayed in-process, as regress does, against the node's record.
     result = run_replay(regress.build_parser().parse_args([str(bag), '--command', 'cmd_vel']),
                         label='regress')
-    t_ns = result.t_ns.tolist()
-    assert len(t_ns) > 100 and all(t in applied for t in t_ns), 'ticks without their input'
+    # From the first compared tick whose input the recorder has (it may have matched
+    # cmd_input_applied a few ticks after odom), every tick and its input.
+    all_ns = result.t_ns.tolist()
+    n0 = next(i for i, t in enumerate(all_ns) if t in applied)
+    t_ns = all_ns[n0:]
+    assert n0 <= 25 and len(t_ns) > 100 and all(t in applied for t in t_ns), (n0, len(t_ns))
     assert all(b - a == round(DT * 1e9) for a, b in zip(t_ns, t_ns[1:])), 'ticks missing'
     node_u = [applied[t] for t in t_ns]
-    replay_u = [tuple(u) for u in result.u_applied.tolist()]
+    replay_u = [tuple(u) for u in result.u_applied[n0:].tolist()]
     assert set(node_u) == {(0.0, 0.0), (0.75, 0.8), (0.75, -1.0)}, set(node_u)
     assert set(replay_u) == set(node_u), set(replay_u)
-    dth, bound = input_bound(node_u, replay_u)
-    position, heading = errors(result)
+    position, heading = (e[n0:] for e in errors(result))
+    dyaw = float(result.pose[n0, 2] - result.recorded_pose[n0, 2])
+    dth, bound = input_bound(node_u, replay_u, math.remainder(dyaw, math.tau),
+                             float(position[0]))
     for n, (e_p, e_h) in enumerate(zip(position.tolist(), heading.tolist())):
         assert abs(e_h - abs(math.remainder(dth[n], math.tau))) <= 1e-9, (n, e_h, dth[n])
         assert e_p <= bound[n] + 1e-9, (n, e_p, bound[n])
