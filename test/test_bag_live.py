@@ -131,17 +131,20 @@ def test_record_sim_node_and_regress(tmp_path):
     result = run_replay(regress.build_parser().parse_args([str(bag), '--command', 'cmd_vel']),
                         label='regress')
     # From the first compared tick whose input the recorder has (it may have matched
-    # cmd_input_applied a few ticks after odom), every tick and its input.
+    # cmd_input_applied a few ticks after odom) to the last (stopped between a tick's odom
+    # and its cmd_input_applied), every tick and its input.
     all_ns = result.t_ns.tolist()
     n0 = next(i for i, t in enumerate(all_ns) if t in applied)
-    t_ns = all_ns[n0:]
-    assert n0 <= 25 and len(t_ns) > 100 and all(t in applied for t in t_ns), (n0, len(t_ns))
+    n1 = max(i for i, t in enumerate(all_ns) if t in applied) + 1
+    t_ns = all_ns[n0:n1]
+    assert n0 <= 25 and len(all_ns) - n1 <= 25 and len(t_ns) > 100, (n0, n1, len(all_ns))
+    assert all(t in applied for t in t_ns), 'ticks without their input'
     assert all(b - a == round(DT * 1e9) for a, b in zip(t_ns, t_ns[1:])), 'ticks missing'
     node_u = [applied[t] for t in t_ns]
-    replay_u = [tuple(u) for u in result.u_applied[n0:].tolist()]
+    replay_u = [tuple(u) for u in result.u_applied[n0:n1].tolist()]
     assert set(node_u) == {(0.0, 0.0), (0.75, 0.8), (0.75, -1.0)}, set(node_u)
     assert set(replay_u) == set(node_u), set(replay_u)
-    position, heading = (e[n0:] for e in errors(result))
+    position, heading = (e[n0:n1] for e in errors(result))
     dyaw = float(result.pose[n0, 2] - result.recorded_pose[n0, 2])
     dth, bound = input_bound(node_u, replay_u, math.remainder(dyaw, math.tau),
                              float(position[0]))
