@@ -168,8 +168,11 @@ def test_head_on_robots_stop_two_radii_apart_and_count_collisions(fleet, probe):
     diag = probe.wait_for(
         'diagnostics', DiagnosticArray, lambda d: all(
             int(robot_values(d, n)['collisions']) > 10 for n in X0), timeout=20.0)[-1]
+    # Stamped after that count (a loaded probe may still hold truths from before the stop).
+    after = stamp_nanoseconds(diag.header.stamp)
     probe.clear()
-    truths = {n: probe.wait_for(f'{n}/ground_truth', Odometry, count=2)[-2:] for n in X0}
+    truths = {n: probe.wait_for(f'{n}/ground_truth', Odometry, lambda m: stamp_nanoseconds(
+        m.header.stamp) >= after, count=2)[-2:] for n in X0}
     stamps = {n: [stamp_nanoseconds(m.header.stamp) for m in ms] for n, ms in truths.items()}
     # Held: not moving, zero twist.
     for name, (first, last) in truths.items():
@@ -197,9 +200,11 @@ def test_head_on_robots_stop_two_radii_apart_and_count_collisions(fleet, probe):
     back.linear.x = -V
     pubs['a'].publish(back)
     deliver(pubs['a'])
-    probe.wait_for('a/ground_truth', Odometry,
-                   lambda m: m.pose.pose.position.x < a[0] - 0.2, timeout=10.0)
+    away = probe.wait_for('a/ground_truth', Odometry,
+                          lambda m: m.pose.pose.position.x < a[0] - 0.2, timeout=10.0)[0]
+    away_ns = stamp_nanoseconds(away.header.stamp)
     probe.clear('diagnostics')
-    counts = [int(robot_values(d, 'a')['collisions'])
-              for d in probe.wait_for('diagnostics', DiagnosticArray, count=2, timeout=5.0)]
+    counts = [int(robot_values(d, 'a')['collisions']) for d in probe.wait_for(
+        'diagnostics', DiagnosticArray,
+        lambda d: stamp_nanoseconds(d.header.stamp) > away_ns, count=2)[:2]]
     assert counts[0] == counts[1] >= int(robot_values(diag, 'a')['collisions'])
