@@ -209,6 +209,23 @@ def test_reset_epoch_reanchors(tmp_path):
     assert compare(result).max_position_error <= 1e-9
 
 
+def test_odometry_recorded_before_the_first_applied_input_is_not_replayed(tmp_path):
+    """A recorder that matched odom 3 ticks before cmd_vel_applied: start at the tick before."""
+    v, w, n, m = 0.3, 0.5, 60, 4  # the first applied input recorded is tick m's
+    odom, applied = [], []
+    for k in range(1, n + 1):
+        stamp = T0 + k * DT_NS
+        odom.append((stamp, *arc(ORIGIN, v, w, k * DT), v, w))
+        if k >= m:
+            applied.append((stamp, v, w, v, w, 0.0))
+    write_bag(tmp_path / 'b', odom=odom, cmd_vel_applied=applied)
+    result = _replay(tmp_path / 'b', RobotSpec(model='unicycle', x0=(0.0, 0.0, 0.0)))
+    assert result.t_ns[0] == T0 + m * DT_NS and len(result.t_ns) == n - m + 1
+    assert compare(result).max_position_error <= 1e-9
+    assert compare(result).max_heading_error <= 1e-9
+    assert any('starts at its tick 3, the one before' in note for note in result.recording.notes)
+
+
 def test_initialpose_teleport_reanchors(tmp_path):
     """An epoch change with an initialpose just before it: restart from that pose at rest."""
     v, w, n, m = 0.2, 0.1, 100, 40

@@ -43,7 +43,7 @@ comparison with the recording is ``bag.compare``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Any
 
@@ -131,6 +131,25 @@ def _check(rec: Recording, spec: RobotSpec, start: str) -> tuple[str, Any]:
     return start, model
 
 
+def from_first_input(rec: Recording) -> Recording:
+    """
+    Return the recording from the tick before its first recorded applied input.
+
+    A recorder may match the odometry some ticks before the applied input (discovery under
+    load): the input of those steps is unknown, so the replay from the bag starts at the tick
+    before the first input (whose step that input drives), with a note saying so.
+    """
+    if rec.command_kind != 'applied' or not len(rec.command_ns):
+        return rec
+    first = int(np.searchsorted(rec.odom_ns, rec.command_ns[0])) - 1
+    if first < 1 or len(rec.odom_ns) - first < 2:
+        return rec
+    note = (f'{rec.odom_topic}: the replay starts at its tick {first + 1}, the one before the '
+            f'first recorded input on {rec.command_topic} (the earlier inputs were not recorded)')
+    return replace(rec, odom_ns=rec.odom_ns[first:], odom_pose=rec.odom_pose[first:],
+                   odom_twist=rec.odom_twist[first:], notes=[*rec.notes, note])
+
+
 def _tick_times(rec: Recording, spec: RobotSpec, start: str) -> tuple[np.ndarray, int]:
     """Return the compared tick times and the time the first interval starts from."""
     period_ns = tick_period_ns(spec.publish_rate)
@@ -171,6 +190,8 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
         bag's commands exist but none was applied.
     """
     start, model = _check(rec, spec, start)
+    if start == 'bag':
+        rec = from_first_input(rec)
     engine, noise_skip = engine_at_start(rec, spec, model, start, max_skip)
     engine.set_grid(grid)
     ticks, previous = _tick_times(rec, spec, start)
