@@ -190,7 +190,7 @@ class Driver(Node):
         self.sent = 0
         self.timer = self.create_timer(1.0 / rate, self._on_timer)
 
-    def _message(self, a: float, b: float) -> object:
+    def _message(self, a: float, b: float, stamp: object) -> object:
         if self.kind == 'wheels':
             if self.values_are_wheels:
                 left, right = a, b
@@ -200,7 +200,7 @@ class Driver(Node):
             return Float64MultiArray(data=[left, right])
         if self.kind == 'ackermann':
             cmd = _ackermann_type()()
-            cmd.header.stamp = self.get_clock().now().to_msg()
+            cmd.header.stamp = stamp
             cmd.drive.speed, cmd.drive.steering_angle = float(a), float(b)
             return cmd
         twist = Twist()
@@ -209,7 +209,7 @@ class Driver(Node):
         if self.kind == 'twist':
             return twist
         msg = TwistStamped()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp
         msg.twist = twist
         return msg
 
@@ -217,6 +217,9 @@ class Driver(Node):
         if self.done:
             return
         now = time.monotonic()
+        # The stamp is read with the profile's time: a slow first tick (its log line) must not
+        # put the later stamps closer to the first than the profile's times are.
+        stamp = self.get_clock().now().to_msg()
         if self.t_start is None:
             if self.matched_at is None:
                 if self.publisher.get_subscription_count() < self.min_subscribers and \
@@ -232,10 +235,10 @@ class Driver(Node):
                 f'sending on {self.publisher.topic_name} for {self.duration:g} s')
         t = now - self.t_start
         if t >= self.duration:
-            self.publisher.publish(self._message(0.0, 0.0))
+            self.publisher.publish(self._message(0.0, 0.0, stamp))
             self.done = True
             return
-        self.publisher.publish(self._message(*self.profile(t)))
+        self.publisher.publish(self._message(*self.profile(t), stamp))
         self.sent += 1
 
 
