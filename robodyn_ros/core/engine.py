@@ -461,6 +461,20 @@ class TickEngine:
             blocked = True
             counts.collisions += 1
         clipped = step.clipped or twist_clipped
+        fresh = self.count_step(clipped)
+        x = sim.state_list
+        u = step.u_applied_list
+        odom, u_measured = self._odometry.update(x, u, self._step_dt, moved=not blocked)
+        return x, u, odom, u_measured, blocked, clipped, fresh
+
+    def count_step(self, clipped: bool) -> bool:
+        """
+        Count a step taken (clipped or not); return whether its command was fresh.
+
+        A clipped step counts as a limited tick, and as a clipped command once per command.
+        The fleet's array path calls it too, so both count a step the same way.
+        """
+        counts = self.counts
         fresh = self._fresh
         if clipped:
             counts.limited_ticks += 1
@@ -468,10 +482,7 @@ class TickEngine:
                 counts.clipped += 1
         self._fresh = False
         counts.steps += 1
-        x = sim.state_list
-        u = step.u_applied_list
-        odom, u_measured = self._odometry.update(x, u, self._step_dt, moved=not blocked)
-        return x, u, odom, u_measured, blocked, clipped, fresh
+        return fresh
 
     def _twists(self, x: list[float], u: list[float], odom: list[float],
                 u_measured: list[float], blocked: bool) -> tuple:

@@ -397,15 +397,8 @@ class FleetEngine:
             s._u = ui
             s.ticks += 1
             s.time += dt
-            counts = e.counts
-            fresh = e._fresh
             clip = cl or tcl
-            if clip:
-                counts.limited_ticks += 1
-                if fresh:
-                    counts.clipped += 1
-            e._fresh = False
-            counts.steps += 1
+            fresh = e.count_step(clip)
             results[name] = TickResult(xi, ui, tw, clip, out, None, fresh, e.epoch, list(xi),
                                        tw, False, (0.0, 0.0, 0.0))
 
