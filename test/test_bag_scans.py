@@ -14,6 +14,7 @@ from geometry_msgs.msg import Twist
 import numpy as np
 import pytest
 from robodyn_ros.bag import BagReader
+from robodyn_ros.bag.recording import load_recording
 from robodyn_ros.bag.scans import load_scans, ulp_distance
 from rosproc import deliver, exe_path, RosProcess, sim_session
 import scenes
@@ -67,10 +68,16 @@ def test_replay_recomputes_the_recorded_noisy_scans(tmp_path):
     assert skipped >= 5  # the node had scanned before the recorder started
     with BagReader(bag) as reader:
         recorded = load_scans(reader)
+        rec = load_recording(reader)
     with BagReader(out) as reader:
         replayed = load_scans(reader)
-    assert len(recorded.stamps) >= 30 and set(replayed.stamps) <= set(recorded.stamps)
-    assert len(replayed.stamps) >= len(recorded.stamps) - 1  # all but one at the start tick
+    # The replay starts at the last odom tick before the first recorded applied input (the
+    # recorder may match cmd_input_applied a few ticks after odom): every scan from there on.
+    before = rec.odom_ns[rec.odom_ns < rec.command_ns[0]]
+    start_ns = before[-1] if len(before) else rec.odom_ns[0]
+    expected = recorded.stamps[recorded.stamps >= start_ns]
+    assert len(expected) >= 30 and set(replayed.stamps) <= set(expected)
+    assert len(replayed.stamps) >= len(expected) - 1  # all but one at the start tick
     same = np.isin(recorded.stamps, replayed.stamps)
     assert np.max(ulp_distance(replayed.ranges, recorded.ranges[same])) <= 1
     assert replayed.frame_id == recorded.frame_id
