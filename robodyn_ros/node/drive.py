@@ -53,6 +53,7 @@ from ..core.models import resolve_params
 
 PROFILES = ('constant', 'circle', 'figure-eight', 'square', 'step', 'ramp', 'slalom')
 TYPES = ('twist', 'stamped', 'wheels', 'ackermann')
+STAMPED = ('stamped', 'ackermann')  # the kinds whose messages carry a header stamp
 DEFAULT_TOPICS = {'wheels': 'wheel_speeds', 'ackermann': 'ackermann_cmd'}  # else cmd_vel
 
 Profile = Callable[[float], tuple[float, float]]
@@ -218,8 +219,9 @@ class Driver(Node):
             return
         now = time.monotonic()
         # The stamp is read with the profile's time: a slow first tick (its log line) must not
-        # put the later stamps closer to the first than the profile's times are.
-        stamp = self.get_clock().now().to_msg()
+        # put the later stamps closer to the first than the profile's times are. Only the
+        # stamped kinds carry one.
+        stamp = self.get_clock().now().to_msg() if self.kind in STAMPED else None
         if self.t_start is None:
             if self.matched_at is None:
                 if self.publisher.get_subscription_count() < self.min_subscribers and \
