@@ -118,14 +118,16 @@ class NodeFleet:
         except CoreError as exc:
             raise ParamError(f'robot {name!r}: {exc}') from None
         prefix = name + '/'
-        outputs = RobotOutputs(node, cfg, prefix=prefix, shared_tf=True)
-        intake = CommandIntake(node, engine, cfg=cfg, prefix=prefix, cmd_node=self._cmd_node)
+        # No QoS event handlers per robot (outputs.NO_PUBLISHER_EVENTS: the executor's cost).
+        outputs = RobotOutputs(node, cfg, prefix=prefix, shared_tf=True, events=False)
+        intake = CommandIntake(node, engine, cfg=cfg, prefix=prefix, cmd_node=self._cmd_node,
+                               events=False)
         service = node.create_service(
             Trigger, prefix + 'reset',
             lambda request, response, name=name: self._on_reset(name, response), **self._qos())
         engine.set_grid(self.maps.grid)
         world = WorldIO(node, cfg, self.maps, prefix=prefix,
-                        first_scan=self._added % cfg.world.scan_every)
+                        first_scan=self._added % cfg.world.scan_every, events=False)
         self._added += 1
         self.robots[name] = FleetRobot(name, cfg, engine, intake, outputs, service, world)
 

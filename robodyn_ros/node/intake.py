@@ -22,7 +22,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from .convert import all_finite, pose_values, twist_values
-from .outputs import QOS
+from .outputs import event_kwargs, QOS
 from .params import MAX_POSITION, ParamError
 from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
@@ -63,12 +63,14 @@ class CommandIntake:
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
     :param cmd_node: the helper node to take commands on, shared by a fleet's robots (default:
         one of its own).
+    :param events: the ``initialpose`` subscription gets rclpy's default QoS event handlers
+        (False: none, a fleet's robots, see ``outputs.NO_SUBSCRIPTION_EVENTS``).
     """
 
     MAX_TAKE = 50  # commands taken per topic and tick (the DDS queue holds the last 10)
 
     def __init__(self, node: Any, engine: TickEngine, *, cfg: Any = None, prefix: str = '',
-                 cmd_node: Node | None = None) -> None:
+                 cmd_node: Node | None = None, events: bool = True) -> None:
         self._node = node
         self._engine = engine
         self._reset_wall_ns = 0  # [ns, system clock] of the last ~/reset or initialpose
@@ -87,7 +89,8 @@ class CommandIntake:
         if cfg.robot.model == 'diff_drive':
             self._poll(Float64MultiArray, prefix + 'wheel_speeds', self._on_wheels)
         self._pose_sub = node.create_subscription(
-            PoseWithCovarianceStamped, prefix + 'initialpose', self._on_initialpose, QOS)
+            PoseWithCovarianceStamped, prefix + 'initialpose', self._on_initialpose, QOS,
+            **event_kwargs(events, subscription=True))
 
     def destroy(self) -> None:
         """Destroy the helper node (if it is this robot's own)."""

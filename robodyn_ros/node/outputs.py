@@ -31,6 +31,7 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from robodyn_ros.cdr_patch import PatchTemplate
@@ -44,7 +45,8 @@ from ..core.commands import wheel_rates
 from ..core.engine import TickResult
 from ..core.frames import yaw_to_quaternion
 
-__all__ = ['QOS', 'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
+__all__ = ['QOS', 'NO_PUBLISHER_EVENTS', 'NO_SUBSCRIPTION_EVENTS', 'event_kwargs',
+           'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
            'APPLIED_FIELDS', 'RobotOutputs', 'FleetOutputs']
 
 #: QoS of every per-tick output and of the command inputs: reliable, keep-last 10.
@@ -53,6 +55,23 @@ QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: tf2_ros's TransformBroadcaster QoS (DynamicBroadcasterQoS): reliable, keep-last 100, volatile.
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: A fleet's per-robot publishers and subscriptions register no QoS event handlers. rclpy's
+#: default ones (incompatible QoS, incompatible type: a warning on this side; the other side
+#: logs its own) are two waitables per entity, and the executor walks every waitable in Python
+#: on each wake-up, with a list membership test per waitable: 14 per robot, so at 1000 robots
+#: one wake-up took over a second of the GIL, which the tick thread then shared
+#: (doc/fleet.md, Performance).
+NO_PUBLISHER_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+NO_SUBSCRIPTION_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+
+
+def event_kwargs(events: bool, subscription: bool = False) -> dict[str, Any]:
+    """Return create_publisher / create_subscription keywords: rclpy's defaults, or none."""
+    if events:
+        return {}
+    return {'event_callbacks': NO_SUBSCRIPTION_EVENTS if subscription else NO_PUBLISHER_EVENTS}
+
 
 #: Per-tick fields of the serialised messages (PatchedMessage): the header stamp, ...
 STAMP_FIELDS = (('header.stamp.sec', 'i'), ('header.stamp.nanosec', 'I'))
@@ -123,17 +142,21 @@ class RobotOutputs:
     :param shared_tf: the node publishes this robot's transforms (``transforms``: odom ->
         base and map -> odom) in one TFMessage with the other robots' (a fleet); else this
         robot publishes its own on /tf.
+    :param events: the publishers get rclpy's default QoS event handlers (False: none, a
+        fleet's robots, see ``NO_PUBLISHER_EVENTS``).
     """
 
     def __init__(self, node: Any, cfg: SimConfig, *, prefix: str = '',
-                 shared_tf: bool = False) -> None:
+                 shared_tf: bool = False, events: bool = True) -> None:
         self._node = node
-        self._odom_pub = node.create_publisher(Odometry, prefix + 'odom', QOS)
-        self._pose_pub = node.create_publisher(PoseStamped, prefix + 'pose', QOS)
-        self._joint_pub = node.create_publisher(JointState, prefix + 'joint_states', QOS)
-        self._applied_pub = node.create_publisher(TwistStamped, prefix + 'cmd_vel_applied', QOS)
+        kw = event_kwargs(events)
+        self._odom_pub = node.create_publisher(Odometry, prefix + 'odom', QOS, **kw)
+        self._pose_pub = node.create_publisher(PoseStamped, prefix + 'pose', QOS, **kw)
+        self._joint_pub = node.create_publisher(JointState, prefix + 'joint_states', QOS, **kw)
+        self._applied_pub = node.create_publisher(TwistStamped, prefix + 'cmd_vel_applied', QOS,
+                                                  **kw)
         self._input_pub = node.create_publisher(Float64MultiArray, prefix + APPLIED_INPUT_TOPIC,
-                                                QOS)
+                                                QOS, **kw)
         self._joints = JointState()
         # One stamp object shared by joint_states and TF (a message field holds a reference).
         self._stamp = self._joints.header.stamp

@@ -28,7 +28,7 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
-from .outputs import ODOM_FIELDS, tf_message_type
+from .outputs import event_kwargs, ODOM_FIELDS, tf_message_type
 from .params import ParamError, SimConfig, WorldConfig
 from .patched import PatchedMessage
 from ..core.errors import CoreError
@@ -144,19 +144,23 @@ class WorldIO:
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
     :param first_scan: ticks before the first scan, counted from 1 (a fleet staggers its
         robots' scans over the ``scan_every`` ticks, so they do not all cost the same tick).
+    :param events: the publishers get rclpy's default QoS event handlers (False: none, a
+        fleet's robots, see ``outputs.NO_PUBLISHER_EVENTS``).
     """
 
     def __init__(self, node: Any, cfg: SimConfig, maps: MapIO, *, prefix: str = '',
-                 first_scan: int = 0) -> None:
+                 first_scan: int = 0, events: bool = True) -> None:
         self._node = node
         self._maps = maps
         world = cfg.world
         self._rng = np.random.default_rng(world.scan_noise_seed)
         self._scan_tick = -first_scan
         self.scans = 0
-        self._scan_pub = node.create_publisher(LaserScan, prefix + 'scan', SCAN_QOS) \
+        kw = event_kwargs(events)
+        self._scan_pub = node.create_publisher(LaserScan, prefix + 'scan', SCAN_QOS, **kw) \
             if world.laser is not None else None
-        self._truth_pub = node.create_publisher(Odometry, prefix + 'ground_truth', SCAN_QOS)
+        self._truth_pub = node.create_publisher(Odometry, prefix + 'ground_truth', SCAN_QOS,
+                                                **kw)
         self.configure(cfg)
 
     def remove(self) -> None:
