@@ -27,13 +27,19 @@ CODES = {'d': 'double', 'i': 'int32', 'I': 'uint32'}
 """The struct codes a patched field may have."""
 
 
-def sentinel(code: str, index: int) -> Any:
-    """Return a value of field ``index`` whose packed bytes are unlikely elsewhere in a message."""
+def sentinel(code: str, index: int, family: int = 0) -> Any:
+    """
+    Return a value of field ``index`` whose packed bytes are unlikely elsewhere in a message.
+
+    ``family`` 0 or 1: two sets of sentinels, no value of one in the other (the template
+    confirms each offset with the second set, see ``PatchTemplate``).
+    """
     if code == 'd':
-        return struct.unpack('<d', struct.pack('<Q', 0x5EA5C0DE00000000 + 0x1000 * index + 1))[0]
+        high = (0x5EA5C0DE, 0x6EA5C0DE)[family]
+        return struct.unpack('<d', struct.pack('<Q', (high << 32) + 0x1000 * index + 1))[0]
     if code == 'i':
-        return 0x2EA5C000 + index
-    return 0x3A5AC000 + index
+        return (0x2EA5C000, 0x1EA5C000)[family] + index
+    return (0x3A5AC000, 0x4A5AC000)[family] + index
 
 
 class PatchTemplate:
@@ -41,14 +47,20 @@ class PatchTemplate:
     The bytes of one message, serialised once, with ``codes`` fields rewritten per render.
 
     :param codes: The struct code of each patched field, in the order ``render`` takes values.
-    :param serialize: Called once with the sentinel values (one per field, in that order); it
-        sets them on the template message and returns the message's serialised bytes.
+    :param serialize: Called twice, with two sets of sentinel values (one per field, in that
+        order); it sets them on the template message and returns the message's serialised
+        bytes.
     :param names: The fields' names, for messages (default: their indices).
 
     :raises ValueError: An unknown struct code.
 
-    When the bytes are not little-endian plain CDR or a sentinel is not found exactly once,
-    :attr:`ready` is False (``reason`` says why) and the caller serialises each message itself.
+    A field's offset is the one place where its sentinel of the first set is in the first
+    serialisation AND its sentinel of the second set in the second. Bytes a serialiser leaves
+    uninitialised (FastCDR's alignment padding) may hold a stale sentinel from an earlier
+    buffer: with a TFMessage of 1000 transforms, a sentinel was "found twice" in 12 of 30
+    serialisations; such a copy does not follow the second set. When the bytes are not
+    little-endian plain CDR or a field has not exactly one such offset, :attr:`ready` is False
+    (``reason`` says why) and the caller serialises each message itself.
     """
 
     def __init__(self, codes: Sequence[str], serialize: Callable[[list[Any]], bytes],
@@ -69,15 +81,23 @@ class PatchTemplate:
         if data[:2] != CDR_LE:
             self.reason = f'not little-endian plain CDR (header {bytes(data[:2])!r})'
             return
+        check = serialize([sentinel(code, index, 1) for index, code in enumerate(codes)])
         for index, code in enumerate(codes):
             packer = struct.Struct('<' + code)
             pattern = packer.pack(self.sentinels[index])
+            confirm = packer.pack(sentinel(code, index, 1))
+            found = []
             offset = data.find(pattern)
-            if offset < 0 or data.find(pattern, offset + 1) >= 0:
-                self.reason = f'field {labels[index]}: sentinel found {data.count(pattern)} times'
+            while offset >= 0:
+                if check[offset:offset + packer.size] == confirm:
+                    found.append(offset)
+                offset = data.find(pattern, offset + 1)
+            if len(found) != 1:
+                self.reason = (f'field {labels[index]}: sentinel found {len(found)} times '
+                               f'({data.count(pattern)} before the check)')
                 return
-            self._packers.append((packer.pack_into, offset))
-            self.offsets.append(offset)
+            self._packers.append((packer.pack_into, found[0]))
+            self.offsets.append(found[0])
         self._buffer = bytearray(data)
 
     @property

@@ -8,6 +8,8 @@ which rclpy's executor walks in Python on every wake-up (doc/fleet.md, Performan
 single-robot node keeps rclpy's defaults.
 """
 
+import math
+
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -67,5 +69,71 @@ def test_one_robot_keeps_rclpy_default_event_handlers(context):
         odom = [p for p in node.publishers if p.topic_name == '/odom']
         assert len(odom) == 1 and odom[0].event_handlers
         assert set(odom[0].event_handlers) <= set(node.waitables)
+    finally:
+        node.destroy_node()
+
+
+class Recorder:
+    """Stands in for a publisher's rclpy handle: records the bytes published through it."""
+
+    def __init__(self):
+        """Start with nothing published."""
+        self.published = []
+
+    def __enter__(self):
+        """Enter as the handle does (marks it in use)."""
+        return self
+
+    def __exit__(self, *exc):
+        """Leave; exceptions propagate."""
+        return False
+
+    def publish_raw(self, data):
+        """Record one serialised message."""
+        self.published.append(bytes(data))
+
+
+def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
+    # Three robots with different frames (so different message lengths and offsets) and one
+    # with the ground truth off: each published ground truth deserialises to the Odometry
+    # built here from the tick's true state and body twist; the robot with it off is not in
+    # the batch and publishes nothing.
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    per_robot = {'bb.base_frame_id': 'base_footprint', 'c.publish_ground_truth': False}
+    node = make_node(context, ['a', 'bb', 'c'], model='unicycle', step_mode=True,
+                     publish_joint_states=False, **per_robot)
+    try:
+        fleet = node.fleet
+        batch = fleet._batch
+        assert batch is not None and batch.truth_rows == [0, 1]
+        recorders = [Recorder(), Recorder()]
+        batch._truth_handles = recorders
+        results = []
+        tick = fleet.engine.tick
+        fleet.engine.tick = lambda t: results.append(tick(t)) or results[-1]
+        t0 = 10 ** 12 + 1
+        for name, (v, w) in zip(['a', 'bb', 'c'], [(0.5, 0.3), (-0.2, -1.1), (1.0, 0.0)]):
+            fleet.robots[name].engine.offer_twist(v, w, t0)
+        for k in range(1, 4):
+            fleet.tick(t0 + k * 100_000_000)
+        assert len(results) == 3
+        for recorder, name, child in zip(recorders, ['a', 'bb'], ['a/base_link',
+                                                                  'bb/base_footprint']):
+            assert len(recorder.published) == 3
+            for k, (data, result) in enumerate(zip(recorder.published, results), start=1):
+                got = deserialize_message(data, Odometry)
+                expected = Odometry()
+                sec, nanosec = divmod(t0 + k * 100_000_000, 10 ** 9)
+                expected.header.stamp.sec, expected.header.stamp.nanosec = sec, nanosec
+                expected.header.frame_id, expected.child_frame_id = 'map', child
+                x, y, yaw = result[name].state[:3]
+                p = expected.pose.pose
+                p.position.x, p.position.y = x, y
+                p.orientation.z, p.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+                t = expected.twist.twist
+                t.linear.x, t.linear.y, t.angular.z = result[name].twist
+                assert got == expected
+        assert results[-1]['a'].twist[0] == 0.5 and results[-1]['a'].state[2] != 0.0
     finally:
         node.destroy_node()

@@ -109,9 +109,47 @@ def test_fallback_sets_the_message(monkeypatch):
 def test_bad_struct_code_and_sentinels_are_distinct():
     with pytest.raises(ValueError):
         PatchedMessage(_pose(), [('pose.position.x', 'f')])
-    patterns = [struct.pack('<' + code, _sentinel(code, i))
-                for i, (_, code) in enumerate(ODOM_FIELDS)]
+    patterns = [struct.pack('<' + code, _sentinel(code, i, family))
+                for family in (0, 1) for i, (_, code) in enumerate(ODOM_FIELDS)]
     assert len(set(patterns)) == len(patterns)
+
+
+def _fake_cdr(values, stale=None):
+    """
+    Return plain-CDR-like bytes: header, 4 padding bytes, int32, padding, two float64.
+
+    The padding after the header holds ``stale`` bytes (uninitialised memory that kept an old
+    value) or zeros. Offsets: int32 at 8, the floats at 16 and 24.
+    """
+    pad = stale if stale is not None else bytes(4)
+    return (b'\x00\x01\x00\x00' + pad + struct.pack('<i', values[0]) + bytes(4)
+            + struct.pack('<dd', values[1], values[2]))
+
+
+def test_a_stale_sentinel_in_uninitialised_padding_does_not_hide_the_field():
+    # The padding holds the first set's sentinel of field 0 in every serialisation, as a
+    # buffer reused from an earlier serialisation may: the field is still found at 8.
+    from robodyn_ros.cdr_patch import PatchTemplate
+    codes = ['i', 'd', 'd']
+    stale = struct.pack('<i', _sentinel('i', 0))
+    template = PatchTemplate(codes, lambda values: _fake_cdr(values, stale))
+    assert template.ready, template.reason
+    assert template.offsets == [8, 16, 24]
+    data = template.render(-7, 1.5, -0.0)
+    assert struct.unpack_from('<i', data, 8) == (-7,)
+    assert struct.unpack_from('<dd', data, 16) == (1.5, -0.0)
+
+
+def test_a_field_written_twice_is_not_patched():
+    # A value the serialiser really writes at two places (both sets follow it) is refused.
+    from robodyn_ros.cdr_patch import PatchTemplate
+
+    def twice(values):
+        return _fake_cdr(values, struct.pack('<i', values[0]))
+
+    template = PatchTemplate(['i', 'd', 'd'], twice)
+    assert not template.ready
+    assert 'sentinel found 2 times' in template.reason
 
 
 def test_a_batch_of_templates_renders_each_robots_message():

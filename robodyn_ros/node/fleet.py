@@ -35,7 +35,7 @@ import numpy as np
 from std_srvs.srv import Trigger
 
 from .diagnostics import robot_status
-from .intake import CommandIntake, make_command_node
+from .intake import CommandIntake, make_command_node, take_polled
 from .outputs import FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
 from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
                      SimConfig, split_robot_param, start_up_robot_values)
@@ -97,6 +97,7 @@ class NodeFleet:
             tf_message, '/tf', TF_QOS)
         self._tf_batch = None
         self._batch: FleetOutputs | None = None
+        self._polls: list = []  # every robot's command topics (intake.take_polled)
         for name, cfg in configs.items():
             self._add(name, cfg)
         self._rebuild_tf()
@@ -162,15 +163,18 @@ class NodeFleet:
 
     def _rebuild_tf(self) -> None:
         """
-        Build what a tick publishes with; publish /tf_static again if new.
+        Build what a tick takes and publishes with; publish /tf_static again if new.
 
-        One TFMessage holding every robot's reused transforms (their references), and the
-        robots' outputs rendered together (``FleetOutputs``; None where not patchable).
+        Every robot's command topics in one list (``intake.take_polled``), one TFMessage
+        holding every robot's reused transforms (their references), and the robots' outputs
+        and ground truths rendered together (``FleetOutputs``; None where not patchable).
         """
         robots = list(self.robots.values())
+        self._polls = [poll for r in robots for poll in r.intake.polls()]
         self.static_tf.publish([r.world.scan_transform for r in robots])
         tf_rows = [r.cfg.enable_odom_tf and r.outputs.transform is not None for r in robots]
-        batch = FleetOutputs([r.outputs for r in robots], self._tf_message, tf_rows)
+        batch = FleetOutputs([r.outputs for r in robots], self._tf_message, tf_rows,
+                             [r.world.truth for r in robots])
         self._batch = batch if batch.ready else None
         if self._tf_message is None:
             return
@@ -261,9 +265,8 @@ class NodeFleet:
         if self._pending is not None:
             self._apply_pending()
         robots = list(self.robots.values())
-        for robot in robots:
-            if not node.middleware_call(robot.intake.take, stamp_ns):
-                return
+        if not node.middleware_call(take_polled, self._polls, stamp_ns):  # every robot's
+            return
         t0 = time.perf_counter_ns()
         with node.lock:
             results = self.engine.tick(stamp_ns)
@@ -289,7 +292,7 @@ class NodeFleet:
                           f'robot at x={result.state[0]:.3f} y={result.state[1]:.3f}; step not '
                           f'taken ({robot.engine.counts.collisions} so far)')
         if node.middleware_call(self._publish, stamp_ns, out, tf_batch, batch):
-            node.middleware_call(self._publish_world, stamp_ns, out)
+            node.middleware_call(self._publish_world, stamp_ns, out, batch)
         t2 = time.perf_counter_ns()
         self._step_ns.append(t1 - t0)
         self._publish_ns.append(t2 - t1)
@@ -302,9 +305,16 @@ class NodeFleet:
                 for robot in self.robots.values():
                     robot.outputs.joint_state(results[robot.name])
 
+    def _covering(self, out: list, batch: FleetOutputs | None) -> FleetOutputs | None:
+        """Return the batch if it renders exactly the robots of ``out``, else None."""
+        if batch is not None and batch.covers([item[0].outputs for item in out]):
+            return batch
+        return None
+
     def _publish(self, stamp_ns: int, out: list, tf_batch: Any,
                  batch: FleetOutputs | None) -> None:
-        if batch is not None and batch.covers([item[0].outputs for item in out]):
+        batch = self._covering(out, batch)
+        if batch is not None:
             batch.publish(stamp_ns, [item[1] for item in out], [item[2] for item in out],
                           self._tf_pub)
             return
@@ -313,11 +323,20 @@ class NodeFleet:
         if tf_batch is not None:
             self._tf_pub.publish(tf_batch)
 
-    def _publish_world(self, stamp_ns: int, out: list) -> None:
-        """Publish every robot's ground truth and due scan (the others in it as discs)."""
+    def _publish_world(self, stamp_ns: int, out: list, batch: FleetOutputs | None) -> None:
+        """
+        Publish every robot's ground truth and due scan (the others in it as discs).
+
+        The ground truths of the batch's ``truth_rows`` went out with the batch.
+        """
+        batch = self._covering(out, batch)
+        batched = set(batch.truth_rows) if batch is not None else set()
+        if self.maps.grid is None and len(batched) == len(out):
+            return  # no scans without a map, every ground truth published
         discs, rows = self._bodies(out)
-        for robot, result, _ in out:
-            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1))
+        for k, (robot, result, _) in enumerate(out):
+            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1),
+                                truth=k not in batched)
 
     def _bodies(self, out: list) -> tuple[Any, dict[str, int]]:
         """

@@ -27,7 +27,7 @@ from .params import MAX_POSITION, ParamError
 from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
 
-__all__ = ['CommandIntake', 'make_command_node']
+__all__ = ['CommandIntake', 'make_command_node', 'take_polled']
 
 
 def _ackermann_type() -> Any:
@@ -51,6 +51,26 @@ def make_command_node(node: Node) -> Node:
     return Node(f'{node.get_name()}_commands', namespace=node.get_namespace(),
                 context=node.context, use_global_arguments=False, enable_rosout=False,
                 start_parameter_services=False)
+
+
+def take_polled(polls: list[tuple[Any, Any, Any, CommandIntake]], now_ns: int) -> None:
+    """
+    Take the waiting commands of ``polls`` (``CommandIntake.polls``), as ``take`` does.
+
+    A fleet's tick takes every robot's commands in one pass over all robots' polls.
+    """
+    max_take = CommandIntake.MAX_TAKE
+    for take, msg_type, handler, intake in polls:
+        for _ in range(max_take):
+            taken = take(msg_type, False)
+            if taken is None:
+                break
+            msg, info = taken
+            received = info.get('received_timestamp', 0) or time.time_ns()
+            if received < intake._reset_wall_ns:
+                continue
+            intake._received_ns = received
+            handler(msg, now_ns)
 
 
 class CommandIntake:
@@ -128,17 +148,12 @@ class CommandIntake:
         clock skew cannot drop (or keep) commands; a command still in flight at the reset is
         taken as sent after it.
         """
-        for sub, handler in self._polled:
-            for _ in range(self.MAX_TAKE):
-                taken = sub.handle.take_message(sub.msg_type, False)
-                if taken is None:
-                    break
-                msg, info = taken
-                received = info.get('received_timestamp', 0) or time.time_ns()
-                if received < self._reset_wall_ns:
-                    continue
-                self._received_ns = received
-                handler(msg, now_ns)
+        take_polled(self.polls(), now_ns)
+
+    def polls(self) -> list[tuple[Any, Any, Any, CommandIntake]]:
+        """Return (take, message type, handler, self) per topic this takes (``take_polled``)."""
+        return [(sub.handle.take_message, sub.msg_type, handler, self)
+                for sub, handler in self._polled]
 
     # --- refusals ----------------------------------------------------------------------------
 

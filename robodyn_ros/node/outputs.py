@@ -329,13 +329,19 @@ class FleetOutputs:
     Built (under the node's lock) whenever the robots or their configurations change; a tick
     publishes with the instance it took, so it never mixes two configurations.
 
+    Each message goes out through its publisher's rclpy handle (``handle.publish_raw`` inside
+    ``with handle``, what ``Publisher.publish(bytes)`` does without its type checks): at 1000
+    robots a tick publishes some 5000 messages, one Python call each.
+
     :param outputs: the robots' RobotOutputs, in the fleet's order.
     :param tf_message: tf2_msgs/TFMessage, or None (no TF).
     :param tf_rows: for each robot, whether its transform is in the TFMessage.
+    :param truths: for each robot, its ground truth's (template, publisher) (``WorldIO.truth``)
+        or None (not published, or published by the robot's world); default: none.
     """
 
     def __init__(self, outputs: list[RobotOutputs], tf_message: Any,
-                 tf_rows: list[bool]) -> None:
+                 tf_rows: list[bool], truths: list[Any] | None = None) -> None:
         self._outputs = list(outputs)
         self._size = len(outputs)
         # A robot's map -> odom transform (publish_map_odom_tf) goes robot by robot.
@@ -353,9 +359,15 @@ class FleetOutputs:
             sizes.setdefault(len(o._input.template.codes), []).append(k)
         self._inputs = [(index, PatchedBatch([outputs[k]._input.template for k in index]))
                         for index in sizes.values()]
-        self._publishers = [(o._odom_pub.publish, o._pose_pub.publish if o._publish_pose
-                             else None, o._applied_pub.publish, o._input_pub.publish)
+        self._publishers = [(o._odom_pub.handle, o._pose_pub.handle if o._publish_pose
+                             else None, o._applied_pub.handle, o._input_pub.handle)
                             for o in outputs]
+        truths = [None] * len(outputs) if truths is None else list(truths)
+        #: The robots whose ground truth this publishes (the others' worlds publish theirs).
+        self.truth_rows = [k for k, t in enumerate(truths) if t is not None]
+        self._truth = PatchedBatch([truths[k][0] for k in self.truth_rows]) \
+            if self.truth_rows else None
+        self._truth_handles = [truths[k][1].handle for k in self.truth_rows]
         self._tf_index = [k for k, on in enumerate(tf_rows) if on]
         self._tf = None
         if tf_message is not None and self._tf_index:
@@ -396,7 +408,12 @@ class FleetOutputs:
 
     def publish(self, stamp_ns: int, results: list[TickResult],
                 wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:
-        """Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order)."""
+        """
+        Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order).
+
+        Per robot odom, pose, cmd_vel_applied, cmd_input_applied (and joint_states); then the
+        TFMessage; then the ground truths of ``truth_rows``.
+        """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
         # odom, pose and TF are the wheel odometry; cmd_vel_applied the truth's body twist.
         pose = np.array([r.odom[:3] for r in results], dtype=float).reshape(-1, 3)
@@ -417,14 +434,32 @@ class FleetOutputs:
         for (odom_pub, pose_pub, applied_pub, input_pub), o, wheel, odom, pose_data, \
                 applied_data, input_data in zip(self._publishers, self._outputs, wheels, odoms,
                                                 poses, applied, inputs):
-            odom_pub(odom)
+            with odom_pub:
+                odom_pub.publish_raw(odom)
             if pose_pub is not None:
-                pose_pub(pose_data)
-            applied_pub(applied_data)
-            input_pub(input_data)
+                with pose_pub:
+                    pose_pub.publish_raw(pose_data)
+            with applied_pub:
+                applied_pub.publish_raw(applied_data)
+            with input_pub:
+                input_pub.publish_raw(input_data)
             if wheel is not None:
                 o.publish_joints(sec, nanosec, wheel)
         if self._tf is not None:
             index = self._tf_index
             self._tf.write((sec, nanosec, px[index], py[index], qz[index], qw[index]))
             tf_pub.publish(self._tf.tobytes())
+        if self._truth is not None:
+            self._publish_truths(sec, nanosec, [results[k] for k in self.truth_rows])
+
+    def _publish_truths(self, sec: int, nanosec: int, results: list[TickResult]) -> None:
+        """Publish the ground truths (the true state, the body twist) of these robots."""
+        state = np.array([r.state[:3] for r in results], dtype=float).reshape(-1, 3)
+        quats = np.array([yaw_to_quaternion(yaw) for yaw in state[:, 2].tolist()],
+                         dtype=float).reshape(-1, 4)
+        twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
+        truths = self._truth.render((sec, nanosec, state[:, 0], state[:, 1], *quats.T,
+                                     *twist.T))
+        for handle, data in zip(self._truth_handles, truths):
+            with handle:
+                handle.publish_raw(data)

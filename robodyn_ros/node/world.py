@@ -194,19 +194,41 @@ class WorldIO:
                 self.scan_transform = (cfg.robot.base_frame_id, world.scan_frame_id,
                                        spec.mount)
 
-    def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1) -> None:
+    @property
+    def truth(self) -> tuple[Any, Any] | None:
+        """
+        Return (the ground truth's patch template, its publisher), or None.
+
+        None when the ground truth is off or its message is not patchable. A fleet renders
+        every robot's ground truth together from these (``outputs.FleetOutputs``) and then
+        calls ``publish(..., truth=False)``. The template's fields are ``ODOM_FIELDS``
+        (stamp, the true pose, the body twist).
+        """
+        if not self._world.publish_ground_truth or not self._truth.serialised:
+            return None
+        return self._truth.template, self._truth_pub
+
+    @property
+    def scanning(self) -> bool:
+        """Return whether ``publish`` may publish a scan (a laser and a map)."""
+        return self._scan_pub is not None and self._maps.grid is not None
+
+    def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1, *,
+                truth: bool = True) -> None:
         """
         Publish a tick's ground truth and, on every scan_every-th tick, a scan.
 
         :param discs: (K, 3) bodies (x, y, radius) in the map frame the scan sees (a fleet's
             robots with a footprint), or None.
         :param own: the row of ``discs`` that is this robot (left out of its scan), or -1.
+        :param truth: publish the ground truth here (False: the caller published it, from
+            ``truth``).
         """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         x = result.state
         vx, vy, wz = result.twist
         world = self._world
-        if world.publish_ground_truth:
+        if truth and world.publish_ground_truth:
             qx, qy, qz, qw = yaw_to_quaternion(x[2])
             self._truth_pub.publish(self._truth.with_values(sec, nanosec, x[0], x[1], qx, qy,
                                                             qz, qw, vx, vy, wz))
