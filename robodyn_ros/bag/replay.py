@@ -43,7 +43,7 @@ comparison with the recording is ``bag.compare``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 from typing import Any
 
@@ -53,7 +53,7 @@ from robodyn_ros.bag.errors import ReplayError
 from robodyn_ros.bag.feed import Feed
 from robodyn_ros.bag.recording import Recording
 from robodyn_ros.bag.spacing import Spacing, substep_dt, substeps
-from robodyn_ros.bag.start import engine_at_start
+from robodyn_ros.bag.start import engine_at_start, from_first_input
 from robodyn_ros.core import CoreError, get_model, RobotSpec, tick_period_ns, TickEngine
 
 PROGRESS_STEP = 5000
@@ -129,25 +129,6 @@ def _check(rec: Recording, spec: RobotSpec, start: str) -> tuple[str, Any]:
         raise ReplayError(f'{rec.odom_topic} holds {len(rec.odom_ns)} message(s); a replay '
                           'from the bag needs at least two')
     return start, model
-
-
-def from_first_input(rec: Recording) -> Recording:
-    """
-    Return the recording from the tick before its first recorded applied input.
-
-    A recorder may match the odometry some ticks before the applied input (discovery under
-    load): the input of those steps is unknown, so the replay from the bag starts at the tick
-    before the first input (whose step that input drives), with a note saying so.
-    """
-    if rec.command_kind != 'applied' or not len(rec.command_ns):
-        return rec
-    first = int(np.searchsorted(rec.odom_ns, rec.command_ns[0])) - 1
-    if first < 1 or len(rec.odom_ns) - first < 2:
-        return rec
-    note = (f'{rec.odom_topic}: the replay starts at its tick {first + 1}, the one before the '
-            f'first recorded input on {rec.command_topic} (the earlier inputs were not recorded)')
-    return replace(rec, odom_ns=rec.odom_ns[first:], odom_pose=rec.odom_pose[first:],
-                   odom_twist=rec.odom_twist[first:], notes=[*rec.notes, note])
 
 
 def _tick_times(rec: Recording, spec: RobotSpec, start: str) -> tuple[np.ndarray, int]:

@@ -1,15 +1,17 @@
 """
 The engine at a replay's start (a step of ``bag.replay``): state, applied input, noise stream.
 
-From the bag (``start='bag'``): the state of the first recorded odometry (pose, and speed for
-unicycle_dynamic), the input the node applied at that tick (rate limits are relative to it),
-and with process noise the number of draws the node made before the second recorded tick, so
-that a recording started mid-run still replays exactly (``align_noise``). From the
-configuration (``start='config'``): the configured initial pose, a fresh noise generator.
+From the bag (``start='bag'``): the recording from the tick before its first recorded applied input
+(``from_first_input``: the input of earlier steps is unknown), the state of the first recorded
+odometry (pose, and speed for unicycle_dynamic), the input the node applied at that tick (rate
+limits are relative to it), and with process noise the number of draws the node made before the
+second recorded tick, so that a recording started mid-run still replays exactly (``align_noise``).
+From the configuration (``start='config'``): the configured initial pose, a fresh noise generator.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from typing import Any
 
@@ -45,6 +47,25 @@ def engine_at_start(rec: Recording, spec: RobotSpec, model: Any, start: str,
         if u0 is not None:
             engine.set_u_applied(u0)
     return engine, noise_skip
+
+
+def from_first_input(rec: Recording) -> Recording:
+    """
+    Return the recording from the tick before its first recorded applied input.
+
+    A recorder may match the odometry some ticks before the applied input (discovery under
+    load): the input of those steps is unknown, so the replay from the bag starts at the tick
+    before the first input (whose step that input drives), with a note saying so.
+    """
+    if rec.command_kind != 'applied' or not len(rec.command_ns):
+        return rec
+    first = int(np.searchsorted(rec.odom_ns, rec.command_ns[0])) - 1
+    if first < 1 or len(rec.odom_ns) - first < 2:
+        return rec
+    note = (f'{rec.odom_topic}: the replay starts at its tick {first + 1}, the one before the '
+            f'first recorded input on {rec.command_topic} (the earlier inputs were not recorded)')
+    return replace(rec, odom_ns=rec.odom_ns[first:], odom_pose=rec.odom_pose[first:],
+                   odom_twist=rec.odom_twist[first:], notes=[*rec.notes, note])
 
 
 def state_from_odom(model: Any, pose: np.ndarray, twist: np.ndarray) -> list[float]:
