@@ -10,8 +10,9 @@ Stable API (the node, bag and sim-time tests import it; extend, do not break):
   domain and to localhost discovery.
 - ``package_prefix()`` / ``exe_path(name)``: the installed executable
   ``<prefix>/lib/robodyn_ros/<name>``, the prefix found through the ament index
-  (``AMENT_PREFIX_PATH``) as ``ros2 run`` finds it: ``.venv`` under ``./robodyn test``, the
-  workspace's ``install/robodyn_ros`` under ``colcon test`` or a sourced workspace.
+  (``AMENT_PREFIX_PATH``) as ``ros2 run`` finds it: the project's environment under
+  ``./robodyn test``, the workspace's ``install/robodyn_ros`` under ``colcon test`` or a
+  sourced workspace.
 - ``import_optional(module, package)``: import an optional test dependency or skip naming it;
   ``hiding_package(folder, package)``: environment variables under which a child cannot import
   ``package`` (to run a node as where it is not installed).

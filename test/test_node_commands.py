@@ -152,3 +152,42 @@ def test_a_stale_twist_stamped_is_dropped_counted_and_reported():
     assert 'stamped 2.000 s ago, older than cmd_vel_timeout (0.5 s)' in warnings[0][1]
     values = {kv.key: kv.value for kv in robot_status('robodyn_sim', 'r', engine).values}
     assert (values['stale stamped commands'], values['commands rejected']) == ('5', '5')
+
+
+def test_one_robot_and_a_fleet_robot_warn_of_a_refused_step_in_the_same_words():
+    """``warn_step``: the collision and refusal lines of SimNode.tick and NodeFleet.tick."""
+    import numpy as np
+    from robodyn_ros.core import CoreError, OccupancyGrid
+    from robodyn_ros.node.diagnostics import warn_step
+    occupied = np.zeros((40, 40), dtype=bool)
+    occupied[:, 20:] = True  # x >= 1.0 m occupied
+    engine = TickEngine(RobotSpec(model='unicycle', cmd_vel_timeout=0.0, footprint_radius=0.2,
+                                  x0=(0.8, 0.25, 0.0)))
+    engine.set_grid(OccupancyGrid(occupied, 0.05, (0.0, -1.0, 0.0)))
+    engine.offer_twist(0.3, 0.0, NS_PER_S)
+    result = engine.tick(NS_PER_S + 20_000_000)  # 0.8 + 0.006 + 0.2 > 1.0: not taken
+    assert result.blocked and result.state == [0.8, 0.25, 0.0]
+    node = types.SimpleNamespace(lines=[])
+    node.warn = lambda kind, text: node.lines.append((kind, text))
+    warn_step(node, result, 1)
+    warn_step(node, result._replace(refusal=CoreError('u out of domain'), blocked=False), 1,
+              'tb0')
+    warn_step(node, result, 7, 'tb0')
+    warn_step(node, result._replace(blocked=False), 7, 'tb0')  # nothing to say
+    assert node.lines == [
+        ('collision', 'collision: the footprint would hit the map at x=0.800 y=0.250; step not '
+                      'taken (1 so far)'),
+        ('step tb0', 'tb0: command not applied: u out of domain'),
+        ('collision tb0', 'tb0: collision: the footprint would hit the map or another robot at '
+                          'x=0.800 y=0.250; step not taken (7 so far)')]
+
+
+def test_the_log_throttle_lets_one_line_per_period_per_kind_and_counts_the_rest():
+    from robodyn_ros.node.diagnostics import Throttle
+    throttle = Throttle(2.0)
+    assert throttle.due('resets', 10.0) == (0, 0.0)
+    assert throttle.due('resets', 11.0) is None and throttle.due('resets', 11.99) is None
+    assert throttle.due('teleports', 11.5) == (0, 0.0)  # kinds are apart
+    assert throttle.due('resets', 12.0) == (2, 2.0)  # 2 s after the last line: due again
+    assert throttle.due('resets', 13.0) is None
+    assert throttle.due('resets', 14.5) == (1, 2.5)

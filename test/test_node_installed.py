@@ -2,10 +2,10 @@
 The executable the DDS tests start is the installed one, found as ``ros2 run`` finds it.
 
 rosproc resolves ``<prefix>/lib/robodyn_ros/sim_node`` through the ament index
-(``AMENT_PREFIX_PATH``): ``.venv`` under ``./robodyn test``, ``install/robodyn_ros`` under
-``colcon test`` in a workspace. This test checks that the process really runs that file and
-that it serves DDS; test_package_layout runs it under ``colcon test`` and reads the path it
-records (``started_executable`` in the JUnit report) to prove the colcon route.
+(``AMENT_PREFIX_PATH``): the project's environment under ``./robodyn test``,
+``install/robodyn_ros`` under ``colcon test`` in a workspace. This test checks that the process
+really runs that file and that it serves DDS; test_package_layout runs it under ``colcon test`` and
+reads the path it records (``started_executable`` in the JUnit report) to prove the colcon route.
 """
 
 import os

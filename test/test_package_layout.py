@@ -28,13 +28,33 @@ from signal_trials import mask_blocks_stop_signals, SIGNALS, startup_masks, star
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 EXECUTABLES = ('sim_node', 'drive', 'record', 'replay', 'regress', 'plot')
-IGNORED = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__pycache__',
-                                 '*.egg-info', '.pytest_cache')
+
+
+def package_files() -> list[str]:
+    """
+    Return the working tree's files as git sees them: tracked, or new and not ignored.
+
+    What a `git clone` into a workspace's src/ holds (plus uncommitted work); no environment,
+    build output or cache of this checkout. Skips, naming why, outside a git checkout.
+    """
+    try:
+        result = subprocess.run(
+            ['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'], cwd=REPO,
+            capture_output=True, text=True, timeout=60)
+    except FileNotFoundError:
+        pytest.skip('git is not installed: the package files to build are the ones git tracks')
+    if result.returncode != 0:
+        pytest.skip(f'{REPO} is not a git checkout (git ls-files: {result.stderr.strip()}); '
+                    'the package files to build are the ones git tracks')
+    return [name for name in result.stdout.split('\0') if name and (REPO / name).is_file()]
 
 
 def _colcon_build(ws: pathlib.Path, *options: str) -> pathlib.Path:
-    """Copy the working tree into the fresh workspace ``ws`` and `colcon build` it."""
-    shutil.copytree(REPO, ws / 'src' / 'robodyn_ros', ignore=IGNORED)
+    """Copy the package's files into the fresh workspace ``ws`` and `colcon build` it."""
+    src = ws / 'src' / 'robodyn_ros'
+    for name in package_files():
+        (src / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, src / name)
     colcon = pathlib.Path(sys.executable).parent / 'colcon'
     result = subprocess.run(
         [str(colcon), 'build', '--event-handlers', 'console_direct-', *options],
@@ -206,8 +226,8 @@ def test_colcon_test_runs_the_package_tests(workspace):
     `colcon test` runs the package's pytest suite against the colcon-installed package.
 
     Its lint tests and two DDS modules (test_node_installed, test_node_tf) run; the first
-    records which executable it started, which must be the workspace's, not the PyPI route's
-    `.venv` one.
+    records which executable it started, which must be the workspace's, not the one of the
+    PyPI route's environment.
     """
     colcon = pathlib.Path(sys.executable).parent / 'colcon'
     # As the README's native route does it: in the workspace, with install/setup.bash sourced.

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import struct
 
-_CDR_LE = (0x00, 0x01)  # encapsulation id of plain little-endian CDR
+from robodyn_ros.cdr_patch import CDR_LE
+
+_CDR_LE = tuple(CDR_LE)  # the encapsulation id of plain little-endian CDR, as two ints
 _SEC_NSEC = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
 _POSE7 = struct.Struct('<7d')

@@ -9,6 +9,10 @@ real-time factor, and percentiles of tick lateness and period jitter (wall-clock
 and of the latency from a command's arrival to the first tick applying it (every driver).
 Drivers and the tick report into it (``record_lateness``, ``record_latency``); it reads the
 node's ``lock``, ``engine``, ``skipped_ticks``, ``published_ticks`` and ``config``.
+
+Also here, what the node logs about the same events: ``Throttle`` (at most one line per period
+per kind, counting those not logged) and ``warn_step`` (the warnings of one robot's tick: a
+command not applied, a step a collision refused), for one robot and a fleet alike.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from rclpy.clock import Clock, ClockType
 
 from .outputs import QOS
 
-__all__ = ['Diagnostics', 'PERIOD_S', 'robot_status']
+__all__ = ['Diagnostics', 'PERIOD_S', 'robot_status', 'Throttle', 'warn_step']
 
 PERIOD_S = 1.0  # [s, steady clock] between two diagnostics messages
 #: Wall-clock drivers: below this fraction of the target rate (published ticks per second of
@@ -148,3 +152,51 @@ def robot_status(node_name: str, robot: str, engine: Any,
     values.update(extra or {})
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     return status
+
+
+class Throttle:
+    """
+    At most one log line per ``period`` [s] per kind; counts the events not logged between.
+
+    :param period: [s] between two lines of the same kind (the caller's clock).
+    """
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self._last: dict[str, list] = {}  # kind -> [time logged, events not logged since]
+
+    def due(self, kind: str, now: float) -> tuple[int, float] | None:
+        """
+        Return whether a line of ``kind`` is due at ``now``: None if not (the event counted).
+
+        :returns: (events of the kind not logged since the last line, seconds since it);
+            (0, 0.0) for the first line of a kind.
+        """
+        last = self._last.get(kind)
+        if last is not None and now - last[0] < self.period:
+            last[1] += 1
+            return None
+        self._last[kind] = [now, 0]
+        return (0, 0.0) if last is None else (last[1], now - last[0])
+
+
+def warn_step(node: Any, result: Any, collisions: int, robot: str = '') -> None:
+    """
+    Warn (``node.warn``, throttled per kind) of what one robot's tick did not do.
+
+    A command the step refused (the last input, or the state, was held instead) and a step a
+    collision refused. ``robot``: '' for the node's one robot (kinds ``step``, ``collision``;
+    only the map can refuse its step); a fleet robot's name (kinds ``step <robot>``,
+    ``collision <robot>``, the line starting with the name; the map or another robot).
+
+    :param result: the robot's ``core.engine.TickResult``.
+    :param collisions: the robot's collisions so far (its engine's ``counts.collisions``).
+    """
+    who, kind = (f'{robot}: ', f' {robot}') if robot else ('', '')
+    if result.refusal is not None:
+        node.warn('step' + kind, f'{who}command not applied: {result.refusal}')
+    if result.blocked:
+        hit = 'the map or another robot' if robot else 'the map'
+        node.warn('collision' + kind,
+                  f'{who}collision: the footprint would hit {hit} at x={result.state[0]:.3f} '
+                  f'y={result.state[1]:.3f}; step not taken ({collisions} so far)')

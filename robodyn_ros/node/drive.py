@@ -49,7 +49,7 @@ from std_msgs.msg import Float64MultiArray
 from .cmdline import init_rclpy, split_ros_args, stop_on_signals
 from ..core.commands import twist_to_input
 from ..core.errors import CoreError
-from ..core.models import resolve_params
+from ..core.models import get_model, resolve_params
 
 PROFILES = ('constant', 'circle', 'figure-eight', 'square', 'step', 'ramp', 'slalom')
 TYPES = ('twist', 'stamped', 'wheels', 'ackermann')
@@ -264,8 +264,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--period', type=float, default=4.0, help='slalom period [s]')
     parser.add_argument('--rate', type=float, default=50.0, help='publish rate [Hz]')
     parser.add_argument('--duration', type=float, help='seconds (default 10; a file: its end)')
-    parser.add_argument('--wheel-radius', type=float, default=0.033, help='[m] for wheels')
-    parser.add_argument('--wheel-separation', type=float, default=0.160, help='[m] for wheels')
+    wheels = get_model('diff_drive').param_defaults  # sim_node's defaults too
+    parser.add_argument('--wheel-radius', type=float, default=wheels['wheel_radius'],
+                        help='[m] for wheels')
+    parser.add_argument('--wheel-separation', type=float, default=wheels['wheel_separation'],
+                        help='[m] for wheels')
     parser.add_argument('--wait-subscribers', type=float, default=5.0, metavar='S',
                         help='wait up to S seconds for a subscriber before starting')
     parser.add_argument('--min-subscribers', type=int, default=1, metavar='N',

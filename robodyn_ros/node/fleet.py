@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from std_srvs.srv import Trigger
 
-from .diagnostics import robot_status
+from .diagnostics import robot_status, warn_step
 from .intake import CommandIntake, make_command_node
 from .outputs import FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
 from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
@@ -74,7 +74,7 @@ class NodeFleet:
         self._node = node
         self._service_qos = service_qos
         self.robot_values: dict[str, Any] = {}  # per-robot values that are set, by full name
-        for robot in values['robots']:
+        for robot in node.config.robots:
             self.robot_values.update(declare_robot(node, robot))
         configs = fleet_configs(values, self.robot_values, node.get_namespace())
         self.engine = FleetEngine()
@@ -177,15 +177,15 @@ class NodeFleet:
 
     # --- live changes ------------------------------------------------------------------------
 
-    def validate(self, values: dict[str, Any], params: list[Any]) -> tuple:
+    def validate(self, cfg: SimConfig, values: dict[str, Any], params: list[Any]) -> tuple:
         """
-        Validate a live change (the node's values merged, the changed parameters).
+        Validate a live change: the node's new config, its values merged, the changed ones.
 
         :returns: (configs, robot_values) to ``apply``.
         :raises ParamError: the reason, naming the parameter or robot.
         """
         node = self._node
-        robots = values['robots']
+        robots = cfg.robots
         robot_values = dict(self.robot_values)
         for param in params:
             if split_robot_param(param.name, self.robots) is not None:
@@ -278,14 +278,8 @@ class NodeFleet:
             batch = self._batch
         t1 = time.perf_counter_ns()
         for robot, result, _ in out:
-            if result.refusal is not None:
-                node.warn(f'step {robot.name}',
-                          f'{robot.name}: command not applied: {result.refusal}')
-            if result.blocked:
-                node.warn(f'collision {robot.name}',
-                          f'{robot.name}: collision: the footprint would hit the map or another '
-                          f'robot at x={result.state[0]:.3f} y={result.state[1]:.3f}; step not '
-                          f'taken ({robot.engine.counts.collisions} so far)')
+            if result.refusal is not None or result.blocked:
+                warn_step(node, result, robot.engine.counts.collisions, robot.name)
         if node.middleware_call(self._publish, stamp_ns, out, tf_batch, batch):
             node.middleware_call(self._publish_world, stamp_ns, out)
         t2 = time.perf_counter_ns()

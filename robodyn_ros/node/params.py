@@ -56,6 +56,8 @@ NAME_PARAMETERS = ('odom_frame_id', 'base_frame_id', 'tf_frame_prefix', 'left_wh
                    'right_wheel_joint_name', 'map_frame_id', 'scan_frame_id')
 #: The core's defaults of what a robot's engine reads (rate, timeout, steering input, frames).
 _ROBOT = RobotSpec(model='diff_drive')
+#: The core's default geometry [m] (diff_drive's wheels, the bicycle's wheelbase).
+_GEOMETRY = {**get_model('diff_drive').param_defaults, **get_model('bicycle').param_defaults}
 
 _DOUBLE = ParameterType.PARAMETER_DOUBLE
 _INT = ParameterType.PARAMETER_INTEGER
@@ -143,12 +145,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
                    'Tick rate [Hz]: each tick steps the model by dt = 1/publish_rate and '
                    'publishes.', low=1.0, high=MAX_PUBLISH_RATE),
     # --- geometry ---
-    ParamSpec('wheel_separation', _DOUBLE, 0.160,
+    ParamSpec('wheel_separation', _DOUBLE, _GEOMETRY['wheel_separation'],
               'Distance between the wheels [m] (diff_drive; joint_states of other models).',
               low=1e-6, high=100.0),
-    ParamSpec('wheel_radius', _DOUBLE, 0.033, 'Wheel radius [m].', low=1e-6, high=100.0),
-    ParamSpec('wheelbase', _DOUBLE, 0.33, 'Front-to-rear axle distance [m] (bicycle).',
+    ParamSpec('wheel_radius', _DOUBLE, _GEOMETRY['wheel_radius'], 'Wheel radius [m].',
               low=1e-6, high=100.0),
+    ParamSpec('wheelbase', _DOUBLE, _GEOMETRY['wheelbase'],
+              'Front-to-rear axle distance [m] (bicycle).', low=1e-6, high=100.0),
     # --- limits (diff_drive_controller names, NaN = off) ---
     _limit('linear.x.max_velocity', 'm/s', 'Upper bound on the forward speed'),
     ParamSpec('linear.x.min_velocity', _DOUBLE, NAN,
@@ -495,6 +498,8 @@ class SimConfig:
     step_count: int
     # --- world ---
     world: WorldConfig
+    # --- a fleet (node/fleet.py) ---
+    robots: tuple[str, ...]  # the robots' names; () = one robot
 
 
 def compose_frame(prefix: str, frame: str) -> str:
@@ -854,7 +859,7 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
         tick_thread_priority=int(values['tick_thread_priority']),
         tick_spin=float(values['tick_spin']), publish_clock=bool(values['publish_clock']),
         real_time_factor=float(values['real_time_factor']), step_mode=bool(values['step_mode']),
-        step_count=int(values['step_count']), world=world)
+        step_count=int(values['step_count']), world=world, robots=tuple(values[ROBOTS]))
 
 
 def defaults() -> dict[str, Any]:

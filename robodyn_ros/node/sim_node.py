@@ -22,7 +22,6 @@ wall clock from a thread by default, or simulated time (owned or followed /clock
 
 from __future__ import annotations
 
-import math
 import sys
 import threading
 import time
@@ -39,7 +38,7 @@ from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from .cmdline import init_rclpy, stop_on_signals
-from .diagnostics import Diagnostics
+from .diagnostics import Diagnostics, Throttle, warn_step
 from .drivers import make_driver
 from .fleet import NodeFleet
 from .intake import CommandIntake
@@ -72,13 +71,13 @@ class SimNode(Node):
         self.lock = threading.Lock()
         self.skipped_ticks = 0  # ticks a driver skipped the publish of (diagnostics)
         self.published_ticks = 0  # ticks that published (the achieved rate, diagnostics)
-        self._last_warn: dict[str, float] = {}
-        self._last_info: dict[str, list] = {}  # kind -> [time logged, events not logged since]
+        self._warn_throttle = Throttle(WARN_PERIOD_S)
+        self._info_throttle = Throttle(WARN_PERIOD_S)
         self.config: SimConfig = build_config(declare_all(self), self.get_namespace())
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         cfg = self.config
         self.fleet: NodeFleet | None = None
-        if cfg.values['robots']:  # a fleet (doc/fleet.md): N robots' parts around one engine
+        if cfg.robots:  # a fleet (doc/fleet.md): N robots' parts around one engine
             self.fleet = NodeFleet(self, dict(cfg.values), service_qos=SERVICE_QOS)
             self.engine = self.intake = self.outputs = self.world = None
         else:
@@ -142,16 +141,14 @@ class SimNode(Node):
         for param in params:
             if param.name in SPECS:
                 values[param.name] = param.value
-        if self.fleet is None and values['robots']:
-            return SetParametersResult(
-                successful=False,
-                reason="parameter 'robots': a node started with one robot (robots empty) "
-                       'does not become a fleet live; allowed: [] here (start the node with '
-                       'robots set for a fleet)')
         try:
             cfg = build_config(values, self.get_namespace())
+            if self.fleet is None and cfg.robots:
+                raise ParamError("parameter 'robots': a node started with one robot (robots "
+                                 'empty) does not become a fleet live; allowed: [] here (start '
+                                 'the node with robots set for a fleet)')
             if self.fleet is not None:
-                fleet_change = self.fleet.validate(values, params)
+                fleet_change = self.fleet.validate(cfg, values, params)
         except ParamError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         if self.fleet is not None:
@@ -206,12 +203,7 @@ class SimNode(Node):
             if result.fresh:
                 self.diagnostics.record_latency(time.time_ns() - self.intake.arrival_ns)
             wheel = self.outputs.joint_state(result)
-        if result.refusal is not None:  # the last input (or the state) was held instead
-            self.warn('step', f'command not applied: {result.refusal}')
-        if result.blocked:
-            self.warn('collision', f'collision: the footprint would hit the map at x='
-                      f'{result.state[0]:.3f} y={result.state[1]:.3f}; step not taken '
-                      f'({self.engine.counts.collisions} so far)')
+        warn_step(self, result, self.engine.counts.collisions)
         if self.middleware_call(self.outputs.publish, stamp_ns, result, wheel):
             self.middleware_call(self.world.publish, stamp_ns, result)
 
@@ -239,21 +231,17 @@ class SimNode(Node):
         For events a user may repeat at any rate (teleports, resets): a flood of them costs
         one line per period, not one per event (each line is a write to the terminal).
         """
-        now = time.monotonic()
-        last = self._last_info.get(kind)
-        if last is not None and now - last[0] < WARN_PERIOD_S:
-            last[1] += 1
+        due = self._info_throttle.due(kind, time.monotonic())
+        if due is None:
             return
-        if last is not None and last[1]:
-            text += f' ({last[1]} more {kind} in the {now - last[0]:.1f} s before, not logged)'
-        self._last_info[kind] = [now, 0]
+        missed, since = due
+        if missed:
+            text += f' ({missed} more {kind} in the {since:.1f} s before, not logged)'
         self.get_logger().info(text)
 
     def warn(self, kind: str, text: str) -> None:
         """Log a warning at most once per WARN_PERIOD_S per kind."""
-        now = time.monotonic()
-        if now - self._last_warn.get(kind, -math.inf) >= WARN_PERIOD_S:
-            self._last_warn[kind] = now
+        if self._warn_throttle.due(kind, time.monotonic()) is not None:
             self.get_logger().warning(text)
 
     def clock_jumped(self, delta_ns: int) -> None:
