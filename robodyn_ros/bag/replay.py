@@ -54,7 +54,8 @@ from robodyn_ros.bag.feed import Feed
 from robodyn_ros.bag.recording import Recording
 from robodyn_ros.bag.spacing import Spacing, substep_dt, substeps
 from robodyn_ros.bag.start import engine_at_start
-from robodyn_ros.core import CoreError, get_model, RobotSpec, tick_period_ns, TickEngine
+from robodyn_ros.core import CoreError, EngineRun, get_model, RobotSpec, RunError, \
+    tick_period_ns, TickEngine
 
 PROGRESS_STEP = 5000
 """Ticks between two calls of replay's progress callback."""
@@ -224,13 +225,13 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
 
 @dataclass
 class _Loop:
-    """What the loop kept of each compared tick, as lists (one array each at the end)."""
+    """What the loop kept of each compared tick, one row each."""
 
-    states: list[list[float]]
-    truth: list[list[float]]
-    inputs: list[list[float]]
-    twist: list[tuple[float, float]]
-    change: list[tuple[float, float]]
+    states: np.ndarray
+    truth: np.ndarray
+    inputs: np.ndarray
+    twist: np.ndarray
+    change: np.ndarray
     intervals: np.ndarray
     steps: int
     timed_out_ticks: int
@@ -240,6 +241,34 @@ def _rows(rows: list, width: int) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(len(rows), width)
 
 
+def _steps(t_list: list[int], intervals: list[int], period_ns: int,
+           nominal: float) -> tuple[list[int], list[float], np.ndarray]:
+    """
+    Return the steps of the compared ticks: their times, lengths, and how many each tick has.
+
+    A tick on the node's grid is one step of the nominal dt; another interval is stepped in
+    ``bag.spacing``'s sub-steps (none for a repeated stamp: its commands are only taken).
+    """
+    if all(interval == period_ns for interval in intervals):
+        return t_list, [nominal] * len(t_list), np.ones(len(t_list), dtype=np.int64)
+    times: list[int] = []
+    dts: list[float] = []
+    counts = []
+    for t_ns, interval in zip(t_list, intervals):
+        if interval == period_ns:  # one step of exactly the node's dt
+            times.append(t_ns)
+            dts.append(nominal)
+            counts.append(1)
+            continue
+        start = t_ns - interval
+        n = substeps(interval, period_ns)
+        dt = substep_dt(interval, n, period_ns, nominal) if n else 0.0
+        times.extend(t_ns if i == n else start + interval * i // n for i in range(1, n + 1))
+        dts.extend([dt] * n)
+        counts.append(n)
+    return times, dts, np.array(counts, dtype=np.int64)
+
+
 def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, period_ns: int,
           nominal: float, last: tuple[float, float],
           progress: Callable[[int, int], None] | None) -> _Loop:
@@ -247,9 +276,11 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
     Tick the engine through the compared ticks: the commands fed up to each step's time.
 
     Each interval is stepped in ``bag.spacing``'s sub-steps (one step of the nominal dt on the
-    node's grid, the common case, taken without the sub-step arithmetic). Per compared tick it
-    keeps the odometry's state, the applied input and body twist (v_x, omega_z) at its end and
-    the sum of step * |change| of that twist into it (the quantisation bound's input).
+    node's grid, the common case); the engine runs the steps in one call (``TickEngine.run``,
+    bit for bit its ``advance`` step by step), cut only where a repeated stamp takes its
+    commands without a step and where progress is reported. Per compared tick it keeps the
+    odometry's state, the applied input and body twist (v_x, omega_z) at its end and the sum
+    of step * |change| of that twist into it (the quantisation bound's input).
 
     :raises ReplayError: a step failed (the message names its time).
     """
@@ -257,57 +288,58 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
     starts = np.concatenate([[previous], ticks[:-1]]).astype(np.int64) if len(ticks) \
         else np.zeros(0, dtype=np.int64)
     intervals = np.asarray(ticks, dtype=np.int64) - starts
-    states: list[list[float]] = []
-    truth: list[list[float]] = []
-    inputs: list[list[float]] = []
-    twist: list[tuple[float, float]] = []
-    change: list[tuple[float, float]] = []
-    last_v, last_w = last
-    state, u_applied, x = engine.odom_state, engine.u_applied, engine.state
-    advance = engine.advance
-    until = feed.until
+    first = (engine.odom_state, engine.u_applied, engine.state)  # before the first step
+    times, dts, counts = _steps(t_list, intervals.tolist(), period_ns, nominal)
+    ends = np.cumsum(counts)  # steps taken once each tick is done
     n_ticks = len(t_list)
-    steps = timed_out_ticks = 0
-    t_sub = previous
-    next_ns = feed.next_ns  # receive time of the next command
+    # Where the run is cut: a repeated stamp (its commands taken at its time), a progress call.
+    cuts = sorted(set(np.flatnonzero(counts == 0).tolist()) | set(
+        range(PROGRESS_STEP - 1, n_ticks - 1, PROGRESS_STEP) if progress is not None else ()))
+    runs = []
+    done = 0
+    t_ns = previous
     try:
-        for k, (t_ns, interval) in enumerate(zip(t_list, intervals.tolist())):
-            if interval == period_ns:  # one step of exactly the node's dt
-                t_sub = t_ns
-                if next_ns <= t_ns:
-                    next_ns = until(t_ns)
-                state, u_applied, odom_twist, timed_out, x = advance(t_ns, nominal)
-                v, w = odom_twist[0], odom_twist[2]
-                change.append((nominal * abs(v - last_v), nominal * abs(w - last_w)))
-                last_v, last_w = v, w
-                timed_out_ticks += timed_out
-                steps += 1
-            else:
-                start = t_ns - interval
-                n = substeps(interval, period_ns)
-                dt = substep_dt(interval, n, period_ns, nominal) if n else 0.0
-                cv = cw = 0.0
-                for i in range(1, n + 1):
-                    t_sub = t_ns if i == n else start + interval * i // n
-                    if next_ns <= t_sub:
-                        next_ns = until(t_sub)
-                    state, u_applied, odom_twist, timed_out, x = advance(t_sub, dt)
-                    # What the node publishes on odom: the truth unless odometry errors are on.
-                    v, w = odom_twist[0], odom_twist[2]
-                    cv += dt * abs(v - last_v)
-                    cw += dt * abs(w - last_w)
-                    last_v, last_w = v, w
-                    timed_out_ticks += timed_out
-                steps += n
-                if n == 0:
-                    next_ns = until(t_ns)  # a repeated stamp: no step, its commands taken
-                change.append((cv, cw))
-            states.append(state)
-            truth.append(x)
-            inputs.append(u_applied)
-            twist.append((last_v, last_w))
+        for k in cuts + [n_ticks - 1]:
+            end = int(ends[k]) if n_ticks else 0
+            if end > done:
+                runs.append(engine.run(times[done:end], dts[done:end], feed.until,
+                                       feed.next_ns))
+                done = end
+            if not n_ticks:
+                break
+            t_ns = t_list[k]
+            if counts[k] == 0:
+                feed.until(t_ns)  # a repeated stamp: no step, its commands taken
             if progress is not None and (k + 1) % PROGRESS_STEP == 0 and k + 1 < n_ticks:
                 progress(k + 1, n_ticks)  # the last tick's call follows the loop, once
+    except RunError as err:
+        raise ReplayError(f'tick at t={err.t_ns * 1e-9:.9f} s: {err}') from None
     except CoreError as err:
-        raise ReplayError(f'tick at t={t_sub * 1e-9:.9f} s: {err}') from None
-    return _Loop(states, truth, inputs, twist, change, intervals, steps, timed_out_ticks)
+        raise ReplayError(f'tick at t={t_ns * 1e-9:.9f} s: {err}') from None
+    return _per_tick(runs, first, counts, ends, dts, last, intervals)
+
+
+def _per_tick(runs: list[EngineRun], first: tuple, counts: np.ndarray, ends: np.ndarray,
+              dts: list[float], last: tuple[float, float], intervals: np.ndarray) -> _Loop:
+    """Return the rows of each compared tick: its last step's (or the ones before it)."""
+    n, m = len(first[0]), len(first[1])
+    odom = np.vstack([np.reshape(first[0], (1, n))] + [run.odom for run in runs])
+    truth = np.vstack([np.reshape(first[2], (1, n))] + [run.state for run in runs])
+    inputs = np.vstack([np.reshape(first[1], (1, m))] + [run.u_applied for run in runs])
+    twist = np.vstack([[[last[0], 0.0, last[1]]]] + [run.odom_twist for run in runs])[:, ::2]
+    timed_out = sum(int(run.timed_out.sum()) for run in runs)
+    index = ends  # row of each tick's last step (row 0: none yet)
+    # step * |change| of the twist into each step, summed over each tick's steps in order
+    step_change = np.abs(np.diff(twist, axis=0)) * np.reshape(np.asarray(dts, dtype=float),
+                                                              (-1, 1))
+    change = np.zeros((len(counts), 2))
+    one = counts == 1
+    change[one] = step_change[index[one] - 1]
+    for k in np.flatnonzero(counts > 1).tolist():
+        cv = cw = 0.0
+        for dv, dw in step_change[index[k] - counts[k]:index[k]].tolist():
+            cv += dv
+            cw += dw
+        change[k] = (cv, cw)
+    return _Loop(odom[index], truth[index], inputs[index], twist[index], change, intervals,
+                 int(ends[-1]) if len(ends) else 0, timed_out)

@@ -21,7 +21,8 @@ For example::
 from .adaptive import ADAPTIVE_METHODS
 from .commands import (
     limited_twist_to_input, STEERING_INPUTS, twist_to_input, wheel_rates, wheel_speeds_to_input)
-from .engine import EngineCounts, Refusal, RobotSpec, stamp_is_stale, TickEngine, TickResult
+from .engine import EngineCounts, EngineRun, Refusal, RobotSpec, RunError, stamp_is_stale, \
+    TickEngine, TickResult
 from .errors import CoreError, MissingDependency
 from .fleet import batch_step, FleetEngine
 from .frames import compose_pose, invert_pose, quaternion_to_yaw, yaw_to_quaternion
@@ -60,6 +61,7 @@ __all__ = [
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',
     'RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'stamp_is_stale',
+    'EngineRun', 'RunError',
     'FleetEngine', 'batch_step',
     'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan',
     'grid_penetration', 'disc_penetration', 'gate_steps',

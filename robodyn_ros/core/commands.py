@@ -14,7 +14,7 @@ from .models import body_velocity_scalar, get_model, MODELS
 
 __all__ = ['twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
            'STEERING_INPUTS', 'COMMAND_BOUND', 'wheel_speeds', 'yaw_rate_steering',
-           'speed_step_acceleration']
+           'speed_step_acceleration', 'twist_mapping_is_constant']
 
 STEERING_INPUTS = ('yaw_rate', 'angle')
 """How a Twist's angular.z drives the bicycle: as a yaw rate, or directly as the angle phi."""
@@ -66,6 +66,18 @@ def yaw_rate_steering(linear_x, angular_z, wheelbase, phi_prev):
 def speed_step_acceleration(linear_x, speed, dt):
     """Return the acceleration [m/s^2] reaching ``linear_x`` from ``speed`` in one step dt."""
     return (linear_x - speed) / dt
+
+
+def twist_mapping_is_constant(model, steering_input='yaw_rate') -> bool:
+    """
+    Whether ``twist_to_input`` reads the command alone (not the state, the last input or dt).
+
+    True for the unicycle, diff_drive and the bicycle steered by angle; the bicycle's yaw-rate
+    rule holds the last steering angle at v = 0, the dynamic models reach a speed from the
+    current one. ``TickEngine.run`` maps such a held twist once, not at every step.
+    """
+    name = get_model(model).name
+    return name in ('unicycle', 'diff_drive') or (name == 'bicycle' and steering_input == 'angle')
 
 
 def twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, steering_input='yaw_rate',

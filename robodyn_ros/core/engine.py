@@ -36,26 +36,31 @@ reset epoch. The engine is not thread-safe: the node calls it under its lock.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 import math
 from typing import NamedTuple
 
-from .commands import COMMAND_BOUND, limited_twist_to_input, twist_to_input, \
-    wheel_speeds_to_input
+import numpy as np
+
+from .commands import COMMAND_BOUND, limited_twist_to_input, twist_mapping_is_constant, \
+    twist_to_input, wheel_speeds_to_input
 from .errors import CoreError
 from .limits import InputLimits, TwistLimits, validate_limits
-from .models import body_velocity_scalar, resolve_params
+from .models import body_velocity, body_velocity_scalar, resolve_params
 from .noise import validate_noise_std
 from .odometry import validate_encoder_noise, WheelOdometry
 from .simulator import CommandHold, Simulator, tick_period_ns
 from .world import gate_steps, OccupancyGrid
 
-__all__ = ['RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal',
-           'stamp_is_stale']
+__all__ = ['RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'EngineRun',
+           'RunError', 'stamp_is_stale', 'step_twists', 'NEVER']
 
 _TWIST = 'twist'
 _INPUT = 'input'
+
+NEVER = 2 ** 63 - 1
+"""[ns] ``TickEngine.run``'s next receive time once no command is left to offer."""
 
 
 @dataclass(frozen=True)
@@ -180,6 +185,65 @@ class TickResult(NamedTuple):
     """The map -> odom transform (x [m], y [m], yaw [rad]) at the end of the step."""
 
 
+class EngineRun(NamedTuple):
+    """What ``TickEngine.run`` kept of each step: one row per step, in order."""
+
+    odom: np.ndarray
+    """(k, n) the odometry's state after each step (``TickResult.odom``)."""
+    state: np.ndarray
+    """(k, n) the true state after each step (``TickResult.state``)."""
+    u_applied: np.ndarray
+    """(k, m) the input applied over each step."""
+    odom_twist: np.ndarray
+    """(k, 3) the body twist the odometry reports after each step."""
+    timed_out: np.ndarray
+    """(k,) bool: whether the held command had timed out at that step."""
+    next_ns: int
+    """The feed's next receive time after the last step (``NEVER``: none left)."""
+
+
+class RunError(CoreError):
+    """A step of ``TickEngine.run`` failed; ``t_ns`` is its time [ns]."""
+
+    def __init__(self, message: str, t_ns: int) -> None:
+        """Keep the core's message and the time of the step."""
+        super().__init__(message)
+        self.t_ns = t_ns
+
+
+def step_twists(model, x, u, odom, u_measured, blocked, p) -> tuple:
+    """
+    Return (true body twist, the odometry's) after committed steps: zero where one was blocked.
+
+    The odometry's twist is the truth's where the measured input is the applied one, else the
+    model's body velocity of the odometry's state under the measured input. One step: ``x``,
+    ``u``, ``odom``, ``u_measured`` sequences of floats and ``blocked`` a bool, giving two
+    3-tuples (``models.body_velocity_scalar``); k steps (``TickEngine.run``): (k, n) / (k, m)
+    arrays and a (k,) bool array, giving two (k, 3) arrays, row i bit for bit step i's.
+    """
+    if not isinstance(blocked, np.ndarray):
+        if blocked:
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        twist = body_velocity_scalar(model, x, u, p)
+        return twist, twist if u_measured == u else \
+            body_velocity_scalar(model, odom, u_measured, p)
+
+    def rows(states, inputs):
+        if model.name == 'bicycle':  # np.tan one step at a time, as for one step
+            return np.array([body_velocity_scalar(model, xi, ui, p) for xi, ui in
+                             zip(states.tolist(), inputs.tolist())], dtype=float).reshape(-1, 3)
+        return np.column_stack(body_velocity(model, states, inputs, p)).reshape(-1, 3)
+
+    twist = rows(x, u)
+    same = (u_measured == u).all(axis=1)
+    odom_twist = twist if same.all() else np.where(same[:, None], twist,
+                                                   rows(odom, u_measured))
+    if blocked.any():
+        moved = ~blocked[:, None]
+        return np.where(moved, twist, 0.0), np.where(moved, odom_twist, 0.0)
+    return twist, odom_twist
+
+
 def stamp_is_stale(stamp_ns: int, now_ns: int, timeout: float) -> bool:
     """
     Whether a command stamped ``stamp_ns`` is too old to accept at ``now_ns`` (both [ns]).
@@ -215,6 +279,7 @@ class TickEngine:
         self._kind: str | None = None  # of the held command; None: nothing held
         self._fresh = False
         self._timed_out = False
+        self._held = ((0.0, 0.0), False)  # what the hold gave the last decide
         self.epoch = 0
         self.counts = EngineCounts()
         self._use(spec)
@@ -346,7 +411,7 @@ class TickEngine:
                 return self._refuse('stale', f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago, '
                                     f'older than cmd_vel_timeout ({timeout:g} s)')
             t_ns = min(stamp_ns, now_ns)
-        self._hold.accept(values, t_ns * 1e-9)
+        self._hold.take(values, t_ns * 1e-9)  # values: finite floats (checked above)
         self._kind = kind
         self._fresh = True
         self.counts.accepted += 1
@@ -386,6 +451,99 @@ class TickEngine:
         x, u, odom, u_measured, blocked, _, _ = self._commit(step, twist_clipped, False)
         return odom, u, self._twists(x, u, odom, u_measured, blocked)[1], timed_out, x
 
+    def run(self, times_ns: Sequence[int], dts: Sequence[float],
+            feed: Callable[[int], int] | None = None, next_ns: int = NEVER) -> EngineRun:
+        """
+        Tick through a recording: ``advance(times_ns[i], dts[i])`` for every i, in one call.
+
+        Before the step at t, when ``next_ns <= t``, ``feed(t)`` offers the commands received
+        up to t (through ``offer_*``, ``reset``, ``teleport``: the rules are the engine's) and
+        returns the next receive time (``NEVER``: none left). Between two such events the
+        decision of ``decide`` is taken once while it cannot change: an input held and not
+        timed out, or a twist (or the zero twist) whose mapping reads the command alone
+        (``commands.twist_mapping_is_constant``) without rate limits on it; the hold is still
+        asked at every step whether the command timed out, and a step of another length
+        decides again. Without input limits the decided input is prepared once
+        (``Simulator.prepare_step``) and integrated step after step; with them, or with a
+        footprint (every step gated against the map), each step is prepared and decided as in
+        ``tick``. The twists of all steps are computed at the end (``step_twists``).
+
+        The same decisions, counts, noise draws and states as ``advance`` step by step: bit
+        for bit the same rows and the same engine afterwards.
+
+        :raises RunError: a command could not be offered or a state set (its ``t_ns``).
+        """
+        sim = self._sim
+        hold = self._hold
+        decide, commit = self.decide, self._commit
+        prepare, integrate, finish = sim.prepare_step, sim.integrate, sim.finish_step
+        collide = self._radius > 0.0
+        limits = sim.limits.active
+        limited = self._twist_limits is not None and self._twist_limits.has_rate
+        twist_once = not limited and twist_mapping_is_constant(self._model, self._steering)
+        drifts = self._odometry.drifts
+        # What each step committed, flat (one array each at the end).
+        xs: list[float] = []
+        us: list[float] = []
+        odoms: list[float] = []
+        measured: list[float] = []
+        blocked: list[bool] = []
+        timed: list[bool] = []
+        add_x, add_u, add_odom, add_measured = xs.extend, us.extend, odoms.extend, \
+            measured.extend
+        add_blocked, add_timed = blocked.append, timed.append
+        plan = None  # (held values, timed_out, dt, u_cmd, twist_clipped) while it holds
+        prepared = None  # (u_cmd, dt, (u, clipped, step dt)) of the last prepared step
+        t_ns = 0
+        try:
+            for t_ns, dt in zip(times_ns, dts):
+                if next_ns <= t_ns:
+                    next_ns = feed(t_ns)
+                    plan = None
+                if plan is not None:
+                    values, timed_out = hold.held(t_ns * 1e-9)
+                    if values is not plan[0] or timed_out != plan[1] or dt != plan[2]:
+                        plan = None
+                if plan is None:
+                    u_cmd, twist_clipped, timed_out = decide(t_ns, dt)
+                    if not collide and (twist_once if self._kind is not _INPUT or timed_out
+                                        else True):
+                        plan = (self._held[0], timed_out, dt, u_cmd, twist_clipped)
+                else:
+                    u_cmd, twist_clipped = plan[3], plan[4]
+                try:  # Simulator.step_or_hold, the input prepared once while it holds
+                    if prepared is not None and prepared[0] is u_cmd and prepared[1] == dt:
+                        u, clipped, step_dt = prepared[2]
+                    else:
+                        prepared = None
+                        u, clipped, step_dt = prepared_step = prepare(u_cmd, dt)
+                        if not limits:
+                            prepared = (u_cmd, dt, prepared_step)
+                    step = finish(integrate(u, step_dt), u, clipped, step_dt)
+                except CoreError as exc:
+                    step, _ = sim.hold_after_refusal(exc, dt)
+                x, u, odom, u_measured, block, _, _ = commit(step, twist_clipped, False)
+                add_x(x)
+                add_u(u)
+                add_odom(odom)
+                if drifts:
+                    add_measured(u_measured)
+                if collide:
+                    add_blocked(block)
+                add_timed(timed_out)
+        except CoreError as err:
+            raise RunError(str(err), t_ns) from None
+        n, m = self._model.n_states, self._model.n_inputs
+        x = np.array(xs, dtype=float).reshape(-1, n)
+        u = np.array(us, dtype=float).reshape(-1, m)
+        odom = np.array(odoms, dtype=float).reshape(-1, n)
+        # Without encoder errors the odometry measures the applied input (WheelOdometry).
+        u_measured = np.array(measured, dtype=float).reshape(-1, m) if drifts else u
+        _, odom_twist = step_twists(self._model, x, u, odom, u_measured,
+                                    np.array(blocked if collide else [False] * len(x),
+                                             dtype=bool), self._params)
+        return EngineRun(odom, x, u, odom_twist, np.array(timed, dtype=bool), next_ns)
+
     # ``tick`` in two halves around the step, so that core.fleet can step many robots' decided
     # inputs in one batch and still give each robot exactly this tick:
     # decide (hold, timeout, twist limits, mapping) -> step -> complete (counts, result).
@@ -399,7 +557,7 @@ class TickEngine:
         :returns: (u_cmd, twist_clipped, timed_out): the model input to step (before the input
             limits), whether the twist limits changed the command, whether the hold timed out.
         """
-        values, timed_out = self._hold.current(t_ns * 1e-9)
+        self._held = values, timed_out = self._hold.held(t_ns * 1e-9)
         if timed_out and not self._timed_out:
             self.counts.timeouts += 1
         self._timed_out = timed_out
@@ -487,11 +645,7 @@ class TickEngine:
     def _twists(self, x: list[float], u: list[float], odom: list[float],
                 u_measured: list[float], blocked: bool) -> tuple:
         """Return (true body twist, the odometry's) of a committed tick; zero if blocked."""
-        if blocked:
-            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        twist = body_velocity_scalar(self._model, x, u, self._params)
-        return twist, twist if u_measured == u else \
-            body_velocity_scalar(self._model, odom, u_measured, self._params)
+        return step_twists(self._model, x, u, odom, u_measured, blocked, self._params)
 
     @property
     def simulator(self) -> Simulator:

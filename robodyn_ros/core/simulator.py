@@ -320,19 +320,11 @@ class Simulator:
             model's domain, or a non-finite result; the state is then left unchanged.
         """
         u, clipped, dt = self.prepare_step(u_cmd, dt)
-        if self._exact_scalar is not None:
-            try:
-                x = self._exact_scalar(self._x, u, dt, self._params)
-            except (ValueError, OverflowError):  # math.sin(inf) for an overflowing omega dt
-                x = [math.nan]
-        else:
-            with np.errstate(over='ignore', invalid='ignore'):
-                x = _advance(self.model, self.method, np.array(self._x), np.array(u), dt,
-                             self._params, self.time).tolist()
-        return self.finish_step(x, u, clipped, dt)
+        return self.finish_step(self.integrate(u, dt), u, clipped, dt)
 
     # A step in three parts, so that a batch of robots (core.fleet) can integrate many
-    # robots' prepared inputs in one call and still give each robot exactly this step:
+    # robots' prepared inputs in one call and still give each robot exactly this step, and
+    # a run of steps under one command (TickEngine.run) can prepare it once:
     # prepare_step (command checks, limits, domain) -> integrate -> finish_step (finiteness,
     # noise, heading wrap, commit).
 
@@ -361,6 +353,22 @@ class Simulator:
                     f'input {self.model.input_names[j]!r} = {u[j]} outside the open interval '
                     f'({lo:.6g}, {hi:.6g}) {self.model.input_units[j]}')
         return u, clipped, dt
+
+    def integrate(self, u, dt) -> list:
+        """
+        Return the state one step of dt [s] under the prepared input u (a list) takes it to.
+
+        The part of ``step`` between ``prepare_step`` and ``finish_step``; nothing changes. A
+        non-finite result is left for ``finish_step`` to refuse.
+        """
+        if self._exact_scalar is not None:
+            try:
+                return self._exact_scalar(self._x, u, dt, self._params)
+            except (ValueError, OverflowError):  # math.sin(inf) for an overflowing omega dt
+                return [math.nan]
+        with np.errstate(over='ignore', invalid='ignore'):
+            return _advance(self.model, self.method, np.array(self._x), np.array(u), dt,
+                            self._params, self.time).tolist()
 
     def finish_step(self, x, u, clipped, dt) -> StepResult:
         """
@@ -444,8 +452,8 @@ class CommandHold:
         if not math.isfinite(timeout):
             raise CoreError(f'command timeout must be finite [s], got {timeout}')
         self.timeout = timeout
-        self._zero = np.zeros(m)
-        self._u = None
+        self._zero = (0.0,) * m
+        self._u = None  # the held command, a tuple of floats
         self._t = None
         self._expired_after = math.nan  # [s] the age past which the held command stays expired
 
@@ -455,33 +463,46 @@ class CommandHold:
 
         :raises CoreError: u or t is not finite (the held command is then unchanged).
         """
-        u = np.array(u, dtype=float)
+        u = tuple(np.asarray(u, dtype=float).ravel().tolist()) if isinstance(u, np.ndarray) \
+            else tuple(map(float, u))
         t = float(t)
-        # math.isfinite on the floats of a 1-d command: np.isfinite(u).all() costs more than
-        # the rest of accepting it.
-        finite = all(map(math.isfinite, u.tolist())) if u.ndim == 1 else np.isfinite(u).all()
-        if not (finite and math.isfinite(t)):
-            raise CoreError(f'command {u.tolist()} at t = {t} is not finite; not accepted')
+        if not (all(map(math.isfinite, u)) and math.isfinite(t)):
+            raise CoreError(f'command {list(u)} at t = {t} is not finite; not accepted')
+        self.take(u, t)
+
+    def take(self, u: tuple, t: float) -> None:
+        """Hold ``u``, a tuple of finite floats, from time t [s] (``accept`` without checks)."""
         self._u = u
         self._t = t
         self._expired_after = math.nan
 
+    def held(self, t: float) -> tuple:
+        """
+        Return the command to apply at time t [s] as (values, timed_out), values a tuple.
+
+        The rule of ``current`` (which returns arrays); the tick engine reads this. The same
+        tuple object while the same command is held (``TickEngine.run`` relies on it).
+        """
+        u = self._u
+        if u is None:
+            return self._zero, False
+        self._expired_after, timed_out = hold_expiry(t - self._t, self.timeout,
+                                                     self._expired_after)
+        if timed_out:
+            return (self._zero if len(u) == len(self._zero) else (0.0,) * len(u)), True
+        return u, False
+
     def current(self, t: float):
         """
-        Return the command to apply at time t [s] as (u, timed_out).
+        Return the command to apply at time t [s] as (u, timed_out), u a new array.
 
         Zero before any command (timed_out False) and once more than ``timeout`` seconds have
         passed since the last one (timed_out True); otherwise the last command. The first call
         past the timeout fixes that timeout for the held command: the hold stays timed out
         past it until the next ``accept``, whatever ``timeout`` is set to later.
         """
-        if self._u is None:
-            return self._zero.copy(), False
-        self._expired_after, timed_out = hold_expiry(float(t) - self._t, self.timeout,
-                                                     self._expired_after)
-        if timed_out:
-            return np.zeros_like(self._u), True
-        return self._u.copy(), False
+        values, timed_out = self.held(float(t))
+        return np.array(values, dtype=float), timed_out
 
     def shift(self, dt: float) -> None:
         """
