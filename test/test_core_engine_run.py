@@ -146,6 +146,9 @@ CASES = {
     'diff_drive input, input bounds': (RobotSpec(
         model='diff_drive', cmd_vel_timeout=0.3,
         limits=InputLimits.symmetric((4.0, 4.0))), 'input'),
+    'unicycle input, rate limits (a held input ramps)': (RobotSpec(
+        model='unicycle', cmd_vel_timeout=0.3,
+        limits=InputLimits.symmetric((3.0, 3.0), (20.0, 20.0))), 'input'),
     'unicycle input, noise': (RobotSpec(model='unicycle', cmd_vel_timeout=0.3,
                                         noise_std=(1e-3, 1e-3, 1e-3), noise_seed=3),
                               'input'),
@@ -247,8 +250,10 @@ def test_run_of_no_steps_and_its_error():
 @pytest.mark.parametrize('steering', ['yaw_rate', 'angle'])
 def test_the_mapping_is_constant_exactly_where_it_says(model, steering):
     """
-    ``twist_mapping_is_constant``: true where random states, last inputs and dts never change
-    the mapped input, false where some do (so ``run`` would map a twist once wrongly).
+    ``twist_mapping_is_constant`` is true exactly where the mapping ignores the state.
+
+    True where random states, last inputs and dts never change the mapped input, false where
+    some do (there ``run`` would be wrong to map a held twist once).
     """
     rng = np.random.default_rng(5)
     n = {'unicycle': 3, 'diff_drive': 3, 'bicycle': 3}.get(model, 4)
