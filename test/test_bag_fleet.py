@@ -128,8 +128,20 @@ def test_replay_each_robot_and_write_one(tmp_path):
     run = _cli('replay', BAG)
     assert run.returncode == 0, run.stdout + run.stderr
     assert '== robot tb0' in run.stdout and '== robot car0' in run.stdout
+    # Every replayed robot into the one bag (issue 12: was exit 2 naming --robot), under its
+    # recorded names; regress finds the fleet in it again (test_bag_fleet_joint's round trip
+    # also copies the commands).
     both = _cli('replay', BAG, '-o', tmp_path / 'both')
-    assert both.returncode == 2 and 'choose it with --robot NAME' in both.stderr
+    assert both.returncode == 0, both.stdout + both.stderr
+    with BagReader(tmp_path / 'both') as reader:
+        assert sorted(reader.topics) == ['/car0/odom', '/car0/pose', '/tb0/odom', '/tb0/pose']
+        for robot in ROBOTS:
+            xs = [reader.decode('nav_msgs/msg/Odometry', d).pose.pose.position.x
+                  for _, _, d in reader.messages([f'/{robot}/odom'])]
+            assert xs == _replays('cmd_input_applied')[1][robot].pose[:, 0].tolist()
+    again = _cli('regress', tmp_path / 'both', '--odometry-only')
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert 'fleet: 2 robot(s), all passed' in again.stdout
     out = tmp_path / 'car0'
     one = _cli('replay', BAG, '--robot', 'car0', '-o', out)
     assert one.returncode == 0, one.stdout + one.stderr
@@ -330,3 +342,27 @@ def test_a_namespaced_fleet_bag_each_robot_on_its_closed_form_arc(tmp_path):
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
     assert "robot 'r3' has no odometry" in bad.stderr
     assert 'odometry topics in the bag: /sim/r1/odom, /sim/r2/odom' in bad.stderr
+
+
+def test_record_resolves_relative_topics_in_the_namespace(capsys):
+    """``--namespace`` / ``--fleet /NS/NODE``: a namespaced fleet node's topics (live: joint)."""
+    assert record.fleet_topics(['a', 'b'], None, '/sim')[:2] == ['/sim/a/cmd_vel',
+                                                                 '/sim/a/cmd_vel_applied']
+    assert record.fleet_topics(['a'], ['odom', '/tf'], '/sim') == ['/sim/a/odom', '/tf']
+    assert record.fleet_topics(['a', 'b'], None, '/sim')[-3:] == ['/tf', '/tf_static',
+                                                                  '/sim/map']
+    assert record._parse_hints(['odom:=nav_msgs/msg/Odometry'], ['/sim/a/odom'], ['a'],
+                               '/sim') == {'/sim/a/odom': 'nav_msgs/msg/Odometry'}
+    assert record.parse_namespace('sim/') == '/sim' and record.parse_namespace('/') == ''
+    assert record.fleet_node('robodyn_sim', '/sim') == ('/sim/robodyn_sim', '/sim')
+    assert record.fleet_node('/sim/robodyn_sim', '') == ('/sim/robodyn_sim', '/sim')
+    assert record.fleet_node('/robodyn_sim', '') == ('/robodyn_sim', '')
+    assert record._quiet('/sim/a/scan', '/sim') and record._quiet('/sim/map', '/sim')
+    assert not record._quiet('/sim/a/odom', '/sim')
+    for argv, says in ((['--namespace', '/1x'], "--namespace '/1x' is not a valid ROS "
+                        'namespace'),
+                       (['--fleet', '/sim/robodyn_sim', '--namespace', '/other'],
+                        'is in namespace /sim, --namespace says /other')):
+        assert record.main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith('record: error: ') and says in err and '\n' not in err

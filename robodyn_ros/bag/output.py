@@ -1,13 +1,22 @@
-"""Write a replayed trajectory as odom (nav_msgs/Odometry) and pose (PoseStamped) to a bag."""
+"""
+Write replayed trajectories as odom (nav_msgs/Odometry) and pose (PoseStamped) to a bag.
+
+One robot (``write_replay``) or several (``write_replays``: a fleet bag's robots, each under
+its own topics as recorded, ``/tb0/odom`` ...), with raw messages copied from the replayed bag
+(its commands) and custom data (the parameters) beside them, all in one bag in time order.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+import heapq
 import os
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
-from robodyn_ros.bag.qos import RELIABLE_10
+from robodyn_ros.bag.qos import QosSpec, RELIABLE_10
 from robodyn_ros.bag.replay import ReplayResult
 from robodyn_ros.bag.topics import ODOMETRY, POSE_STAMPED
 from robodyn_ros.bag.typestore import message_class, serialize
@@ -42,6 +51,27 @@ class _Template:
         return serialize(self.build(sec, nanosec, *values), self.msgtype)
 
 
+@dataclass
+class ReplayOutput:
+    """One robot's replay to write: its result, its topics, and its replayed scans."""
+
+    result: ReplayResult
+    odom_topic: str = '/odom'
+    pose_topic: str = '/pose'
+    extra: tuple[str, str, list[tuple[int, bytes]]] | None = None
+    """(topic, message type, [(stamp [ns], CDR), ...]) written beside them (the scans)."""
+
+
+@dataclass
+class CopiedTopic:
+    """Raw messages of the replayed bag copied as they are: (receive stamp [ns], CDR)."""
+
+    topic: str
+    msgtype: str
+    qos: Sequence[QosSpec]
+    messages: list[tuple[int, bytes]]
+
+
 def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage: str = 'mcap',
                  overwrite: bool = False, odom_topic: str = '/odom',
                  pose_topic: str = '/pose',
@@ -56,6 +86,55 @@ def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage:
     :raises BagExistsError: ``path`` exists and ``overwrite`` is false.
     :raises BagWriteError: the bag cannot be written.
     """
+    return write_replays([ReplayOutput(result, odom_topic, pose_topic, extra)], path,
+                         storage=storage, overwrite=overwrite)
+
+
+def write_replays(outputs: Sequence[ReplayOutput], path: str | os.PathLike[str], *,
+                  storage: str = 'mcap', overwrite: bool = False,
+                  copies: Sequence[CopiedTopic] = (),
+                  custom_data: Mapping[str, str] | None = None) -> int:
+    """
+    Write every robot's replayed odometry and pose (and scans), and ``copies``, to a new bag.
+
+    Messages go in time order over all topics (``heapq.merge`` of each topic's stamps).
+
+    :returns: the number of messages written.
+    :raises BagExistsError: ``path`` exists and ``overwrite`` is false.
+    :raises BagWriteError: the bag cannot be written (or two outputs share a topic).
+    """
+    count = 0
+    with BagWriter(path, storage=storage, overwrite=overwrite) as writer:
+        for key, value in (custom_data or {}).items():
+            writer.set_custom_data(key, value)
+        streams = []
+        for output in outputs:
+            writer.add_topic(output.odom_topic, ODOMETRY, qos=[RELIABLE_10])
+            writer.add_topic(output.pose_topic, POSE_STAMPED, qos=[RELIABLE_10])
+            if output.extra is not None:  # first: a scan goes before the odom of its stamp
+                topic, msgtype, messages = output.extra
+                writer.add_topic(topic, msgtype, qos=[RELIABLE_10])
+                streams.append(_on_topic(topic, messages))
+            streams.append(_robot_messages(output))
+        for copy in copies:
+            writer.add_topic(copy.topic, copy.msgtype, qos=list(copy.qos))
+            streams.append(_on_topic(copy.topic, copy.messages))
+        for stamp, topic, data in heapq.merge(*streams, key=lambda item: item[0]):
+            writer.write(topic, stamp, data)
+            count += 1
+    return count
+
+
+def _on_topic(topic: str, messages: Sequence[tuple[int, bytes]]
+              ) -> Iterator[tuple[int, str, bytes]]:
+    """Yield (stamp, topic, CDR) of (stamp, CDR) messages on one topic."""
+    for stamp, data in messages:
+        yield stamp, topic, data
+
+
+def _robot_messages(output: ReplayOutput) -> Iterator[tuple[int, str, bytes]]:
+    """Yield (stamp, topic, CDR) of one robot's replayed odom and pose, tick by tick."""
+    result = output.result
     header_cls = message_class('std_msgs/msg/Header')
     point_cls = message_class('geometry_msgs/msg/Point')
     quat_cls = message_class('geometry_msgs/msg/Quaternion')
@@ -87,24 +166,8 @@ def write_replay(result: ReplayResult, path: str | os.PathLike[str], *, storage:
 
     odom_template = _Template(odom, ODOMETRY, 6)
     pose_template = _Template(pose_stamped, POSE_STAMPED, 4)
-    count = 0
-    with BagWriter(path, storage=storage, overwrite=overwrite) as writer:
-        writer.add_topic(odom_topic, ODOMETRY, qos=[RELIABLE_10])
-        writer.add_topic(pose_topic, POSE_STAMPED, qos=[RELIABLE_10])
-        pending = list(extra[2]) if extra is not None else []
-        if extra is not None:
-            writer.add_topic(extra[0], extra[1], qos=[RELIABLE_10])
-        for t_ns, (x, y, yaw), (v, w) in zip(result.t_ns.tolist(), result.pose.tolist(),
-                                             result.twist.tolist()):
-            while pending and pending[0][0] <= t_ns:
-                stamp, data = pending.pop(0)
-                writer.write(extra[0], stamp, data)
-                count += 1
-            values = [x, y, *yaw_to_quaternion(yaw)[2:], v, w]
-            writer.write(odom_topic, t_ns, odom_template.render(t_ns, values))
-            writer.write(pose_topic, t_ns, pose_template.render(t_ns, values[:4]))
-            count += 2
-        for stamp, data in pending:
-            writer.write(extra[0], stamp, data)
-            count += 1
-    return count
+    for t_ns, (x, y, yaw), (v, w) in zip(result.t_ns.tolist(), result.pose.tolist(),
+                                         result.twist.tolist()):
+        values = [x, y, *yaw_to_quaternion(yaw)[2:], v, w]
+        yield t_ns, output.odom_topic, odom_template.render(t_ns, values)
+        yield t_ns, output.pose_topic, pose_template.render(t_ns, values[:4])

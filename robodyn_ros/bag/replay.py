@@ -82,12 +82,20 @@ class ReplayResult:
     applied_commands: int = 0  # commands the engine accepted (stale ones at their tick not)
     timed_out_ticks: int = 0
     truth: np.ndarray | None = None  # (N, n) replayed true state (map frame: scans, collisions)
+    collisions: int = 0  # steps not taken: the footprint into the map or another robot's
 
     def events_line(self) -> str:
         """Return one line counting the replay's timeouts, resets and aligned noise draws."""
         return (f'replay events: {self.timeouts} command timeout(s), {self.resets} reset(s) '
                 f'followed, {self.noise_skip} noise draw(s) skipped to align with the '
                 f'recording; {self.timed_out_ticks} step(s) ran timed out')
+
+    def collisions_line(self) -> str | None:
+        """Return one line counting the steps a footprint did not take; None without one."""
+        if not self.spec.footprint_radius > 0.0:
+            return None
+        return (f'collisions: {self.collisions} step(s) not taken (the footprint would have '
+                'hit the map or another robot), as the node counts them')
 
     @property
     def t(self) -> np.ndarray:
@@ -219,7 +227,8 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
         twist=_rows(loop.twist, 2), timeouts=engine.counts.timeouts, resets=feed.resets,
         noise_skip=noise_skip, change=_rows(loop.change, 2),
         spacing=Spacing.of(loop.intervals, period_ns, loop.steps), applied_commands=applied,
-        timed_out_ticks=loop.timed_out_ticks, truth=_rows(loop.truth, model.n_states))
+        timed_out_ticks=loop.timed_out_ticks, truth=_rows(loop.truth, model.n_states),
+        collisions=engine.counts.collisions)
 
 
 @dataclass

@@ -20,8 +20,9 @@ from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
 from robodyn_ros.bag.fleet import detect_robots, robot_topics
+from robodyn_ros.bag.fleet_replay import FleetMember, replay_fleet
 from robodyn_ros.bag.reader import BagReader
-from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec
+from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec, Recording
 from robodyn_ros.bag.replay import replay, ReplayResult
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
@@ -292,7 +293,12 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--robot', dest='robots', action='append', default=[], metavar='NAME',
                         help='a fleet bag: this robot only (repeatable; default: every robot '
                              'of the fleet, each reported on its own; its topics are '
-                             'NAME/odom, NAME/cmd_input_applied, ...)')
+                             'NAME/odom, NAME/cmd_input_applied, ...); the other robots of '
+                             'the fleet with a footprint are still replayed, as obstacles')
+    parser.add_argument('--alone', action='store_true',
+                        help='a fleet bag: replay each robot alone, as a one-robot node (no '
+                             'robot stops another; default: robots with footprints replay '
+                             'together, as the fleet node ticks them)')
 
 
 class ProgressBar:
@@ -330,6 +336,7 @@ class RobotReplay:
     result: ReplayResult
     config: Any = None  # the SimConfig it replayed with
     grid: Any = None  # the map it replayed in (None: none)
+    obstacle: bool = False  # replayed with the chosen robots (its footprint), not chosen
 
     def topic(self, local: str) -> str:
         """Return the bag's name of one of the robot's topics (``/odom`` -> ``/tb0/odom``)."""
@@ -384,15 +391,18 @@ def _has_messages(reader: BagReader, topic: str) -> bool:
     return info is not None and info.message_count > 0
 
 
-def run_replays(args: argparse.Namespace, *, label: str = 'replay',
-                require_odom: bool = True) -> list[RobotReplay]:
+def run_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom: bool = True,
+                obstacles: bool = False) -> list[RobotReplay]:
     """
     Replay the bag named in ``args``: its one robot, or each robot of a fleet bag.
 
     A fleet bag's robots (``fleet_robots``) are each replayed through its own namespace
     (``load_recording(..., robot=)``: ``odom`` is ``/tb0/odom``) with its own spec from the fleet's
-    parameters (``load_fleet``), exactly as one robot's bag is. Raises user errors (a robot's
-    names the robot).
+    parameters (``load_fleet``), exactly as one robot's bag is; robots with footprints that may
+    stop each other are replayed together (``bag.fleet_replay``, the fleet node's tick), the
+    fleet's others with a footprint as obstacles of the chosen ones (``obstacles``: returned
+    too, after the chosen, flagged). ``args.values`` is set to the parameter values used.
+    Raises user errors (a robot's names the robot).
     """
     path = os.fspath(args.bag)
     runs = []
@@ -401,13 +411,21 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay',
             print(f'{label}: warning: {warning}', file=sys.stderr)
         embedded = reader.custom_data.get(EMBEDDED_PARAMS_KEY)
         values, source = load_values(args.params_file, args.overrides, embedded)
+        args.values = values
         robots = fleet_robots(reader, args, values[ROBOTS])
         args.params_source = source
         if robots is None:
             config, _ = load_config(args.params_file, args.overrides, embedded)
             result, grid = _replay_one(reader, args, config, label, require_odom)
             return [RobotReplay('', '/', result, config, grid)]
-        configs, _ = load_fleet(args.params_file, args.overrides, embedded, robots=list(robots))
+        members = _joint_members(reader, args, values[ROBOTS], robots)
+        everyone = {**robots, **members}
+        configs, _ = load_fleet(args.params_file, args.overrides, embedded,
+                                robots=list(everyone))
+        if _together(args, configs, robots, members):
+            runs = _replay_together(reader, args, configs, robots, everyone, label,
+                                    require_odom)
+            return [run for run in runs if obstacles or not run.obstacle]
         for robot, prefix in robots.items():
             result, grid = _replay_one(reader, args, configs[robot], f'{label}: robot {robot}',
                                        require_odom, prefix)
@@ -415,9 +433,77 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay',
     return runs
 
 
-def _replay_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
-                require_odom: bool, prefix: str = '') -> tuple[ReplayResult, Any]:
-    """Load one robot's recording (its topics under ``prefix``), replay it; also its map."""
+def _joint_members(reader: BagReader, args: argparse.Namespace, listed: Sequence[str],
+                   chosen: Mapping[str, str]) -> dict[str, str]:
+    """
+    Return robot -> prefix of the fleet's robots in the bag that were not chosen.
+
+    The others of ``--robot``: the parameters' ``robots`` (else the robots the bag shows)
+    that have odometry in the bag; they may stop a chosen robot with their footprints.
+    """
+    if getattr(args, 'alone', False) or getattr(args, 'odometry_only', False):
+        return {}
+    names = list(listed) or detect_robots(reader, args.odom)
+    others = {}
+    for name in names:
+        if name in chosen:
+            continue
+        try:
+            others.update(robot_topics(reader, [name], args.odom))
+        except BagError:
+            continue  # not in the bag (a robot the recorder did not see): not replayed
+    return others
+
+
+def _together(args: argparse.Namespace, configs: Mapping[str, SimConfig],
+              chosen: Mapping[str, str], others: Mapping[str, str]) -> bool:
+    """
+    Whether a fleet bag's robots replay together (``bag.fleet_replay``), not each alone.
+
+    When robots with a footprint may stop each other (two or more, a chosen one among them),
+    unless ``--alone`` or ``--odometry-only``. Without that, robots do not interact and each
+    replays alone, bit for bit as together.
+    """
+    if getattr(args, 'alone', False) or getattr(args, 'odometry_only', False):
+        return False
+    prints = [r for r in [*chosen, *others] if configs[r].robot.footprint_radius > 0.0]
+    return len(prints) >= 2 and any(r in chosen for r in prints)
+
+
+def _replay_together(reader: BagReader, args: argparse.Namespace,
+                     configs: Mapping[str, SimConfig], chosen: Mapping[str, str],
+                     everyone: Mapping[str, str], label: str,
+                     require_odom: bool) -> list[RobotReplay]:
+    """
+    Replay the chosen robots together with the fleet's others (their footprints obstacles).
+
+    Every robot of the fleet with a footprint (and each chosen one) is replayed; only the
+    chosen are reported.
+    """
+    members, grids = {}, {}
+    for robot, prefix in everyone.items():
+        if robot not in chosen and configs[robot].robot.footprint_radius <= 0.0:
+            continue  # no footprint: it cannot stop a chosen robot
+        rec, spec, grid = _load_one(reader, args, configs[robot], f'{label}: robot {robot}',
+                                    require_odom, prefix)
+        members[robot] = FleetMember(rec, spec, grid)
+        grids[robot] = grid
+    others = [robot for robot in members if robot not in chosen]
+    print(f'{label}: note: robots {", ".join(members)} replayed together, as the fleet node '
+          'ticks them (their footprints stop each other)'
+          + (f'; {", ".join(others)} only as obstacles, not reported' if others else ''),
+          file=sys.stderr)
+    long = max(len(m.rec.odom_ns) for m in members.values()) > LONG_REPLAY_TICKS
+    results = replay_fleet(members, start=args.start, progress=ProgressBar(label)
+                           if long else None)
+    return [RobotReplay(robot, everyone[robot], results[robot], configs[robot], grids[robot],
+                        robot not in chosen)
+            for robot in [*chosen, *others]]
+
+
+def _load_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
+              require_odom: bool, prefix: str = '') -> tuple[Recording, RobotSpec, Any]:
+    """Load one robot's recording (its topics under ``prefix``); its spec and its map."""
     spec = config.robot
     grid = load_grid(config)
     robot = prefix.strip('/')  # bag.topics: relative names under the robot's namespace
@@ -433,6 +519,13 @@ def _replay_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, 
                              model=spec.model, require_odom=require_odom, robot=robot)
     for note in rec.notes:
         print(f'{label}: note: {note}', file=sys.stderr)
+    return rec, spec, grid
+
+
+def _replay_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
+                require_odom: bool, prefix: str = '') -> tuple[ReplayResult, Any]:
+    """Load one robot's recording (its topics under ``prefix``), replay it; also its map."""
+    rec, spec, grid = _load_one(reader, args, config, label, require_odom, prefix)
     long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS
     bar = ProgressBar(label) if long else None
     return replay(rec, spec, start=args.start, progress=bar, grid=grid), grid

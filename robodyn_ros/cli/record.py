@@ -256,9 +256,11 @@ class Recorder(Node):
 
 
 def _parse_hints(items: list[str], topics: list[str],
-                 robots: list[str] | None = None) -> dict[str, str]:
+                 robots: list[str] | None = None, namespace: str = '') -> dict[str, str]:
     """
     Return topic -> type of the ``--type`` items; in a fleet a relative TOPIC is each robot's.
+
+    A relative TOPIC resolves in ``namespace`` (``--namespace``), as the recorded topics do.
 
     :raises ValueError: a malformed item, a type not installed or a topic not recorded.
     """
@@ -269,9 +271,9 @@ def _parse_hints(items: list[str], topics: list[str],
             name, sep, msgtype = item.partition('=')
         if not sep or not name or not msgtype:
             raise ValueError(f'bad --type {item!r}; use TOPIC:=pkg/msg/Type')
-        names = [_absolute(name)]
-        if robots and not name.startswith('/') and _absolute(name) not in topics:
-            names = [f'/{robot}/{name}' for robot in robots]
+        names = [resolve(name, namespace)]
+        if robots and not name.startswith('/') and names[0] not in topics:
+            names = [f'{namespace}/{robot}/{name}' for robot in robots]
         for topic in names:
             if topic not in topics:
                 raise ValueError(f'--type for {topic}, which is not among the recorded topics')
@@ -282,14 +284,15 @@ def _parse_hints(items: list[str], topics: list[str],
     return hints
 
 
-def fleet_topics(robots: list[str], topics: list[str] | None) -> list[str]:
+def fleet_topics(robots: list[str], topics: list[str] | None, namespace: str = '') -> list[str]:
     """
     Return the topics recorded for a fleet: each relative topic under every robot's name.
 
     Default topics: every robot's ``<name>/cmd_vel`` ... ``<name>/odom`` ... (the node's
     relative names under the robot's namespace), and the shared ``/tf``, ``/tf_static`` and
     ``map``. Given topics: a relative one (``odom``) is each robot's (``tb0/odom``,
-    ``car0/odom``), an absolute one (``/tf``) is recorded once.
+    ``car0/odom``), an absolute one (``/tf``) is recorded once. Relative names resolve in the
+    node's ``namespace`` (``/sim``: ``/sim/tb0/odom``, ``/sim/map``; '' for the root).
     """
     if topics:
         shared = [t for t in topics if t.startswith('/')]
@@ -297,8 +300,49 @@ def fleet_topics(robots: list[str], topics: list[str] | None) -> list[str]:
     else:
         shared = list(FLEET_SHARED)
         own = [t for t in DEFAULT_TOPICS if t not in FLEET_SHARED]
-    names = [f'/{robot}/{topic}' for robot in robots for topic in own]
-    return list(dict.fromkeys(names + [_absolute(t) for t in shared]))
+    names = [f'{namespace}/{robot}/{topic}' for robot in robots for topic in own]
+    return list(dict.fromkeys(names + [resolve(t, namespace) for t in shared]))
+
+
+def parse_namespace(text: str | None) -> str:
+    """
+    Return ``--namespace`` as a fully qualified namespace without a trailing '/' ('' for /).
+
+    :raises ValueError: not a valid ROS namespace (rclpy's rule).
+    """
+    if not text:
+        return ''
+    from rclpy.exceptions import InvalidNamespaceException
+    from rclpy.validate_namespace import validate_namespace
+    namespace = '/' + text.strip('/') if text.strip('/') else '/'
+    try:
+        validate_namespace(namespace)
+    except InvalidNamespaceException as err:
+        reason = str(err).splitlines()[0]
+        raise ValueError(f'--namespace {text!r} is not a valid ROS namespace ({reason})') \
+            from None
+    return '' if namespace == '/' else namespace
+
+
+def fleet_node(node: str, namespace: str) -> tuple[str, str]:
+    """
+    Return the fleet node's fully qualified name and the namespace its topics are in.
+
+    A relative ``--fleet NODE`` is looked up in ``--namespace``; an absolute one
+    (``/sim/robodyn_sim``) gives the namespace (``/sim``), which ``--namespace`` may repeat.
+
+    :raises ValueError: the two disagree, or the name is not a node name.
+    """
+    if not node.startswith('/'):
+        return f'{namespace}/{node}', namespace
+    prefix, _, base = node.rpartition('/')
+    if not base:
+        raise ValueError(f'--fleet {node!r}: not a node name')
+    own = parse_namespace(prefix)
+    if namespace and own != namespace:
+        raise ValueError(f'--fleet {node} is in namespace {own or "/"}, --namespace says '
+                         f'{namespace}; give one of them')
+    return node, own
 
 
 def parse_robots(items: list[str]) -> list[str]:
@@ -384,14 +428,17 @@ def query_fleet(node_name: str, timeout: float) -> tuple[list[str], str]:
     return robots, text
 
 
-def _quiet(name: str) -> bool:
+def _quiet(name: str, namespace: str = '') -> bool:
     """Whether a topic is recorded when present without a warning when absent."""
+    if namespace and name.startswith(namespace + '/'):
+        name = name[len(namespace):]  # as the node sees its own names
     robot, _, topic = name.lstrip('/').rpartition('/')
     return name in QUIET_WHEN_ABSENT or bool(robot) and topic in ROBOT_QUIET
 
 
-def _absolute(name: str) -> str:
-    return name if name.startswith('/') else '/' + name
+def resolve(name: str, namespace: str = '') -> str:
+    """Return a topic's full name: an absolute one as it is, a relative one in ``namespace``."""
+    return name if name.startswith('/') else f'{namespace}/{name}'
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -419,7 +466,12 @@ def build_parser() -> argparse.ArgumentParser:
                              "...; a relative TOPIC is each robot's) and the shared /tf")
     parser.add_argument('--fleet', nargs='?', const=FLEET_NODE, metavar='NODE',
                         help='a running fleet node (default: robodyn_sim): take its robots and '
-                             'store its parameters in the bag (unless --params-file)')
+                             'store its parameters in the bag (unless --params-file); a node '
+                             'in a namespace: /NS/robodyn_sim (its topics are recorded there)')
+    parser.add_argument('--namespace', metavar='NS',
+                        help="the node's namespace (its __ns, e.g. /sim): relative topics, "
+                             "and each robot's, resolve in it (/sim/tb0/odom, /sim/odom); "
+                             '--fleet NODE is looked up there')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an existing bag (once the new one is closed)')
     parser.add_argument('--use-sim-time', action='store_true',
@@ -446,7 +498,8 @@ def _record_until_stopped(opts: argparse.Namespace, recorder: 'Recorder',
             if not warned and now - start >= opts.discovery_timeout:
                 warned = True
                 missing = [t.name for t in recorder.topics.values()
-                           if t.subscription is None and not _quiet(t.name)]
+                           if t.subscription is None
+                           and not _quiet(t.name, opts.resolved_namespace)]
                 if missing:
                     print(f'{PROG}: warning: no publisher yet for {", ".join(missing)} '
                           f'after {opts.discovery_timeout:g} s; still watching',
@@ -475,8 +528,12 @@ def main(args: list[str] | None = None) -> int:
 
     try:
         robots = parse_robots(opts.robots)
+        namespace = parse_namespace(opts.namespace)
+        if opts.fleet is not None:
+            fleet, namespace = fleet_node(opts.fleet, namespace)
     except ValueError as err:
         return usage_error(str(err))
+    opts.resolved_namespace = namespace
     if opts.duration is not None and not opts.duration > 0.0:
         return usage_error('--duration must be > 0')
     if opts.max_messages is not None and opts.max_messages < 1:
@@ -503,15 +560,15 @@ def main(args: list[str] | None = None) -> int:
         return usage_error(f'invalid --ros-args: {reason}')
     if opts.fleet is not None:
         try:
-            robots, node_params = query_fleet(opts.fleet, opts.discovery_timeout)
+            robots, node_params = query_fleet(fleet, opts.discovery_timeout)
         except ValueError as err:
             rclpy.try_shutdown()
             return usage_error(str(err))
         params_text = params_text if params_text is not None else node_params
-    topics = fleet_topics(robots, opts.topics) if robots else \
-        list(dict.fromkeys(_absolute(t) for t in (opts.topics or DEFAULT_TOPICS)))
+    topics = fleet_topics(robots, opts.topics, namespace) if robots else \
+        list(dict.fromkeys(resolve(t, namespace) for t in (opts.topics or DEFAULT_TOPICS)))
     try:
-        hints = _parse_hints(opts.types, topics, robots)
+        hints = _parse_hints(opts.types, topics, robots, namespace)
     except ValueError as err:
         rclpy.try_shutdown()
         return usage_error(str(err))

@@ -93,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
             for line in describe(result):
                 print(line)
             print(result.events_line())
+            if result.collisions_line() is not None:
+                print(result.collisions_line())
             for line in comparison.lines():
                 print(line)
             comparisons.append(comparison)

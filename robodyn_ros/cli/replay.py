@@ -9,8 +9,11 @@ outside the tolerance); ``-o`` writes the replayed ``odom`` and ``pose`` to a ne
 existing one is refused before replaying). A bag without odometry (commands only) ticks at
 ``publish_rate`` from its first command until the timeout after its last;
 ``--odometry-only`` drives the model by the odometry's own twist. A fleet bag: each robot
-(or those of ``--robot NAME``) is replayed and reported on its own; ``-o`` writes one chosen
-robot's replay under its names (``NAME/odom``, ``NAME/pose``).
+(or those of ``--robot NAME``) is replayed and reported on its own (robots with footprints
+together, as the fleet node ticks them: ``bag.fleet_replay``); ``-o`` writes every replayed
+robot into the one bag under its names as recorded (``NAME/odom``, ``NAME/pose``). The new bag
+holds the parameters the replay used; with ``--with-commands`` also each robot's replayed
+command topic, so that ``regress`` replays it again.
 
 With the node's map and scanner (``map``, ``publish_scan``, ``scan.*`` in the parameters) and
 a recorded ``scan``, the scans are recomputed from the replayed true pose (``bag.scans``),
@@ -28,14 +31,17 @@ from typing import Any
 
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.bag.errors import BagExistsError
-from robodyn_ros.bag.output import write_replay
+from robodyn_ros.bag.output import CopiedTopic, ReplayOutput, write_replays
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.scans import LASER_SCAN, load_scans, replay_scans, scan_messages
 from robodyn_ros.bag.writer import STORAGES
 from robodyn_ros.cli.common import (
-    add_output_arguments, add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK,
-    fleet_summary, new_parser, RobotReplay, run_main, run_replays)
+    add_output_arguments, add_replay_arguments, CliError, describe, EMBEDDED_PARAMS_KEY,
+    EXIT_FAIL, EXIT_OK, fleet_summary, new_parser, RobotReplay, run_main, run_replays)
 from robodyn_ros.core import tick_period_ns
+from robodyn_ros.node.params import ROBOTS
+from robodyn_ros.node.sim_node import NODE_NAME
+import yaml
 
 PROG = 'replay'
 
@@ -44,7 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser."""
     parser = new_parser(PROG, __doc__)
     add_replay_arguments(parser)
-    add_output_arguments(parser, 'write the replayed odom and pose to this new bag', STORAGES)
+    add_output_arguments(parser, "write the replayed odom and pose to this new bag (a fleet's "
+                         'every replayed robot, under its topics as recorded)', STORAGES)
+    parser.add_argument('--with-commands', action='store_true',
+                        help="with -o: copy each robot's replayed command topic into the new "
+                             'bag too, so that regress replays it (a new golden bag)')
     return parser
 
 
@@ -62,6 +72,8 @@ def _report(args: argparse.Namespace, run: RobotReplay, wall: float) -> tuple[in
     print(f'{simulated:.2f} s simulated in {wall:.3f} s wall '
           f'({simulated / max(wall, 1e-9):.0f}x real time)')
     print(result.events_line())
+    if result.collisions_line() is not None:
+        print(result.collisions_line())
     if len(rec.odom_ns):
         comparison = compare(result)
         for line in comparison.lines():
@@ -84,13 +96,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.output and Path(args.output).exists() and not args.overwrite:
             raise BagExistsError(f'{args.output} exists already, not overwriting (pass '
                                  '--overwrite to replace it)')  # before the replay, not after
+        if args.with_commands and not args.output:
+            raise CliError('--with-commands copies the commands into the -o bag; give -o BAG')
         wall = time.perf_counter()
-        runs = run_replays(args, label=PROG, require_odom=False)
+        replayed = run_replays(args, label=PROG, require_odom=False,
+                               obstacles=bool(args.output))
         wall = time.perf_counter() - wall
-        if args.output and len(runs) > 1:
-            raise CliError(f'-o writes one robot of a fleet bag ({len(runs)} replayed); choose '
-                           'it with --robot NAME')
-        codes, comparisons = [], []
+        runs = [run for run in replayed if not run.obstacle]
+        codes, comparisons, outputs = [], [], []
         for run in runs:
             if run.robot:
                 print(f'== robot {run.robot}')
@@ -102,19 +115,53 @@ def main(argv: list[str] | None = None) -> int:
             codes.append(code)
             if comparison is not None:
                 comparisons.append(comparison)
-            if args.output:
-                extra = (scans.recorded.topic, LASER_SCAN, scan_messages(scans)) \
-                    if scans is not None else None
-                count = write_replay(run.result, args.output, storage=args.storage,
-                                     overwrite=args.overwrite, odom_topic=run.topic('/odom'),
-                                     pose_topic=run.topic('/pose'), extra=extra)
-                print(f'wrote {count} messages to {args.output} ({args.storage})')
+            extra = (scans.recorded.topic, LASER_SCAN, scan_messages(scans)) \
+                if scans is not None else None
+            outputs.append(ReplayOutput(run.result, run.topic('/odom'), run.topic('/pose'),
+                                        extra))
         if runs[0].robot and len(comparisons) == len(runs):
             for line in fleet_summary(runs, comparisons):
                 print(line)
+        if args.output:
+            _write(args, replayed, outputs)
         return max(codes)
 
     return run_main(PROG, body)
+
+
+def _write(args: argparse.Namespace, replayed: list[RobotReplay],
+           outputs: list[ReplayOutput]) -> None:
+    """
+    Write every replayed robot (a fleet's obstacles too) into the one ``-o`` bag.
+
+    Each robot's odom and pose (and scans) under its topics as recorded, the parameters the
+    replay used (``robots``: the robots written) in the bag's custom data, and with
+    ``--with-commands`` each robot's replayed command topic copied raw, so that ``regress``
+    replays the new bag itself.
+    """
+    outputs = outputs + [ReplayOutput(run.result, run.topic('/odom'), run.topic('/pose'))
+                         for run in replayed if run.obstacle]
+    values = {name: value for name, value in args.values.items() if value is not None}
+    if replayed[0].robot:
+        values[ROBOTS] = [run.robot for run in replayed]
+    params = (f'# Parameters of the replay written by {PROG} -o\n'
+              + yaml.safe_dump({NODE_NAME: {'ros__parameters': values}}, sort_keys=False))
+    copies = []
+    if args.with_commands:
+        with BagReader(args.bag) as reader:
+            for run in replayed:
+                rec = run.result.recording
+                names = [rec.command_topic] if rec.command_kind != 'odometry' else []
+                names += [t for t in (run.topic('/initialpose'),) if t in reader.topics]
+                for name in names:
+                    info = reader.topic(name)
+                    copies.append(CopiedTopic(info.name, info.msgtype, info.qos, [
+                        (stamp, bytes(data)) for _, stamp, data in reader.messages([name])]))
+    count = write_replays(outputs, args.output, storage=args.storage, overwrite=args.overwrite,
+                          copies=copies, custom_data={EMBEDDED_PARAMS_KEY: params})
+    robots = ', '.join(run.robot for run in replayed)
+    print(f'wrote {count} messages to {args.output} ({args.storage})'
+          + (f': robots {robots}' if robots else ''))
 
 
 def _scans(args: argparse.Namespace, run: RobotReplay) -> Any:

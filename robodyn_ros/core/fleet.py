@@ -123,7 +123,20 @@ class FleetEngine:
         """
         if name in self._engines:
             raise CoreError(f'robot {name!r} is already in the fleet')
-        engine = TickEngine(spec, x0=x0)
+        return self.insert(name, TickEngine(spec, x0=x0))
+
+    def insert(self, name: str, engine: TickEngine) -> TickEngine:
+        """
+        Add a robot's engine as it is (state, hold, noise stream); it ticks from the next tick.
+
+        The offline fleet replay (``bag.fleet_replay``) puts in each robot's engine prepared
+        at its recorded start; ``add`` builds a fresh one.
+
+        :returns: the engine.
+        :raises CoreError: the name is taken, or the model is time-varying (nothing added).
+        """
+        if name in self._engines:
+            raise CoreError(f'robot {name!r} is already in the fleet')
         if engine.model.time_varying:
             raise CoreError(f'robot {name!r}: a fleet steps autonomous models only')
         self._engines[name] = engine
@@ -177,16 +190,20 @@ class FleetEngine:
 
     # --- the tick ----------------------------------------------------------------------------
 
-    def tick(self, t_ns: int) -> dict[str, TickResult]:
+    def tick(self, t_ns: int, dt: float | None = None) -> dict[str, TickResult]:
         """
         Tick every robot at ``t_ns`` [ns]: one batched integration per group.
 
+        :param dt: this step's length [s] instead of each robot's 1 / publish_rate, as
+            ``TickEngine.tick``'s: the offline replay of recorded stamps off the node's grid
+            (``bag.spacing``). The node never passes it.
         :returns: robot name -> its TickResult, in the fleet's order.
         """
         results: dict[str, TickResult] = {}
         pending: list = []  # (name, engine, step, refusal, twist_clipped, timed_out)
-        for (_, method, dt), names in self.groups():
-            self._tick_group(names, method, dt, t_ns, results, pending)
+        for (_, method, group_dt), names in self.groups():
+            self._tick_group(names, method, group_dt if dt is None else dt, t_ns, results,
+                             pending)
         refused = self._refused_by_others(pending)
         for item, other in zip(pending, refused):
             name, engine, *rest = item
@@ -217,7 +234,7 @@ class FleetEngine:
         if len(names) < self.min_batch:
             for name in names:  # TickEngine.tick up to its complete, which the fleet calls
                 engine = engines[name]
-                u_cmd, twist_clipped, timed_out = engine.decide(t_ns)
+                u_cmd, twist_clipped, timed_out = engine.decide(t_ns, dt)
                 step, refusal = engine.simulator.step_or_hold(u_cmd, dt)
                 pending.append((name, engine, step, refusal, twist_clipped, timed_out))
             return
@@ -235,7 +252,7 @@ class FleetEngine:
         inputs = []
         for name in names:
             engine = engines[name]
-            u_cmd, twist_clipped, timed_out = engine.decide(t_ns)
+            u_cmd, twist_clipped, timed_out = engine.decide(t_ns, dt)
             sim = engine.simulator
             try:
                 u, clipped, _ = sim.prepare_step(u_cmd, dt)
