@@ -2,9 +2,11 @@
 A fleet bag of a head-on stop replays exactly: the robots together, as the fleet node ticks them.
 
 One live fleet node under the namespace ``/ns`` (the installed executable, real DDS): robots
-``a`` and ``b`` (diff_drive, footprint radius R) face each other on the x axis and drive at V
-towards each other until their commands time out; the node refuses every step that would make
-the two discs overlap (counted in each robot's ``collisions`` diagnostic). Two recorders run
+``a`` and ``b`` (diff_drive, footprint radius R) face each other on the x axis of the analytic
+room (test/scenes.py), each scanning it, and drive at V towards each other until their
+commands time out; the node refuses every step that would make the two discs overlap (counted
+in each robot's ``collisions`` diagnostic), and each robot's scan sees the other as a disc.
+Two recorders run
 beside it: ``record --fleet /ns/robodyn_sim`` (robots, namespace and parameters from the node)
 and ``record --robots a,b --namespace /ns`` with the parameter file.
 
@@ -26,6 +28,7 @@ from geometry_msgs.msg import Twist
 import pytest
 from robodyn_ros.bag import BagReader
 import rosproc
+import scenes
 import yaml
 
 pytestmark = pytest.mark.dds
@@ -33,7 +36,7 @@ pytestmark = pytest.mark.dds
 R = 0.25  # [m] footprint radius of both robots
 V = 0.4  # [m/s] each robot's speed towards the other
 DT = 0.02  # [s] 50 Hz
-X0 = {'a': (-1.0, 0.0, 0.0), 'b': (1.0, 0.0, math.pi)}
+X0 = {'a': (-1.75, 0.0, 0.0), 'b': (1.75, 0.0, math.pi)}  # they meet after 3.75 s
 NS = '/ns'
 TYPES = ['--type', 'cmd_input_applied:=std_msgs/msg/Float64MultiArray',
          '--type', 'odom:=nav_msgs/msg/Odometry']
@@ -87,7 +90,8 @@ def head_on(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('joint')
     params = {'robots': ['a', 'b'], 'model': 'diff_drive', 'footprint_radius': R,
               'cmd_vel_timeout': 0.5, 'publish_joint_states': False,
-              'publish_ground_truth': False}
+              'publish_ground_truth': False, 'map': str(scenes.write_room_map(tmp)),
+              'scan.rate': 10.0}
     for name, (x, y, yaw) in X0.items():
         params[name] = {'initial_pose': {'x': x, 'y': y, 'yaw': yaw}}
     file = tmp / 'head_on.yaml'
@@ -124,12 +128,15 @@ def head_on(tmp_path_factory):
                     all(_collisions(d, n) > 10 for n in X0) for d in diagnostics),
                     rosproc.DEADLINE, 'both robots stopped by the other', node.output)
                 stopped = time.time_ns()
-                # Final counts: a status stamped a second after the last command (timeout 0.5
-                # s): both robots timed out, nothing refused any more.
-                final = probe.wait_for(
-                    f'{NS}/diagnostics', DiagnosticArray,
-                    lambda d: rosproc.stamp_nanoseconds(d.header.stamp) > stopped + 10**9)[0]
-                counts = {n: _collisions(final, n) for n in X0}
+
+                def final():
+                    """Both counts unchanged over a status period after the timeout (0.5 s)."""
+                    late = [{n: _collisions(d, n) for n in X0} for d in diagnostics
+                            if rosproc.stamp_nanoseconds(d.header.stamp) > stopped + 10**9]
+                    return next((c for c, d in zip(late, late[1:]) if c == d), None)
+                probe.wait_until(lambda: final() is not None, rosproc.DEADLINE,
+                                 'the collision counts to settle', node.output)
+                counts = final()
                 for rec in recorders:
                     assert rec.stop(signal.SIGINT, timeout=30.0) == 0, rec.output()
             finally:
@@ -145,8 +152,14 @@ def test_the_recordings_hold_a_head_on_stop(head_on):
         assert sorted(reader.topics) == ['/ns/a/cmd_input_applied', '/ns/a/odom',
                                          '/ns/b/cmd_input_applied', '/ns/b/odom']
     with BagReader(bags['fleet']) as reader:
-        assert {'/ns/a/odom', '/ns/b/cmd_input_applied', '/tf'} <= set(reader.topics)
+        assert {'/ns/a/odom', '/ns/b/cmd_input_applied', '/tf', '/ns/a/scan'} <= \
+            set(reader.topics)
         embedded = yaml.safe_load(reader.custom_data['robodyn_ros.parameters'])
+        # Stopped, each robot's last scan sees the other's disc: nothing else is within 1 m
+        # (the room's walls are 3 m away or more).
+        for name in X0:
+            last = [d for _, _, d in reader.messages([f'{NS}/{name}/scan'])][-1]
+            assert min(reader.decode('sensor_msgs/msg/LaserScan', last).ranges) < 1.0
     node = embedded['robodyn_sim']['ros__parameters']
     assert node['robots'] == ['a', 'b'] and node['footprint_radius'] == R
     for bag in bags.values():
@@ -198,9 +211,13 @@ def test_replay_writes_the_fleet_into_one_bag_that_regresses_again(head_on, tmp_
     run = _cli('replay', bags['fleet'], '-o', out, '--with-commands')
     assert run.returncode == 0, run.stdout + run.stderr
     assert 'robots a, b' in run.stdout
+    # Each robot's scans, recomputed with the other robot's disc at its replayed pose.
+    for name, block in _blocks(run.stdout).items():
+        assert re.search(rf'^scans: \d+ of \d+ recorded on {NS}/{name}/scan .* -> PASS$',
+                         block, re.M), block
     with BagReader(out) as reader:
         assert sorted(reader.topics) == [f'{NS}/{n}/{t}' for n in X0
-                                         for t in ('cmd_input_applied', 'odom', 'pose')]
+                                         for t in ('cmd_input_applied', 'odom', 'pose', 'scan')]
         stored = yaml.safe_load(reader.custom_data['robodyn_ros.parameters'])
     assert stored['robodyn_sim']['ros__parameters']['robots'] == ['a', 'b']
     for name in X0:  # the replayed odometry is the node's, tick by tick

@@ -18,6 +18,7 @@ scans made before the first compared one is found by matching it against success
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 import copy
 from dataclasses import dataclass, replace
 from typing import Any
@@ -124,13 +125,16 @@ def ulp_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def replay_scans(recorded: RecordedScans, t_ns: np.ndarray, truth: np.ndarray, grid: Any,
                  laser: LaserSpec, *, seed: int, scan_period_ns: int,
-                 max_skip: int = 100_000) -> ScanReplay:
+                 max_skip: int = 100_000, discs: Mapping[int, np.ndarray] | None = None
+                 ) -> ScanReplay:
     """
     Recompute the recorded scans (``core.world.scan``) at the replayed ticks of their stamps.
 
     :param t_ns: the replay's tick stamps; :param truth: its true state at each, (N, n).
     :param grid: the map (``core.world.OccupancyGrid``) the node scanned.
     :param seed: ``scan.noise_seed``; :param scan_period_ns: ``scan_every`` tick periods.
+    :param discs: stamp [ns] -> (K, 3) discs (x, y, footprint radius) the scan of that stamp
+        sees: a fleet's other robots at their replayed true poses, as the node's scans do.
     :raises ReplayError: no recorded scan falls on a replayed tick, the beam counts differ,
         or the noise stream cannot be aligned.
     """
@@ -147,19 +151,21 @@ def replay_scans(recorded: RecordedScans, t_ns: np.ndarray, truth: np.ndarray, g
     rows = recorded.ranges[[i for i, _ in picked]]
     stamps = recorded.stamps[[i for i, _ in picked]]
     poses = [truth[k][:3] for _, k in picked]
+    bodies = [None if discs is None else discs.get(int(s)) for s in stamps.tolist()]
     rng, skip = None, 0
     try:
         if laser.noise_std > 0.0:
-            skip = align_scan_noise(rows[0], poses[0], grid, laser, seed, max_skip)
+            skip = align_scan_noise(rows[0], poses[0], grid, laser, seed, max_skip,
+                                    discs=bodies[0])
             rng = np.random.default_rng(seed)
             rng.standard_normal((skip, n))  # the scans before the first compared one
         # A scan every scan_period_ns: scans the recorder lost still drew their noise.
         counts = np.rint((stamps - stamps[0]) / scan_period_ns).astype(np.int64)
         replayed, made = [], 0
-        for pose, count in zip(poses, counts.tolist()):
+        for pose, count, seen in zip(poses, counts.tolist(), bodies):
             if rng is not None and count > made:
                 rng.standard_normal((count - made, n))
-            replayed.append(scan(grid, pose, laser, rng=rng))
+            replayed.append(scan(grid, pose, laser, discs=seen, rng=rng))
             made = count + 1
     except CoreError as err:
         raise ReplayError(f'{recorded.topic}: {err}') from None
@@ -168,7 +174,7 @@ def replay_scans(recorded: RecordedScans, t_ns: np.ndarray, truth: np.ndarray, g
 
 
 def align_scan_noise(row: np.ndarray, pose: Any, grid: Any, laser: LaserSpec, seed: int,
-                     max_skip: int) -> int:
+                     max_skip: int, discs: Any = None) -> int:
     """
     Return how many scans' draws the node had made before the one recorded as ``row``.
 
@@ -178,7 +184,7 @@ def align_scan_noise(row: np.ndarray, pose: Any, grid: Any, laser: LaserSpec, se
 
     :raises ReplayError: no unclipped return to match, or no block up to ``max_skip`` does.
     """
-    clean = scan(grid, pose, replace(laser, noise_std=0.0, no_return='inf'))
+    clean = scan(grid, pose, replace(laser, noise_std=0.0, no_return='inf'), discs=discs)
     got = np.asarray(row, dtype=np.float64)
     use = np.isfinite(clean) & (got > laser.range_min) & (got < laser.range_max)
     if not use.any():

@@ -460,14 +460,21 @@ def _together(args: argparse.Namespace, configs: Mapping[str, SimConfig],
     """
     Whether a fleet bag's robots replay together (``bag.fleet_replay``), not each alone.
 
-    When robots with a footprint may stop each other (two or more, a chosen one among them),
+    When another robot's footprint matters to a chosen one: both have a footprint (they may
+    stop each other), or the chosen one scans a map (its scans see the other as a disc);
     unless ``--alone`` or ``--odometry-only``. Without that, robots do not interact and each
     replays alone, bit for bit as together.
     """
     if getattr(args, 'alone', False) or getattr(args, 'odometry_only', False):
         return False
     prints = [r for r in [*chosen, *others] if configs[r].robot.footprint_radius > 0.0]
-    return len(prints) >= 2 and any(r in chosen for r in prints)
+    return any(configs[c].robot.footprint_radius > 0.0 or _scans_map(configs[c])
+               for c in chosen for r in prints if r != c)
+
+
+def _scans_map(config: SimConfig) -> bool:
+    """Whether the robot scans a map (its scans see the fleet's other footprints)."""
+    return bool(config.world.map_path) and config.world.laser is not None
 
 
 def _replay_together(reader: BagReader, args: argparse.Namespace,
@@ -483,14 +490,14 @@ def _replay_together(reader: BagReader, args: argparse.Namespace,
     members, grids = {}, {}
     for robot, prefix in everyone.items():
         if robot not in chosen and configs[robot].robot.footprint_radius <= 0.0:
-            continue  # no footprint: it cannot stop a chosen robot
+            continue  # no footprint: it cannot stop a chosen robot, nor be seen
         rec, spec, grid = _load_one(reader, args, configs[robot], f'{label}: robot {robot}',
                                     require_odom, prefix)
         members[robot] = FleetMember(rec, spec, grid)
         grids[robot] = grid
     others = [robot for robot in members if robot not in chosen]
     print(f'{label}: note: robots {", ".join(members)} replayed together, as the fleet node '
-          'ticks them (their footprints stop each other)'
+          'ticks them (their footprints stop each other and show in the scans)'
           + (f'; {", ".join(others)} only as obstacles, not reported' if others else ''),
           file=sys.stderr)
     long = max(len(m.rec.odom_ns) for m in members.values()) > LONG_REPLAY_TICKS

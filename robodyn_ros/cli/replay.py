@@ -29,6 +29,8 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
+
 from robodyn_ros.bag.compare import compare
 from robodyn_ros.bag.errors import BagExistsError
 from robodyn_ros.bag.output import CopiedTopic, ReplayOutput, write_replays
@@ -99,8 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.with_commands and not args.output:
             raise CliError('--with-commands copies the commands into the -o bag; give -o BAG')
         wall = time.perf_counter()
-        replayed = run_replays(args, label=PROG, require_odom=False,
-                               obstacles=bool(args.output))
+        replayed = run_replays(args, label=PROG, require_odom=False, obstacles=True)
         wall = time.perf_counter() - wall
         runs = [run for run in replayed if not run.obstacle]
         codes, comparisons, outputs = [], [], []
@@ -108,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             if run.robot:
                 print(f'== robot {run.robot}')
             code, comparison = _report(args, run, wall / len(runs))
-            scans = _scans(args, run)
+            scans = _scans(args, run, replayed)
             if scans is not None:
                 print(scans.line())
                 code = max(code, EXIT_OK if scans.passed else EXIT_FAIL)
@@ -164,8 +165,13 @@ def _write(args: argparse.Namespace, replayed: list[RobotReplay],
           + (f': robots {robots}' if robots else ''))
 
 
-def _scans(args: argparse.Namespace, run: RobotReplay) -> Any:
-    """Recompute a robot's recorded scans from its replay if the node scanned a map, else None."""
+def _scans(args: argparse.Namespace, run: RobotReplay, replayed: list[RobotReplay]) -> Any:
+    """
+    Recompute a robot's recorded scans from its replay if the node scanned a map, else None.
+
+    In a fleet each scan sees the other replayed robots with a footprint as discs at their
+    replayed true poses of its stamp, as the node's scans do (``NodeFleet._bodies``).
+    """
     result = run.result
     if run.grid is None or run.config is None or run.config.world.laser is None \
             or args.odometry_only or result.truth is None:
@@ -177,7 +183,22 @@ def _scans(args: argparse.Namespace, run: RobotReplay) -> Any:
         return None
     period_ns = tick_period_ns(result.spec.publish_rate) * world.scan_every
     return replay_scans(recorded, result.t_ns, result.truth, run.grid, world.laser,
-                        seed=world.scan_noise_seed, scan_period_ns=period_ns)
+                        seed=world.scan_noise_seed, scan_period_ns=period_ns,
+                        discs=_bodies(run, replayed))
+
+
+def _bodies(run: RobotReplay, replayed: list[RobotReplay]) -> dict[int, Any] | None:
+    """Return stamp -> (K, 3) discs of the other replayed robots with a footprint, or None."""
+    others = [r for r in replayed if r is not run and r.config is not None
+              and r.config.robot.footprint_radius > 0.0 and r.result.truth is not None]
+    if not others:
+        return None
+    discs: dict[int, list] = {}
+    for other in others:
+        radius = other.config.robot.footprint_radius
+        for t, x in zip(other.result.t_ns.tolist(), other.result.truth.tolist()):
+            discs.setdefault(t, []).append((x[0], x[1], radius))
+    return {t: np.array(rows) for t, rows in discs.items()}
 
 
 if __name__ == '__main__':
