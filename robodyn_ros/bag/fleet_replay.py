@@ -6,7 +6,7 @@ Robots with a footprint stop each other in the fleet node: after each tick's ste
 step that would make two discs overlap deeper is not taken. A robot replayed alone (``bag.
 replay``) cannot reproduce that refusal: it would step where the node held it. Here the robots
 of a fleet bag are replayed the node's way: each robot's engine is prepared as for its own
-replay (``bag.start.engine_at_start``: its recorded start, applied input, noise stream), its
+replay (``bag.start``: its recorded start, applied input, noise stream), its
 recorded commands are fed in receive order (``bag.feed.Feed``), and every tick of the recorded
 timeline is one ``FleetEngine.tick`` of all robots present, so the refusals are the node's own
 code's. No rule lives here: the loop is ``bag.replay``'s, with the fleet's tick.
@@ -32,10 +32,9 @@ import numpy as np
 from robodyn_ros.bag.errors import ReplayError
 from robodyn_ros.bag.feed import Feed
 from robodyn_ros.bag.recording import Recording
-from robodyn_ros.bag.replay import (
-    _check, _rows, _tick_times, from_first_input, PROGRESS_STEP, ReplayResult)
+from robodyn_ros.bag.replay import _check, _rows, _tick_times, PROGRESS_STEP, ReplayResult
 from robodyn_ros.bag.spacing import Spacing, substep_dt, substeps
-from robodyn_ros.bag.start import engine_at_start
+from robodyn_ros.bag.start import engine_at_start, from_first_input
 from robodyn_ros.core import CoreError, RobotSpec, tick_period_ns, TickEngine
 from robodyn_ros.core.fleet import FleetEngine
 
