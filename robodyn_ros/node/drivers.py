@@ -47,7 +47,6 @@ command or a parameter callback; the wall-clock thread relies on the tick's lock
 
 from __future__ import annotations
 
-import math
 import os
 import threading
 import time
@@ -63,6 +62,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
+from .diagnostics import Throttle
 from .patched import PatchedMessage
 from ..core.simulator import NS_PER_S, tick_period_ns
 
@@ -189,7 +189,7 @@ class OwnedClockDriver:
         self._running = False
         self._anchor_wall_ns = 0
         self._anchor_ticks = 0
-        self._last_warn = -math.inf
+        self._throttle = Throttle(WARN_PERIOD_S)  # the falling-behind warning
         # Paced ticks report how late they start after their wall deadline (diagnostics).
         self._record_lateness = node.record_lateness
 
@@ -318,8 +318,7 @@ class OwnedClockDriver:
         elapsed_s = (now_ns - self._anchor_wall_ns) / NS_PER_S
         achieved = (self.ticks - self._anchor_ticks) * self._dt_ns / NS_PER_S / elapsed_s \
             if elapsed_s > 0.0 else 0.0
-        if now_ns / NS_PER_S - self._last_warn >= WARN_PERIOD_S:
-            self._last_warn = now_ns / NS_PER_S
+        if self._throttle.due('behind', now_ns / NS_PER_S) is not None:
             self._log.warning(f'cannot keep real_time_factor {self._rtf:g}: achieved '
                               f'{achieved:.1f} ({lag_s:.2f} s behind); pacing re-anchored')
         self._anchor_wall_ns = now_ns
