@@ -148,7 +148,7 @@ class CommandIntake:
         clock skew cannot drop (or keep) commands; a command still in flight at the reset is
         taken as sent after it.
         """
-        take_polled(self.polls(), now_ns)
+        take_polled(CommandIntake.polls(self), now_ns)  # class-qualified: any stand-in too
 
     def polls(self) -> list[tuple[Any, Any, Any, CommandIntake]]:
         """Return (take, message type, handler, self) per topic this takes (``take_polled``)."""
