@@ -90,6 +90,8 @@ def test_each_robot_draws_its_own_noise_unless_it_sets_a_seed():
 def test_an_empty_fleet_is_the_single_robot_unchanged():
     assert fleet_configs(defaults(), {}) == {}
     assert repr(build_config(defaults()).robot) == repr(build_config(fleet([])).robot)
+    assert build_config(defaults()).robots == () and \
+        build_config(fleet(['a', 'b'])).robots == ('a', 'b')  # the typed field the node reads
 
 
 @pytest.mark.parametrize('names, reason', [

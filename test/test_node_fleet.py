@@ -165,6 +165,7 @@ def test_diagnostics_one_status_per_robot_and_one_for_the_node(probe2):
     node = {kv.key: kv.value for kv in array.status[0].values}
     assert node['robots'] == '2' and 'stepping p50/p99/max [ms]' in node
     assert 'publishing p50/p99/max [ms]' in node and float(node['achieved rate [Hz]']) > 10
+    assert 'tick period jitter p50/p99/max [ms]' in node  # the wall-clock driver's
     car = {kv.key: kv.value for kv in array.status[2].values}
     assert array.status[2].hardware_id == 'bicycle (exact)'
     assert car['frames'] == 'car/odom -> car/base_footprint' and 'commands accepted' in car
