@@ -2,10 +2,12 @@
 Benchmark sim_node (issue 3): rate, jitter, CPU per tick, cmd_vel -> odom latency, flood.
 
     ./robodyn bench bench_node [--rates 50,100,500,1000] [--window 5] [--priority 50]
-                               [--spin 0] [--driver timer]
+                               [--spin 0] [--driver timer] [--param NAME:=VALUE ...]
 
 Per rate, the installed sim_node (unicycle, default outputs: odom, pose, joint_states,
-cmd_vel_applied) runs as its own process on a private domain, and this script measures:
+cmd_vel_applied, cmd_input_applied, ground_truth, the odom -> base TF; ``--param
+enable_odom_tf:=false --param publish_ground_truth:=false`` switches the last two off)
+runs as its own process on a private domain, and this script measures:
 
 - ticks/s achieved: odom messages received per second here, and the node's own count;
 - period jitter |period - dt| (p50, p99, max): at the receiver (receipt times, includes DDS
@@ -42,6 +44,7 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+import yaml
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / 'test'))
 import rosproc  # noqa: E402, I100
@@ -51,6 +54,7 @@ FLOOD_HZ = 5000.0
 DRIVER = ''  # '' = the node's default; 'timer' = the executor-timer driver (comparison)
 PRIORITY = 0  # the node's tick_thread_priority (SCHED_FIFO; 0 = normal scheduling)
 SPIN = None  # the node's tick_spin [s] (None: its default)
+EXTRA: dict = {}  # further node parameters (--param NAME:=VALUE), e.g. outputs switched off
 
 
 def pct(values: list[float], q: float) -> float:
@@ -313,6 +317,7 @@ def bench_rate(rate: float, window: float) -> dict[str, dict[str, float]]:
               'tick_thread_priority': PRIORITY}
     if SPIN is not None:
         params['tick_spin'] = SPIN
+    params.update(EXTRA)
     env = {'ROBODYN_TICK_DRIVER': DRIVER} if DRIVER else None
     with rosproc.sim_session(params, ready_topic=None, env=env) as (proc, probe):
         rx = Receiver(probe)  # the only odom subscription here (receiver cost matters)
@@ -355,9 +360,18 @@ def main() -> None:
                         help='tick_thread_priority of the node (SCHED_FIFO 1..99; 0 = off)')
     parser.add_argument('--spin', type=float, default=None,
                         help='tick_spin of the node [s] (default: its default)')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a further node parameter (repeatable; true / false / numbers '
+                        'as YAML reads them), e.g. enable_odom_tf:=false to compare the '
+                        'node without an output')
     args, _ = parser.parse_known_args()
     global DRIVER, PRIORITY, SPIN
     DRIVER, PRIORITY, SPIN = args.driver, args.priority, args.spin
+    for item in args.param:
+        name, sep, value = item.partition(':=')
+        if not sep or not name:
+            parser.error(f'--param takes NAME:=VALUE, got {item!r}')
+        EXTRA[name] = yaml.safe_load(value)
     if args.floor:
         run_floor(args.floor)
         return
@@ -373,8 +387,8 @@ def main() -> None:
     rates = [float(r) for r in args.rates.split(',')]
     print(f'bench_node: {os.cpu_count()} cores, window {args.window:g} s per measurement, '
           f'driver {DRIVER or "default"}, tick_thread_priority {PRIORITY}, '
-          f'tick_spin {"default" if SPIN is None else SPIN}',
-          flush=True)
+          f'tick_spin {"default" if SPIN is None else SPIN}'
+          + ''.join(f', {name}:={value!r}' for name, value in EXTRA.items()), flush=True)
     echo = measure_echo(args.window)
     results = {}
     for rate in rates:

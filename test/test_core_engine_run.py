@@ -269,3 +269,28 @@ def test_the_mapping_is_constant_exactly_where_it_says(model, steering):
                                steering_input=steering, dt=rng.uniform(0.001, 0.1))
             changed |= not np.array_equal(u, reference)
     assert twist_mapping_is_constant(model, steering) == (not changed)
+
+
+def test_all_nan_twist_limits_limit_nothing():
+    """
+    Twist limits all NaN (the node's default parameters) tick as no limits, bit for bit.
+
+    The engine drops them (``TwistLimits.active``), so the test also checks ``active``: any
+    one field set makes them active.
+    """
+    assert not TwistLimits().active
+    for name in ('linear_lower', 'angular_upper', 'linear_rate', 'angular_rate'):
+        value = -1.0 if name.endswith('lower') else 1.0
+        assert TwistLimits(**{name: value}).active
+    rng = np.random.default_rng(3)
+    for model in ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic'):
+        nan_limits = TickEngine(RobotSpec(model=model, twist_limits=TwistLimits(),
+                                          cmd_vel_timeout=0.2))
+        none = TickEngine(RobotSpec(model=model, cmd_vel_timeout=0.2))
+        for k in range(1, 200):
+            t = T0 + k * DT_NS
+            if k % 4 == 1 and k < 150:
+                v, w = rng.uniform(-1.0, 1.0, size=2)
+                assert nan_limits.offer_twist(v, w, t) == none.offer_twist(v, w, t)
+            assert nan_limits.tick(t) == none.tick(t)
+        assert nan_limits.counts == none.counts and none.counts.timeouts == 1

@@ -287,7 +287,9 @@ class TickEngine:
     def _use(self, spec: RobotSpec) -> None:
         self.spec = spec
         self._params = self._sim.params
-        self._twist_limits = spec.twist_limits
+        # All NaN (the node's default parameters) limits nothing: no call at every tick.
+        limits = spec.twist_limits
+        self._twist_limits = limits if limits is not None and limits.active else None
         self._steering = spec.steering_input
         self._hold.timeout = float(spec.cmd_vel_timeout)
         radius = float(spec.footprint_radius)

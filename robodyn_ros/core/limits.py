@@ -240,6 +240,11 @@ class TwistLimits:
                 raise CoreError(f'{what} rate limit must be >= 0, got {rate:g}')
 
     @property
+    def active(self) -> bool:
+        """Whether any bound or rate is on (all NaN: a twist passes bit for bit, unclipped)."""
+        return any(v == v for v in self.bounds)
+
+    @property
     def has_rate(self) -> bool:
         """Whether an acceleration bound is on (the previous twist is then needed)."""
         return self.linear_rate == self.linear_rate or self.angular_rate == self.angular_rate
