@@ -41,6 +41,7 @@ class Feed:
         else:
             self.offer = engine.offer_input
         self.cmd_ns = rec.command_ns.tolist()
+        self._receive = self.cmd_ns + [NEVER]  # a sentinel after the last: no bound check
         self.stamps = [0 if stamp == AT_TICK else stamp for stamp in rec.accept_ns.tolist()]
         self.cmd = [tuple(row) for row in rec.command.tolist()]
         self.epochs = rec.epoch.tolist() if rec.epoch is not None else [0.0] * len(self.cmd_ns)
@@ -68,21 +69,20 @@ class Feed:
 
         :returns: the receive time of the next command (``next_ns``), ``NEVER`` if none is left.
         """
-        cmd_ns, j, n = self.cmd_ns, self.j, len(self.cmd_ns)
-        epochs, offer, cmd, stamps = self.epochs, self.offer, self.cmd, self.stamps
-        while j < n and cmd_ns[j] <= t_ns:
-            if epochs[j] != self.epoch:  # the node was reset just before this tick's step
-                self.epoch = self.epochs[j]
+        receive, j, epochs, epoch = self._receive, self.j, self.epochs, self.epoch
+        while receive[j] <= t_ns:
+            if epochs[j] != epoch:  # the node was reset just before this tick's step
+                self.epoch = epoch = epochs[j]
                 pose = reset_pose(self.rec, t_ns, self.dt)
                 if pose is None:
                     self.engine.reset()
                 else:
                     self.engine.teleport(*pose)
                 self.resets += 1
-            offer(cmd[j], t_ns, stamps[j])  # refused when stale at this tick
+            self.offer(self.cmd[j], t_ns, self.stamps[j])  # refused when stale at this tick
             j += 1
         self.j = j
-        self.next_ns = next_ns = cmd_ns[j] if j < n else NEVER
+        self.next_ns = next_ns = receive[j]
         return next_ns
 
 

@@ -476,7 +476,7 @@ class TickEngine:
         :raises RunError: a command could not be offered or a state set (its ``t_ns``).
         """
         sim = self._sim
-        hold = self._hold
+        held = self._hold.held
         decide, commit = self.decide, self._commit
         prepare, integrate, finish = sim.prepare_step, sim.integrate, sim.finish_step
         collide = self._radius > 0.0
@@ -502,14 +502,13 @@ class TickEngine:
                 if next_ns <= t_ns:
                     next_ns = feed(t_ns)
                     plan = None
-                if plan is not None:
-                    values, timed_out = hold.held(t_ns * 1e-9)
+                elif plan is not None:
+                    values, timed_out = held(t_ns * 1e-9)
                     if values is not plan[0] or timed_out != plan[1] or dt != plan[2]:
                         plan = None
                 if plan is None:
                     u_cmd, twist_clipped, timed_out = decide(t_ns, dt)
-                    if not collide and (twist_once if self._kind is not _INPUT or timed_out
-                                        else True):
+                    if not collide and (twist_once or self._kind is _INPUT and not timed_out):
                         plan = (self._held[0], timed_out, dt, u_cmd, twist_clipped)
                 else:
                     u_cmd, twist_clipped = plan[3], plan[4]

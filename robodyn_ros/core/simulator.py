@@ -36,8 +36,17 @@ def _float_list(values, n, what, model, names) -> list:
 
     :raises CoreError: not a sequence of n numbers (a string, booleans, the wrong length).
     """
+    out = None
+    if type(values) is tuple or type(values) is list:  # the per-tick case: floats already
+        out = list(values)
+        for v in out:
+            if type(v) is not float:
+                out = None
+                break
     try:
-        if isinstance(values, np.ndarray):  # one dtype check, not one per element
+        if out is not None:
+            pass
+        elif isinstance(values, np.ndarray):  # one dtype check, not one per element
             if values.dtype.kind not in 'iuf' or values.ndim != 1:
                 raise TypeError
             out = values.astype(float, copy=False).tolist()
