@@ -56,7 +56,7 @@ def recording(seed):
 
 
 def by_hand(rec, spec, start):
-    """The stepping rule tick by tick (one ``advance`` per step); the rows per tick."""
+    """Step by the rule tick by tick (one ``advance`` per step); return the rows per tick."""
     model = get_model(spec.model)
     engine, _ = engine_at_start(rec, spec, model, start, 0)
     feed = Feed(rec, engine, spec.dt)
