@@ -120,6 +120,9 @@ def head_on(tmp_path_factory):
                     for t in topics), rosproc.DEADLINE, 'both recorders on every robot topic')
                 diagnostics = probe.subscribe(f'{NS}/diagnostics', DiagnosticArray)
                 pubs = {n: probe.publisher(f'{NS}/{n}/cmd_vel', Twist) for n in X0}
+                for name, pub in pubs.items():  # the node and record --fleet (raw commands)
+                    probe.wait_until(lambda: pub.get_subscription_count() >= 2,
+                                     rosproc.DEADLINE, f'node and recorder on {name}/cmd_vel')
                 go = Twist()
                 go.linear.x = V
                 # Drive until both counts pass 10 (the stop), then stop commanding.
@@ -203,6 +206,12 @@ def test_one_chosen_robot_replays_with_the_other_as_an_obstacle(head_on):
     assert '== robot b: PASS' in run.stdout and '== robot a' not in run.stdout
     assert 'a only as obstacles, not reported' in run.stderr
     assert _replayed_collisions(run.stdout) == {'b': counts['b']}
+    # b's raw commands; a, the obstacle, still replays what it applied (it has its own too).
+    raw = _cli('regress', bags['fleet'], '--robot', 'b', '--command', 'cmd_vel')
+    assert raw.returncode == 0, raw.stdout + raw.stderr
+    assert 'robot b: /ns/b/cmd_vel through diff_drive' in raw.stdout
+    assert 'one-tick quantisation bound' in raw.stdout
+    assert 'a only as obstacles' in raw.stderr
 
 
 def test_replay_writes_the_fleet_into_one_bag_that_regresses_again(head_on, tmp_path):

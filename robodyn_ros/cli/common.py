@@ -491,8 +491,10 @@ def _replay_together(reader: BagReader, args: argparse.Namespace,
     for robot, prefix in everyone.items():
         if robot not in chosen and configs[robot].robot.footprint_radius <= 0.0:
             continue  # no footprint: it cannot stop a chosen robot, nor be seen
+        # An obstacle replays what it applied (the bag's first command topic, normally its
+        # cmd_input_applied: exact), whatever --command the chosen robots replay.
         rec, spec, grid = _load_one(reader, args, configs[robot], f'{label}: robot {robot}',
-                                    require_odom, prefix)
+                                    require_odom, prefix, '' if robot in chosen else None)
         members[robot] = FleetMember(rec, spec, grid)
         grids[robot] = grid
     others = [robot for robot in members if robot not in chosen]
@@ -509,8 +511,14 @@ def _replay_together(reader: BagReader, args: argparse.Namespace,
 
 
 def _load_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
-              require_odom: bool, prefix: str = '') -> tuple[Recording, RobotSpec, Any]:
-    """Load one robot's recording (its topics under ``prefix``); its spec and its map."""
+              require_odom: bool, prefix: str = '', command: str | None = '') -> tuple[
+                  Recording, RobotSpec, Any]:
+    """
+    Load one robot's recording (its topics under ``prefix``); its spec and its map.
+
+    :param command: its command topic; '' the one of ``--command`` (None: the bag's first).
+    """
+    command = args.command if command == '' else command
     spec = config.robot
     grid = load_grid(config)
     robot = prefix.strip('/')  # bag.topics: relative names under the robot's namespace
@@ -521,7 +529,7 @@ def _load_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, la
         spec = odometry_spec(spec)
         grid = None
     else:
-        rec = load_recording(reader, command_topic=args.command, odom_topic=args.odom,
+        rec = load_recording(reader, command_topic=command, odom_topic=args.odom,
                              timeout=spec.cmd_vel_timeout, wheel_params=spec.params,
                              model=spec.model, require_odom=require_odom, robot=robot)
     for note in rec.notes:

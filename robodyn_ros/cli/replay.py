@@ -133,15 +133,14 @@ def main(argv: list[str] | None = None) -> int:
 def _write(args: argparse.Namespace, replayed: list[RobotReplay],
            outputs: list[ReplayOutput]) -> None:
     """
-    Write every replayed robot (a fleet's obstacles too) into the one ``-o`` bag.
+    Write every replayed robot that is reported into the one ``-o`` bag (not obstacles).
 
     Each robot's odom and pose (and scans) under its topics as recorded, the parameters the
     replay used (``robots``: the robots written) in the bag's custom data, and with
     ``--with-commands`` each robot's replayed command topic copied raw, so that ``regress``
     replays the new bag itself.
     """
-    outputs = outputs + [ReplayOutput(run.result, run.topic('/odom'), run.topic('/pose'))
-                         for run in replayed if run.obstacle]
+    replayed = [run for run in replayed if not run.obstacle]
     values = {name: value for name, value in args.values.items() if value is not None}
     if replayed[0].robot:
         values[ROBOTS] = [run.robot for run in replayed]
