@@ -80,14 +80,6 @@ class Recorder:
         """Start with nothing published."""
         self.published = []
 
-    def __enter__(self):
-        """Enter as the handle does (marks it in use)."""
-        return self
-
-    def __exit__(self, *exc):
-        """Leave; exceptions propagate."""
-        return False
-
     def publish_raw(self, data):
         """Record one serialised message."""
         self.published.append(bytes(data))
@@ -108,7 +100,7 @@ def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
         batch = fleet._batch
         assert batch is not None and batch.truth_rows == [0, 1]
         recorders = [Recorder(), Recorder()]
-        batch._truth_handles = recorders
+        batch._truth_publishers = [r.publish_raw for r in recorders]
         results = []
         tick = fleet.engine.tick
         fleet.engine.tick = lambda t: results.append(tick(t)) or results[-1]
@@ -136,4 +128,41 @@ def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
                 assert got == expected
         assert results[-1]['a'].twist[0] == 0.5 and results[-1]['a'].state[2] != 0.0
     finally:
+        node.destroy_node()
+
+
+def test_the_fleets_entities_are_destroyed_only_between_ticks(context):
+    # The tick publishes through the rclpy handles without rclpy's per-call in-use guard, so
+    # destroying the fleet waits for a tick in progress, and no tick runs after it.
+    import threading
+    node = make_node(context, ['a', 'b'], model='unicycle', step_mode=True)
+    try:
+        fleet = node.fleet
+        inside, release, events = threading.Event(), threading.Event(), []
+        tick = fleet.engine.tick
+
+        def blocking_tick(t_ns):
+            inside.set()
+            assert release.wait(60.0)
+            events.append('tick')
+            return tick(t_ns)
+
+        fleet.engine.tick = blocking_tick
+        destroy_helper = fleet._cmd_node.destroy_node
+        fleet._cmd_node.destroy_node = lambda: events.append('destroy') or destroy_helper()
+        ticker = threading.Thread(target=fleet.tick, args=(10 ** 12,))
+        ticker.start()
+        assert inside.wait(60.0)
+        destroyer = threading.Thread(target=fleet.destroy)
+        destroyer.start()
+        destroyer.join(0.5)
+        assert destroyer.is_alive()  # waiting for the tick
+        release.set()
+        ticker.join(60.0)
+        destroyer.join(60.0)
+        assert events == ['tick', 'destroy']
+        fleet.tick(2 * 10 ** 12)  # after destroy: nothing taken, stepped or published
+        assert events == ['tick', 'destroy']
+    finally:
+        fleet.engine.tick = tick
         node.destroy_node()

@@ -25,7 +25,8 @@ from rclpy.clock import Clock, ClockType
 
 from .outputs import QOS
 
-__all__ = ['Diagnostics', 'PERIOD_S', 'robot_status', 'Throttle', 'warn_step']
+__all__ = ['Diagnostics', 'PERIOD_S', 'robot_snapshot', 'robot_status', 'status_message',
+           'Throttle', 'warn_step']
 
 PERIOD_S = 1.0  # [s, steady clock] between two diagnostics messages
 #: Wall-clock drivers: below this fraction of the target rate (published ticks per second of
@@ -80,8 +81,10 @@ class Diagnostics:
             else:  # the node's status counts its ticks; one status per robot follows
                 values = {'robots': len(fleet.robots), 'ticks': fleet.ticks,
                           'skipped ticks': node.skipped_ticks, **fleet.maps.diagnostics()}
-                robots = fleet.robot_statuses(node.get_name())
+                snapshots = fleet.robot_snapshots()
             robot = node.config.robot
+        if fleet is not None:  # the messages built outside the lock (the tick waits on it)
+            robots = fleet.robot_statuses(node.get_name(), snapshots)
         lateness, self._lateness = self._lateness, []
         latency, self._latency = self._latency, []
         series = []
@@ -136,22 +139,47 @@ def _engine_values(engine: Any) -> dict[str, Any]:
     }
 
 
-def robot_status(node_name: str, robot: str, engine: Any,
-                 extra: dict[str, Any] | None = None) -> DiagnosticStatus:
-    """Return the status of one robot of a fleet, with ``extra`` values (under the lock)."""
+def robot_snapshot(engine: Any, extra: dict[str, Any] | None = None) -> tuple:
+    """
+    Return what a fleet robot's status shows, read under the lock (``status_message`` builds it).
+
+    :returns: (hardware id, timed out, values: the engine's counts, collisions, frames, extra).
+    """
     spec = engine.spec
-    status = DiagnosticStatus()
-    status.name = f'{node_name}: {robot}'
-    status.hardware_id = f'{spec.model} ({engine.simulator.method})'
-    status.level = DiagnosticStatus.OK
-    status.message = 'running; command timed out, robot stopped' if engine.timed_out \
-        else 'running'
     values = _engine_values(engine)
     values['collisions'] = engine.counts.collisions
     values['frames'] = f'{spec.odom_frame_id} -> {spec.base_frame_id}'
     values.update(extra or {})
-    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    return f'{spec.model} ({engine.simulator.method})', engine.timed_out, values
+
+
+def status_message(node_name: str, robot: str, snapshot: tuple,
+                   status: DiagnosticStatus | None = None) -> DiagnosticStatus:
+    """
+    Return the DiagnosticStatus of a robot's ``robot_snapshot`` (outside the lock).
+
+    ``status``: the robot's previous status, rewritten in place (its KeyValues reused when the
+    keys are the same): a fleet of 1000 robots publishes some 10 000 of them per period.
+    """
+    hardware_id, timed_out, values = snapshot
+    status = DiagnosticStatus() if status is None else status
+    status.name = f'{node_name}: {robot}'
+    status.hardware_id = hardware_id
+    status.level = DiagnosticStatus.OK
+    status.message = 'running; command timed out, robot stopped' if timed_out else 'running'
+    pairs = status.values
+    if len(pairs) == len(values) and all(kv.key == k for kv, k in zip(pairs, values)):
+        for kv, value in zip(pairs, values.values()):
+            kv.value = str(value)
+    else:
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     return status
+
+
+def robot_status(node_name: str, robot: str, engine: Any,
+                 extra: dict[str, Any] | None = None) -> DiagnosticStatus:
+    """Return the status of one robot of a fleet, with ``extra`` values (under the lock)."""
+    return status_message(node_name, robot, robot_snapshot(engine, extra))
 
 
 class Throttle:

@@ -28,13 +28,14 @@ destroyed) at the start of the next tick, from the tick's thread.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import threading
 import time
 from typing import Any
 
 import numpy as np
 from std_srvs.srv import Trigger
 
-from .diagnostics import robot_status, warn_step
+from .diagnostics import robot_snapshot, status_message, warn_step
 from .intake import CommandIntake, make_command_node, take_polled
 from .outputs import FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
 from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
@@ -87,6 +88,12 @@ class NodeFleet:
         self._step_ns: list[int] = []
         self._publish_ns: list[int] = []
         self._cmd_node = make_command_node(node)
+        # Held by a tick from taking the commands to its last publish: the robots' entities are
+        # destroyed only under it (``_destroy_removed``, ``destroy``), so the tick may take
+        # and publish through the rclpy handles without rclpy's per-call in-use guard
+        # (``FleetOutputs``; ``intake.take_polled``).
+        self._in_tick = threading.Lock()
+        self._closed = False
         # Removed robots' entities, destroyed in the executor's thread (see _remove).
         self._removed: list[FleetRobot] = []
         self._reaper = node.create_guard_condition(self._destroy_removed)
@@ -98,6 +105,7 @@ class NodeFleet:
         self._tf_batch = None
         self._batch: FleetOutputs | None = None
         self._polls: list = []  # every robot's command topics (intake.take_polled)
+        self._statuses: dict[str, Any] = {}  # robot -> its last DiagnosticStatus
         for name, cfg in configs.items():
             self._add(name, cfg)
         self._rebuild_tf()
@@ -107,7 +115,9 @@ class NodeFleet:
         return {} if self._service_qos is None else {'qos_profile': self._service_qos}
 
     def destroy(self) -> None:
-        """Destroy the helper node of the commands."""
+        """Stop ticking (after a tick in progress) and destroy the helper node of the commands."""
+        with self._in_tick:
+            self._closed = True
         self._cmd_node.destroy_node()
 
     # --- robots ------------------------------------------------------------------------------
@@ -153,13 +163,14 @@ class NodeFleet:
         self._reaper.trigger()
 
     def _destroy_removed(self) -> None:
-        """Destroy the entities of the removed robots (the executor's thread)."""
-        while self._removed:
-            robot = self._removed.pop(0)
-            robot.intake.remove()
-            robot.outputs.remove()
-            robot.world.remove()
-            self._node.destroy_service(robot.reset_service)
+        """Destroy the entities of the removed robots (the executor's thread; between ticks)."""
+        with self._in_tick:
+            while self._removed:
+                robot = self._removed.pop(0)
+                robot.intake.remove()
+                robot.outputs.remove()
+                robot.world.remove()
+                self._node.destroy_service(robot.reset_service)
 
     def _rebuild_tf(self) -> None:
         """
@@ -261,6 +272,11 @@ class NodeFleet:
 
     def tick(self, stamp_ns: int) -> None:
         """Take every robot's commands, step the fleet by dt, publish, all stamped stamp_ns."""
+        with self._in_tick:
+            if not self._closed:
+                self._tick(stamp_ns)
+
+    def _tick(self, stamp_ns: int) -> None:
         node = self._node
         if self._pending is not None:
             self._apply_pending()
@@ -355,10 +371,21 @@ class NodeFleet:
         publish, self._publish_ns = self._publish_ns, []
         return [('stepping', step), ('publishing', publish)]
 
-    def robot_statuses(self, node_name: str) -> list:
-        """Return one DiagnosticStatus per robot (call under the node's lock)."""
-        return [robot_status(node_name, r.name, r.engine, r.world.diagnostics())
+    def robot_snapshots(self) -> list[tuple[str, tuple]]:
+        """Return (name, ``diagnostics.robot_snapshot``) per robot (call under the node's lock)."""
+        return [(r.name, robot_snapshot(r.engine, r.world.diagnostics()))
                 for r in self.robots.values()]
+
+    def robot_statuses(self, node_name: str, snapshots: list[tuple[str, tuple]]) -> list:
+        """
+        Return one DiagnosticStatus per robot of ``snapshots`` (the diagnostics' thread only).
+
+        Each robot's message of the previous period is rewritten (``status_message``).
+        """
+        previous = self._statuses
+        self._statuses = {name: status_message(node_name, name, snapshot, previous.get(name))
+                          for name, snapshot in snapshots}
+        return list(self._statuses.values())
 
     def shift_clock(self, delta_ns: int) -> None:
         """Shift every robot's held command by a clock jump (call under the lock)."""

@@ -61,16 +61,16 @@ def take_polled(polls: list[tuple[Any, Any, Any, CommandIntake]], now_ns: int) -
     """
     max_take = CommandIntake.MAX_TAKE
     for take, msg_type, handler, intake in polls:
-        for _ in range(max_take):
-            taken = take(msg_type, False)
-            if taken is None:
-                break
+        taken = take(msg_type, False)
+        count = 0
+        while taken is not None:  # at most max_take
             msg, info = taken
             received = info.get('received_timestamp', 0) or time.time_ns()
-            if received < intake._reset_wall_ns:
-                continue
-            intake._received_ns = received
-            handler(msg, now_ns)
+            if received >= intake._reset_wall_ns:
+                intake._received_ns = received
+                handler(msg, now_ns)
+            count += 1
+            taken = take(msg_type, False) if count < max_take else None
 
 
 class CommandIntake:

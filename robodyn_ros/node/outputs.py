@@ -329,9 +329,11 @@ class FleetOutputs:
     Built (under the node's lock) whenever the robots or their configurations change; a tick
     publishes with the instance it took, so it never mixes two configurations.
 
-    Each message goes out through its publisher's rclpy handle (``handle.publish_raw`` inside
-    ``with handle``, what ``Publisher.publish(bytes)`` does without its type checks): at 1000
-    robots a tick publishes some 5000 messages, one Python call each.
+    Each message goes out through its publisher's rclpy handle, ``handle.publish_raw(bytes)``,
+    what ``Publisher.publish(bytes)`` calls, without its type checks and without its
+    ``with handle`` (the guard against the publisher's destruction during the call; two more
+    C++ calls per message): the fleet destroys its robots' publishers only between ticks
+    (``NodeFleet._in_tick``). At 1000 robots a tick publishes some 5000 messages.
 
     :param outputs: the robots' RobotOutputs, in the fleet's order.
     :param tf_message: tf2_msgs/TFMessage, or None (no TF).
@@ -359,15 +361,15 @@ class FleetOutputs:
             sizes.setdefault(len(o._input.template.codes), []).append(k)
         self._inputs = [(index, PatchedBatch([outputs[k]._input.template for k in index]))
                         for index in sizes.values()]
-        self._publishers = [(o._odom_pub.handle, o._pose_pub.handle if o._publish_pose
-                             else None, o._applied_pub.handle, o._input_pub.handle)
-                            for o in outputs]
+        self._publishers = [(o._odom_pub.handle.publish_raw, o._pose_pub.handle.publish_raw
+                             if o._publish_pose else None, o._applied_pub.handle.publish_raw,
+                             o._input_pub.handle.publish_raw) for o in outputs]
         truths = [None] * len(outputs) if truths is None else list(truths)
         #: The robots whose ground truth this publishes (the others' worlds publish theirs).
         self.truth_rows = [k for k, t in enumerate(truths) if t is not None]
         self._truth = PatchedBatch([truths[k][0] for k in self.truth_rows]) \
             if self.truth_rows else None
-        self._truth_handles = [truths[k][1].handle for k in self.truth_rows]
+        self._truth_publishers = [truths[k][1].handle.publish_raw for k in self.truth_rows]
         self._tf_index = [k for k, on in enumerate(tf_rows) if on]
         self._tf = None
         if tf_message is not None and self._tf_index:
@@ -434,15 +436,11 @@ class FleetOutputs:
         for (odom_pub, pose_pub, applied_pub, input_pub), o, wheel, odom, pose_data, \
                 applied_data, input_data in zip(self._publishers, self._outputs, wheels, odoms,
                                                 poses, applied, inputs):
-            with odom_pub:
-                odom_pub.publish_raw(odom)
+            odom_pub(odom)
             if pose_pub is not None:
-                with pose_pub:
-                    pose_pub.publish_raw(pose_data)
-            with applied_pub:
-                applied_pub.publish_raw(applied_data)
-            with input_pub:
-                input_pub.publish_raw(input_data)
+                pose_pub(pose_data)
+            applied_pub(applied_data)
+            input_pub(input_data)
             if wheel is not None:
                 o.publish_joints(sec, nanosec, wheel)
         if self._tf is not None:
@@ -460,6 +458,5 @@ class FleetOutputs:
         twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
         truths = self._truth.render((sec, nanosec, state[:, 0], state[:, 1], *quats.T,
                                      *twist.T))
-        for handle, data in zip(self._truth_handles, truths):
-            with handle:
-                handle.publish_raw(data)
+        for publish_raw, data in zip(self._truth_publishers, truths):
+            publish_raw(data)
