@@ -422,7 +422,7 @@ class FleetEngine:
     @staticmethod
     def _params(model: Model, engines: list[TickEngine]) -> dict:
         """Return the group's parameters: a float where all robots agree, else a (B,) array."""
-        params = [engine.simulator.params for engine in engines]
+        params = [engine._sim._params for engine in engines]  # read only: no copies
         out = {}
         for key in model.param_defaults:
             values = [p[key] for p in params]

@@ -105,6 +105,7 @@ class NodeFleet:
         self._tf_batch = None
         self._batch: FleetOutputs | None = None
         self._polls: list = []  # every robot's command topics (intake.take_polled)
+        self._stepped: list = []  # (robot, its joint_state or None), the fleet's order
         self._statuses: dict[str, Any] = {}  # robot -> its last DiagnosticStatus
         for name, cfg in configs.items():
             self._add(name, cfg)
@@ -182,6 +183,9 @@ class NodeFleet:
         """
         robots = list(self.robots.values())
         self._polls = [poll for r in robots for poll in r.intake.polls()]
+        # Per robot, its wheel angles' step if it publishes joint_states (RobotOutputs).
+        self._stepped = [(r, r.outputs.joint_state if r.cfg.publish_joint_states else None)
+                         for r in robots]
         self.static_tf.publish([r.world.scan_transform for r in robots])
         tf_rows = [r.cfg.enable_odom_tf and r.outputs.transform is not None for r in robots]
         batch = FleetOutputs([r.outputs for r in robots], self._tf_message, tf_rows,
@@ -280,7 +284,6 @@ class NodeFleet:
         node = self._node
         if self._pending is not None:
             self._apply_pending()
-        robots = list(self.robots.values())
         if not node.middleware_call(take_polled, self._polls, stamp_ns):  # every robot's
             return
         t0 = time.perf_counter_ns()
@@ -288,11 +291,11 @@ class NodeFleet:
             results = self.engine.tick(stamp_ns)
             out = []
             now_ns = time.time_ns()
-            for robot in robots:
+            for robot, joint_state in self._stepped:
                 result = results[robot.name]
                 if result.fresh:
                     node.diagnostics.record_latency(now_ns - robot.intake.arrival_ns)
-                out.append((robot, result, robot.outputs.joint_state(result)))
+                out.append((robot, result, None if joint_state is None else joint_state(result)))
             self.ticks += 1
             node.published_ticks += 1
             tf_batch = self._tf_batch

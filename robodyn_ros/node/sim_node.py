@@ -22,6 +22,7 @@ wall clock from a thread by default, or simulated time (owned or followed /clock
 
 from __future__ import annotations
 
+import gc
 import sys
 import threading
 import time
@@ -305,6 +306,9 @@ def main(args: list[str] | None = None) -> int:
         return 2
     # The tick thread needs the GIL promptly even while callbacks run (default is 5 ms).
     sys.setswitchinterval(2e-4)
+    # What start-up built lives as long as the node: out of the cyclic collector's full
+    # passes (a fleet of 1000 robots is ~600 000 objects, a full pass ~0.35 s of the GIL).
+    gc.freeze()
     driver = make_driver(node)
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
