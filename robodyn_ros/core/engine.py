@@ -287,7 +287,9 @@ class TickEngine:
     def _use(self, spec: RobotSpec) -> None:
         self.spec = spec
         self._params = self._sim.params
-        self._twist_limits = spec.twist_limits
+        # All NaN (the node's default parameters) limits nothing: no call at every tick.
+        limits = spec.twist_limits
+        self._twist_limits = limits if limits is not None and limits.active else None
         self._steering = spec.steering_input
         self._hold.timeout = float(spec.cmd_vel_timeout)
         radius = float(spec.footprint_radius)
@@ -474,7 +476,7 @@ class TickEngine:
         :raises RunError: a command could not be offered or a state set (its ``t_ns``).
         """
         sim = self._sim
-        hold = self._hold
+        held = self._hold.held
         decide, commit = self.decide, self._commit
         prepare, integrate, finish = sim.prepare_step, sim.integrate, sim.finish_step
         collide = self._radius > 0.0
@@ -500,14 +502,13 @@ class TickEngine:
                 if next_ns <= t_ns:
                     next_ns = feed(t_ns)
                     plan = None
-                if plan is not None:
-                    values, timed_out = hold.held(t_ns * 1e-9)
+                elif plan is not None:
+                    values, timed_out = held(t_ns * 1e-9)
                     if values is not plan[0] or timed_out != plan[1] or dt != plan[2]:
                         plan = None
                 if plan is None:
                     u_cmd, twist_clipped, timed_out = decide(t_ns, dt)
-                    if not collide and (twist_once if self._kind is not _INPUT or timed_out
-                                        else True):
+                    if not collide and (twist_once or self._kind is _INPUT and not timed_out):
                         plan = (self._held[0], timed_out, dt, u_cmd, twist_clipped)
                 else:
                     u_cmd, twist_clipped = plan[3], plan[4]
