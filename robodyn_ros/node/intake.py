@@ -22,12 +22,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from .convert import all_finite, pose_values, twist_values
-from .outputs import QOS
+from .outputs import event_kwargs, QOS
 from .params import MAX_POSITION, ParamError
 from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
 
-__all__ = ['CommandIntake', 'make_command_node']
+__all__ = ['CommandIntake', 'make_command_node', 'take_polled']
 
 
 def _ackermann_type() -> Any:
@@ -53,6 +53,26 @@ def make_command_node(node: Node) -> Node:
                 start_parameter_services=False)
 
 
+def take_polled(polls: list[tuple[Any, Any, Any, CommandIntake]], now_ns: int) -> None:
+    """
+    Take the waiting commands of ``polls`` (``CommandIntake.polls``), as ``take`` does.
+
+    A fleet's tick takes every robot's commands in one pass over all robots' polls.
+    """
+    max_take = CommandIntake.MAX_TAKE
+    for take, msg_type, handler, intake in polls:
+        for _ in range(max_take):
+            taken = take(msg_type, False)
+            if taken is None:
+                break
+            msg, info = taken
+            received = info.get('received_timestamp', 0) or time.time_ns()
+            if received < intake._reset_wall_ns:
+                continue
+            intake._received_ns = received
+            handler(msg, now_ns)
+
+
 class CommandIntake:
     """
     The command subscriptions of one robot, taken at each tick.
@@ -63,12 +83,14 @@ class CommandIntake:
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
     :param cmd_node: the helper node to take commands on, shared by a fleet's robots (default:
         one of its own).
+    :param events: the ``initialpose`` subscription gets rclpy's default QoS event handlers
+        (False: none, a fleet's robots, see ``outputs.NO_SUBSCRIPTION_EVENTS``).
     """
 
     MAX_TAKE = 50  # commands taken per topic and tick (the DDS queue holds the last 10)
 
     def __init__(self, node: Any, engine: TickEngine, *, cfg: Any = None, prefix: str = '',
-                 cmd_node: Node | None = None) -> None:
+                 cmd_node: Node | None = None, events: bool = True) -> None:
         self._node = node
         self._engine = engine
         self._reset_wall_ns = 0  # [ns, system clock] of the last ~/reset or initialpose
@@ -87,7 +109,8 @@ class CommandIntake:
         if cfg.robot.model == 'diff_drive':
             self._poll(Float64MultiArray, prefix + 'wheel_speeds', self._on_wheels)
         self._pose_sub = node.create_subscription(
-            PoseWithCovarianceStamped, prefix + 'initialpose', self._on_initialpose, QOS)
+            PoseWithCovarianceStamped, prefix + 'initialpose', self._on_initialpose, QOS,
+            **event_kwargs(events, subscription=True))
 
     def destroy(self) -> None:
         """Destroy the helper node (if it is this robot's own)."""
@@ -125,17 +148,12 @@ class CommandIntake:
         clock skew cannot drop (or keep) commands; a command still in flight at the reset is
         taken as sent after it.
         """
-        for sub, handler in self._polled:
-            for _ in range(self.MAX_TAKE):
-                taken = sub.handle.take_message(sub.msg_type, False)
-                if taken is None:
-                    break
-                msg, info = taken
-                received = info.get('received_timestamp', 0) or time.time_ns()
-                if received < self._reset_wall_ns:
-                    continue
-                self._received_ns = received
-                handler(msg, now_ns)
+        take_polled(CommandIntake.polls(self), now_ns)  # class-qualified: any stand-in too
+
+    def polls(self) -> list[tuple[Any, Any, Any, CommandIntake]]:
+        """Return (take, message type, handler, self) per topic this takes (``take_polled``)."""
+        return [(sub.handle.take_message, sub.msg_type, handler, self)
+                for sub, handler in self._polled]
 
     # --- refusals ----------------------------------------------------------------------------
 

@@ -31,6 +31,7 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from robodyn_ros.cdr_patch import PatchTemplate
@@ -44,7 +45,8 @@ from ..core.commands import wheel_rates
 from ..core.engine import TickResult
 from ..core.frames import yaw_to_quaternion
 
-__all__ = ['QOS', 'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
+__all__ = ['QOS', 'NO_PUBLISHER_EVENTS', 'NO_SUBSCRIPTION_EVENTS', 'event_kwargs',
+           'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
            'APPLIED_FIELDS', 'RobotOutputs', 'FleetOutputs']
 
 #: QoS of every per-tick output and of the command inputs: reliable, keep-last 10.
@@ -53,6 +55,23 @@ QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: tf2_ros's TransformBroadcaster QoS (DynamicBroadcasterQoS): reliable, keep-last 100, volatile.
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: A fleet's per-robot publishers and subscriptions register no QoS event handlers. rclpy's
+#: default ones (incompatible QoS, incompatible type: a warning on this side; the other side
+#: logs its own) are two waitables per entity, and the executor walks every waitable in Python
+#: on each wake-up, with a list membership test per waitable: 14 per robot, so at 1000 robots
+#: one wake-up took over a second of the GIL, which the tick thread then shared
+#: (doc/fleet.md, Performance).
+NO_PUBLISHER_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+NO_SUBSCRIPTION_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+
+
+def event_kwargs(events: bool, subscription: bool = False) -> dict[str, Any]:
+    """Return create_publisher / create_subscription keywords: rclpy's defaults, or none."""
+    if events:
+        return {}
+    return {'event_callbacks': NO_SUBSCRIPTION_EVENTS if subscription else NO_PUBLISHER_EVENTS}
+
 
 #: Per-tick fields of the serialised messages (PatchedMessage): the header stamp, ...
 STAMP_FIELDS = (('header.stamp.sec', 'i'), ('header.stamp.nanosec', 'I'))
@@ -123,17 +142,21 @@ class RobotOutputs:
     :param shared_tf: the node publishes this robot's transforms (``transforms``: odom ->
         base and map -> odom) in one TFMessage with the other robots' (a fleet); else this
         robot publishes its own on /tf.
+    :param events: the publishers get rclpy's default QoS event handlers (False: none, a
+        fleet's robots, see ``NO_PUBLISHER_EVENTS``).
     """
 
     def __init__(self, node: Any, cfg: SimConfig, *, prefix: str = '',
-                 shared_tf: bool = False) -> None:
+                 shared_tf: bool = False, events: bool = True) -> None:
         self._node = node
-        self._odom_pub = node.create_publisher(Odometry, prefix + 'odom', QOS)
-        self._pose_pub = node.create_publisher(PoseStamped, prefix + 'pose', QOS)
-        self._joint_pub = node.create_publisher(JointState, prefix + 'joint_states', QOS)
-        self._applied_pub = node.create_publisher(TwistStamped, prefix + 'cmd_vel_applied', QOS)
+        kw = event_kwargs(events)
+        self._odom_pub = node.create_publisher(Odometry, prefix + 'odom', QOS, **kw)
+        self._pose_pub = node.create_publisher(PoseStamped, prefix + 'pose', QOS, **kw)
+        self._joint_pub = node.create_publisher(JointState, prefix + 'joint_states', QOS, **kw)
+        self._applied_pub = node.create_publisher(TwistStamped, prefix + 'cmd_vel_applied', QOS,
+                                                  **kw)
         self._input_pub = node.create_publisher(Float64MultiArray, prefix + APPLIED_INPUT_TOPIC,
-                                                QOS)
+                                                QOS, **kw)
         self._joints = JointState()
         # One stamp object shared by joint_states and TF (a message field holds a reference).
         self._stamp = self._joints.header.stamp
@@ -306,13 +329,19 @@ class FleetOutputs:
     Built (under the node's lock) whenever the robots or their configurations change; a tick
     publishes with the instance it took, so it never mixes two configurations.
 
+    Each message goes out through its publisher's rclpy handle (``handle.publish_raw`` inside
+    ``with handle``, what ``Publisher.publish(bytes)`` does without its type checks): at 1000
+    robots a tick publishes some 5000 messages, one Python call each.
+
     :param outputs: the robots' RobotOutputs, in the fleet's order.
     :param tf_message: tf2_msgs/TFMessage, or None (no TF).
     :param tf_rows: for each robot, whether its transform is in the TFMessage.
+    :param truths: for each robot, its ground truth's (template, publisher) (``WorldIO.truth``)
+        or None (not published, or published by the robot's world); default: none.
     """
 
     def __init__(self, outputs: list[RobotOutputs], tf_message: Any,
-                 tf_rows: list[bool]) -> None:
+                 tf_rows: list[bool], truths: list[Any] | None = None) -> None:
         self._outputs = list(outputs)
         self._size = len(outputs)
         # A robot's map -> odom transform (publish_map_odom_tf) goes robot by robot.
@@ -330,9 +359,15 @@ class FleetOutputs:
             sizes.setdefault(len(o._input.template.codes), []).append(k)
         self._inputs = [(index, PatchedBatch([outputs[k]._input.template for k in index]))
                         for index in sizes.values()]
-        self._publishers = [(o._odom_pub.publish, o._pose_pub.publish if o._publish_pose
-                             else None, o._applied_pub.publish, o._input_pub.publish)
+        self._publishers = [(o._odom_pub.handle, o._pose_pub.handle if o._publish_pose
+                             else None, o._applied_pub.handle, o._input_pub.handle)
                             for o in outputs]
+        truths = [None] * len(outputs) if truths is None else list(truths)
+        #: The robots whose ground truth this publishes (the others' worlds publish theirs).
+        self.truth_rows = [k for k, t in enumerate(truths) if t is not None]
+        self._truth = PatchedBatch([truths[k][0] for k in self.truth_rows]) \
+            if self.truth_rows else None
+        self._truth_handles = [truths[k][1].handle for k in self.truth_rows]
         self._tf_index = [k for k, on in enumerate(tf_rows) if on]
         self._tf = None
         if tf_message is not None and self._tf_index:
@@ -373,7 +408,12 @@ class FleetOutputs:
 
     def publish(self, stamp_ns: int, results: list[TickResult],
                 wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:
-        """Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order)."""
+        """
+        Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order).
+
+        Per robot odom, pose, cmd_vel_applied, cmd_input_applied (and joint_states); then the
+        TFMessage; then the ground truths of ``truth_rows``.
+        """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
         # odom, pose and TF are the wheel odometry; cmd_vel_applied the truth's body twist.
         pose = np.array([r.odom[:3] for r in results], dtype=float).reshape(-1, 3)
@@ -394,14 +434,32 @@ class FleetOutputs:
         for (odom_pub, pose_pub, applied_pub, input_pub), o, wheel, odom, pose_data, \
                 applied_data, input_data in zip(self._publishers, self._outputs, wheels, odoms,
                                                 poses, applied, inputs):
-            odom_pub(odom)
+            with odom_pub:
+                odom_pub.publish_raw(odom)
             if pose_pub is not None:
-                pose_pub(pose_data)
-            applied_pub(applied_data)
-            input_pub(input_data)
+                with pose_pub:
+                    pose_pub.publish_raw(pose_data)
+            with applied_pub:
+                applied_pub.publish_raw(applied_data)
+            with input_pub:
+                input_pub.publish_raw(input_data)
             if wheel is not None:
                 o.publish_joints(sec, nanosec, wheel)
         if self._tf is not None:
             index = self._tf_index
             self._tf.write((sec, nanosec, px[index], py[index], qz[index], qw[index]))
             tf_pub.publish(self._tf.tobytes())
+        if self._truth is not None:
+            self._publish_truths(sec, nanosec, [results[k] for k in self.truth_rows])
+
+    def _publish_truths(self, sec: int, nanosec: int, results: list[TickResult]) -> None:
+        """Publish the ground truths (the true state, the body twist) of these robots."""
+        state = np.array([r.state[:3] for r in results], dtype=float).reshape(-1, 3)
+        quats = np.array([yaw_to_quaternion(yaw) for yaw in state[:, 2].tolist()],
+                         dtype=float).reshape(-1, 4)
+        twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
+        truths = self._truth.render((sec, nanosec, state[:, 0], state[:, 1], *quats.T,
+                                     *twist.T))
+        for handle, data in zip(self._truth_handles, truths):
+            with handle:
+                handle.publish_raw(data)
