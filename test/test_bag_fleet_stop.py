@@ -48,7 +48,9 @@ def bag(tmp_path_factory):
     write_messages(tmp / 'stop', events, types)
     params = tmp / 'fleet.yaml'
     params.write_text('robodyn_sim:\n  ros__parameters:\n    robots: [a, b]\n'
-                      f'    model: unicycle\n    footprint_radius: {R}\n')
+                      f'    model: unicycle\n    footprint_radius: {R}\n'
+                      '    a: {initial_pose: {x: -1.0}}\n'
+                      '    b: {initial_pose: {x: 1.0, yaw: 3.141592653589793}}\n')
     return tmp / 'stop', params
 
 
@@ -76,6 +78,11 @@ def test_replayed_together_the_stop_and_its_refusals_are_exact(bag):
     assert one.returncode == 0, one.stdout + one.stderr
     assert 'b only as obstacles' in one.stderr
     assert f'collisions: {N - M} step(s)' in one.stdout
+    # From the configured initial poses, the first recorded odometry being the first tick.
+    config = _regress(bag, '--start', 'config')
+    assert config.returncode == 0, config.stdout + config.stderr
+    assert config.stdout.count(f'collisions: {N - M} step(s) not taken') == 2
+    assert config.stdout.count('start from config') == 2
 
 
 def test_replayed_alone_each_robot_drives_through_the_other(bag):
