@@ -26,7 +26,8 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
 
     :raises ValueError: a zero or non-finite quaternion.
     """
-    if not all(math.isfinite(c) for c in (x, y, z, w)):
+    isfinite = math.isfinite  # four calls, not a generator: read once per odometry message
+    if not (isfinite(x) and isfinite(y) and isfinite(z) and isfinite(w)):
         raise ValueError(f'quaternion ({x}, {y}, {z}, {w}) is not finite')
     largest = max(abs(x), abs(y), abs(z), abs(w))
     if largest == 0.0:
