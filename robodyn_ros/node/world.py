@@ -28,7 +28,7 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
-from .outputs import ODOM_FIELDS, tf_message_type
+from .outputs import event_kwargs, ODOM_FIELDS, tf_message_type
 from .params import ParamError, SimConfig, WorldConfig
 from .patched import PatchedMessage
 from ..core.errors import CoreError
@@ -144,19 +144,23 @@ class WorldIO:
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
     :param first_scan: ticks before the first scan, counted from 1 (a fleet staggers its
         robots' scans over the ``scan_every`` ticks, so they do not all cost the same tick).
+    :param events: the publishers get rclpy's default QoS event handlers (False: none, a
+        fleet's robots, see ``outputs.NO_PUBLISHER_EVENTS``).
     """
 
     def __init__(self, node: Any, cfg: SimConfig, maps: MapIO, *, prefix: str = '',
-                 first_scan: int = 0) -> None:
+                 first_scan: int = 0, events: bool = True) -> None:
         self._node = node
         self._maps = maps
         world = cfg.world
         self._rng = np.random.default_rng(world.scan_noise_seed)
         self._scan_tick = -first_scan
         self.scans = 0
-        self._scan_pub = node.create_publisher(LaserScan, prefix + 'scan', SCAN_QOS) \
+        kw = event_kwargs(events)
+        self._scan_pub = node.create_publisher(LaserScan, prefix + 'scan', SCAN_QOS, **kw) \
             if world.laser is not None else None
-        self._truth_pub = node.create_publisher(Odometry, prefix + 'ground_truth', SCAN_QOS)
+        self._truth_pub = node.create_publisher(Odometry, prefix + 'ground_truth', SCAN_QOS,
+                                                **kw)
         self.configure(cfg)
 
     def remove(self) -> None:
@@ -190,19 +194,41 @@ class WorldIO:
                 self.scan_transform = (cfg.robot.base_frame_id, world.scan_frame_id,
                                        spec.mount)
 
-    def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1) -> None:
+    @property
+    def truth(self) -> tuple[Any, Any] | None:
+        """
+        Return (the ground truth's patch template, its publisher), or None.
+
+        None when the ground truth is off or its message is not patchable. A fleet renders
+        every robot's ground truth together from these (``outputs.FleetOutputs``) and then
+        calls ``publish(..., truth=False)``. The template's fields are ``ODOM_FIELDS``
+        (stamp, the true pose, the body twist).
+        """
+        if not self._world.publish_ground_truth or not self._truth.serialised:
+            return None
+        return self._truth.template, self._truth_pub
+
+    @property
+    def scanning(self) -> bool:
+        """Return whether ``publish`` may publish a scan (a laser and a map)."""
+        return self._scan_pub is not None and self._maps.grid is not None
+
+    def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1, *,
+                truth: bool = True) -> None:
         """
         Publish a tick's ground truth and, on every scan_every-th tick, a scan.
 
         :param discs: (K, 3) bodies (x, y, radius) in the map frame the scan sees (a fleet's
             robots with a footprint), or None.
         :param own: the row of ``discs`` that is this robot (left out of its scan), or -1.
+        :param truth: publish the ground truth here (False: the caller published it, from
+            ``truth``).
         """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         x = result.state
         vx, vy, wz = result.twist
         world = self._world
-        if world.publish_ground_truth:
+        if truth and world.publish_ground_truth:
             qx, qy, qz, qw = yaw_to_quaternion(x[2])
             self._truth_pub.publish(self._truth.with_values(sec, nanosec, x[0], x[1], qx, qy,
                                                             qz, qw, vx, vy, wz))

@@ -1,0 +1,139 @@
+"""
+A fleet node's executor-facing entities, in-process (the node object built as ``main`` does).
+
+What the executor walks on every wake-up grows with the robots only by what each robot must
+serve (its ``initialpose`` subscription and ``reset`` service): a fleet's per-robot publishers
+and subscriptions register no rclpy QoS event handlers (``outputs.NO_PUBLISHER_EVENTS``),
+which rclpy's executor walks in Python on every wake-up (doc/fleet.md, Performance). A
+single-robot node keeps rclpy's defaults.
+"""
+
+import math
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from robodyn_ros.node.sim_node import SimNode
+from rosproc import allocate_domain
+
+
+@pytest.fixture(scope='module')
+def context():
+    """One rclpy context for the module (nothing is spun)."""
+    with allocate_domain() as lease:
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=lease.domain_id)
+        try:
+            yield ctx
+        finally:
+            rclpy.try_shutdown(context=ctx)
+
+
+def make_node(context, robots, **params):
+    """Return a SimNode of ``robots`` (a list; [] is one robot) on the wall clock."""
+    overrides = [Parameter('robots', value=robots)] if robots else []
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    return SimNode(context=context, parameter_overrides=overrides)
+
+
+def robot_publishers(node, name):
+    """Return the node's publishers on the robot's topics (``/<name>/...``)."""
+    return [p for p in node.publishers if p.topic_name.startswith(f'/{name}/')]
+
+
+def test_fleet_robots_add_no_waitables(context):
+    counts = {}
+    for robots in (['a', 'b'], ['a', 'b', 'c', 'd', 'e', 'f']):
+        node = make_node(context, robots, model='diff_drive')
+        try:
+            counts[len(robots)] = len(list(node.waitables))
+            for name in robots:
+                pubs = robot_publishers(node, name)
+                assert sorted(p.topic_name for p in pubs) == sorted(
+                    f'/{name}/{topic}' for topic in (
+                        'odom', 'pose', 'joint_states', 'cmd_vel_applied', 'cmd_input_applied',
+                        'ground_truth', 'scan'))
+                assert all(p.event_handlers == [] for p in pubs)
+            poses = [s for s in node.subscriptions if s.topic_name.endswith('/initialpose')]
+            assert len(poses) == len(robots)
+            assert all(s.event_handlers == [] for s in poses)
+        finally:
+            node.destroy_node()
+    assert counts[2] == counts[6]
+
+
+def test_one_robot_keeps_rclpy_default_event_handlers(context):
+    node = make_node(context, [])
+    try:
+        odom = [p for p in node.publishers if p.topic_name == '/odom']
+        assert len(odom) == 1 and odom[0].event_handlers
+        assert set(odom[0].event_handlers) <= set(node.waitables)
+    finally:
+        node.destroy_node()
+
+
+class Recorder:
+    """Stands in for a publisher's rclpy handle: records the bytes published through it."""
+
+    def __init__(self):
+        """Start with nothing published."""
+        self.published = []
+
+    def __enter__(self):
+        """Enter as the handle does (marks it in use)."""
+        return self
+
+    def __exit__(self, *exc):
+        """Leave; exceptions propagate."""
+        return False
+
+    def publish_raw(self, data):
+        """Record one serialised message."""
+        self.published.append(bytes(data))
+
+
+def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
+    # Three robots with different frames (so different message lengths and offsets) and one
+    # with the ground truth off: each published ground truth deserialises to the Odometry
+    # built here from the tick's true state and body twist; the robot with it off is not in
+    # the batch and publishes nothing.
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    per_robot = {'bb.base_frame_id': 'base_footprint', 'c.publish_ground_truth': False}
+    node = make_node(context, ['a', 'bb', 'c'], model='unicycle', step_mode=True,
+                     publish_joint_states=False, **per_robot)
+    try:
+        fleet = node.fleet
+        batch = fleet._batch
+        assert batch is not None and batch.truth_rows == [0, 1]
+        recorders = [Recorder(), Recorder()]
+        batch._truth_handles = recorders
+        results = []
+        tick = fleet.engine.tick
+        fleet.engine.tick = lambda t: results.append(tick(t)) or results[-1]
+        t0 = 10 ** 12 + 1
+        for name, (v, w) in zip(['a', 'bb', 'c'], [(0.5, 0.3), (-0.2, -1.1), (1.0, 0.0)]):
+            fleet.robots[name].engine.offer_twist(v, w, t0)
+        for k in range(1, 4):
+            fleet.tick(t0 + k * 100_000_000)
+        assert len(results) == 3
+        for recorder, name, child in zip(recorders, ['a', 'bb'], ['a/base_link',
+                                                                  'bb/base_footprint']):
+            assert len(recorder.published) == 3
+            for k, (data, result) in enumerate(zip(recorder.published, results), start=1):
+                got = deserialize_message(data, Odometry)
+                expected = Odometry()
+                sec, nanosec = divmod(t0 + k * 100_000_000, 10 ** 9)
+                expected.header.stamp.sec, expected.header.stamp.nanosec = sec, nanosec
+                expected.header.frame_id, expected.child_frame_id = 'map', child
+                x, y, yaw = result[name].state[:3]
+                p = expected.pose.pose
+                p.position.x, p.position.y = x, y
+                p.orientation.z, p.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+                t = expected.twist.twist
+                t.linear.x, t.linear.y, t.angular.z = result[name].twist
+                assert got == expected
+        assert results[-1]['a'].twist[0] == 0.5 and results[-1]['a'].state[2] != 0.0
+    finally:
+        node.destroy_node()
