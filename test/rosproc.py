@@ -6,6 +6,8 @@ Stable API (the node, bag and sim-time tests import it; extend, do not break):
 - ``DomainLease`` / ``allocate_domain()``: a collision-free ``ROS_DOMAIN_ID`` in 1..100, held
   through an ``flock`` on ``/tmp/robodyn_domains/<id>.lock`` for as long as the lease lives
   (several engineers and pytest runs share this machine).
+- ``rclpy_context(domain_id=None)``: an initialised rclpy ``Context`` for an in-process node,
+  on the given domain or a leased one, shut down on leaving the block.
 - ``ros_env(domain_id, extra=None)``: an environment dict for a child process, isolated to the
   domain and to localhost discovery.
 - ``package_prefix()`` / ``exe_path(name)``: the installed executable
@@ -107,6 +109,24 @@ def allocate_domain(candidates: Iterable[int] = DOMAIN_RANGE) -> DomainLease:
         os.write(fd, f'{os.getpid()}\n'.encode())
         return DomainLease(domain_id, fd)
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {ids[0]}..{ids[-1]} (locks in {LOCK_DIR})')
+
+
+@contextlib.contextmanager
+def rclpy_context(domain_id: int | None = None) -> Iterator[Context]:
+    """
+    Yield an initialised rclpy Context on ``domain_id`` (or a leased domain); shut it down after.
+
+    For tests that build a node in-process (the object ``main`` builds) instead of starting it.
+    """
+    with contextlib.ExitStack() as stack:
+        if domain_id is None:
+            domain_id = stack.enter_context(allocate_domain()).domain_id
+        context = Context()
+        rclpy.init(context=context, domain_id=domain_id)
+        try:
+            yield context
+        finally:
+            rclpy.try_shutdown(context=context)
 
 
 def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:

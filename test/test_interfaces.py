@@ -14,10 +14,8 @@ import subprocess
 import sys
 
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.node import Node
-from rosproc import allocate_domain
+from rosproc import rclpy_context
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 BUILD = REPO / 'tools' / 'build_interfaces.py'
@@ -43,19 +41,14 @@ def _message_type(package: str, name: str):
 @pytest.mark.parametrize(('package', 'name'), sorted(JAZZY_TYPE_HASHES))
 def test_announced_type_hash_is_the_jazzy_one(package, name):
     msg_type = _message_type(package, name)
-    with allocate_domain() as lease:
-        context = Context()
-        rclpy.init(context=context, domain_id=lease.domain_id)
-        try:
-            node = Node('type_hash_probe', context=context)
-            topic = f'/type_hash_{package}'
-            node.create_publisher(msg_type, topic, 10)
-            infos = node.get_publishers_info_by_topic(topic)
-            assert [info.topic_type for info in infos] == [f'{package}/msg/{name}']
-            assert str(infos[0].topic_type_hash) == JAZZY_TYPE_HASHES[package, name]
-            node.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=context)
+    with rclpy_context() as context:
+        node = Node('type_hash_probe', context=context)
+        topic = f'/type_hash_{package}'
+        node.create_publisher(msg_type, topic, 10)
+        infos = node.get_publishers_info_by_topic(topic)
+        assert [info.topic_type for info in infos] == [f'{package}/msg/{name}']
+        assert str(infos[0].topic_type_hash) == JAZZY_TYPE_HASHES[package, name]
+        node.destroy_node()
 
 
 def test_interface_packages_are_ignored_by_colcon():

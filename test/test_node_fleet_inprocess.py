@@ -11,23 +11,16 @@ single-robot node keeps rclpy's defaults.
 import math
 
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 from robodyn_ros.node.sim_node import SimNode
-from rosproc import allocate_domain
+from rosproc import rclpy_context
 
 
 @pytest.fixture(scope='module')
 def context():
     """One rclpy context for the module (nothing is spun)."""
-    with allocate_domain() as lease:
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=lease.domain_id)
-        try:
-            yield ctx
-        finally:
-            rclpy.try_shutdown(context=ctx)
+    with rclpy_context() as ctx:
+        yield ctx
 
 
 def make_node(context, robots, **params):

@@ -16,13 +16,11 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from robodyn_ros.node.sim_node import SimNode
-from rosproc import allocate_domain, DEADLINE, deliver, import_optional, Probe
+from rosproc import allocate_domain, DEADLINE, deliver, import_optional, Probe, rclpy_context
 
 pytestmark = pytest.mark.dds
 
@@ -40,9 +38,8 @@ PARAMS = {
 @pytest.fixture(scope='module')
 def fleet():
     """(node, probe, executor): the fleet node in-process and a probe on its domain."""
-    with allocate_domain() as lease, Probe(lease.domain_id, 'fleet_inputs_probe') as probe:
-        context = Context()
-        rclpy.init(context=context, domain_id=lease.domain_id)
+    with allocate_domain() as lease, Probe(lease.domain_id, 'fleet_inputs_probe') as probe, \
+            rclpy_context(lease.domain_id) as context:
         node = SimNode(context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in PARAMS.items()])
         executor = SingleThreadedExecutor(context=context)
@@ -52,7 +49,6 @@ def fleet():
         finally:
             executor.shutdown()
             node.destroy_node()
-            rclpy.try_shutdown(context=context)
 
 
 def send(probe, topic, msg):

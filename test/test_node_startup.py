@@ -11,24 +11,17 @@ test_node_validation.py, one case per path.
 """
 
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 from robodyn_ros.node.params import ParamError
 from robodyn_ros.node.sim_node import SimNode
-from rosproc import allocate_domain
+from rosproc import rclpy_context
 
 
 @pytest.fixture(scope='module')
 def context():
     """One rclpy context for the module (nothing is published: the nodes fail to start)."""
-    with allocate_domain() as lease:
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=lease.domain_id)
-        try:
-            yield ctx
-        finally:
-            rclpy.try_shutdown(context=ctx)
+    with rclpy_context() as ctx:
+        yield ctx
 
 
 def refusal(context, params):
