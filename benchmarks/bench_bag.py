@@ -39,6 +39,7 @@ from robodyn_ros.bag.synthetic import odometry_message, twist_message  # noqa: E
 from robodyn_ros.bag.typestore import message_class, serialize  # noqa: E402
 from robodyn_ros.bag.writer import BagWriter  # noqa: E402
 from robodyn_ros.core import body_velocity, RobotSpec, Simulator, twist_to_input  # noqa: E402
+from robodyn_ros.core.models import get_model  # noqa: E402
 
 RATE = 50.0  # [Hz]
 T0 = 1_700_000_000_000_000_000  # [ns]
@@ -54,7 +55,7 @@ def make_long_bag(path: Path, minutes: float, *, storage: str = 'mcap',
     dt = 1.0 / RATE
     dt_ns = int(round(dt * 1e9))
     n = int(minutes * 60 * RATE)
-    p = {'wheel_radius': 0.033, 'wheel_separation': 0.160}
+    p = dict(get_model('diff_drive').param_defaults)  # sim_node's default wheels
     sim = Simulator('diff_drive', 'exact', p)
     stamped = message_class('geometry_msgs/msg/TwistStamped')
     header = message_class('std_msgs/msg/Header')
@@ -107,9 +108,9 @@ def bench_replay(tmp: Path, minutes: float) -> list[str]:
     t = time.perf_counter()
     n = make_long_bag(bag, minutes)
     build = time.perf_counter() - t
+    # The node's defaults (RobotSpec's timeout, the model's wheels) at the bag's rate.
     spec = RobotSpec(model='diff_drive', method='exact',
-                     params={'wheel_radius': 0.033, 'wheel_separation': 0.160},
-                     cmd_vel_timeout=0.5, publish_rate=RATE)
+                     params=dict(get_model('diff_drive').param_defaults), publish_rate=RATE)
     rows = [f'bag: {minutes:g} min at {RATE:g} Hz = {n} ticks, {_dir_size(bag) / 1e6:.1f} MB '
             f'(built in {build:.1f} s)', '',
             '| command topic | output bag | wall [s] | simulated [s] | x real time | '
