@@ -12,6 +12,7 @@ import zlib
 import pytest
 from rcl_interfaces.msg import ParameterType
 from robodyn_ros.cli.common import parse_params_yaml
+from robodyn_ros.node.fleet import fleet_summary, NAMED_IN_LOG
 from robodyn_ros.node.params import (
     build_config, defaults, fleet_configs, ParamError, PARAMETERS, ROBOT_PARAMETERS,
     robot_specs, SPECS, split_robot_param)
@@ -214,3 +215,14 @@ def test_robot_footprints_are_allowed_in_a_fleet():
     # The fleet engine keeps robots with a footprint from driving into each other.
     configs = fleet_configs(fleet(['a', 'b']), {'b.footprint_radius': 0.2})
     assert configs['b'].robot.footprint_radius == 0.2
+
+
+def test_the_start_up_line_names_a_small_fleet_and_counts_a_large_one():
+    small = [('tb0', 'diff_drive', 'exact'), ('car0', 'bicycle', 'rk4')]
+    assert fleet_summary(small) == 'tb0 diff_drive (exact), car0 bicycle (rk4)'
+    large = [(f'r{k}', 'unicycle', 'exact') for k in range(1000)]
+    large[500] = ('car', 'bicycle', 'rk4')
+    line = fleet_summary(large)
+    assert line == '999 unicycle (exact), 1 bicycle (rk4); r0 ... r999'
+    edge = [(f'r{k}', 'unicycle', 'exact') for k in range(NAMED_IN_LOG)]
+    assert fleet_summary(edge).count('unicycle') == NAMED_IN_LOG

@@ -61,6 +61,26 @@ class FleetRobot:
     world: WorldIO
 
 
+#: Up to this many robots, the start-up line names each; beyond, it counts them per model.
+NAMED_IN_LOG = 10
+
+
+def fleet_summary(robots: list[tuple[str, str, str]]) -> str:
+    """
+    Describe a fleet's robots, (name, model, method) each, for the start-up log line.
+
+    Each robot by name up to ``NAMED_IN_LOG``; a larger fleet as counts per (model, method) in
+    first-seen order and its first and last names (one short line at any size).
+    """
+    if len(robots) <= NAMED_IN_LOG:
+        return ', '.join(f'{name} {model} ({method})' for name, model, method in robots)
+    counts: dict[tuple[str, str], int] = {}
+    for _, model, method in robots:
+        counts[model, method] = counts.get((model, method), 0) + 1
+    groups = ', '.join(f'{n} {model} ({method})' for (model, method), n in counts.items())
+    return f'{groups}; {robots[0][0]} ... {robots[-1][0]}'
+
+
 class NodeFleet:
     """
     The robots of a fleet node (see the module docstring).

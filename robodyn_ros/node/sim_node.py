@@ -41,7 +41,7 @@ from std_srvs.srv import Trigger
 from .cmdline import init_rclpy, stop_on_signals
 from .diagnostics import Diagnostics, Throttle, warn_step
 from .drivers import make_driver
-from .fleet import NodeFleet
+from .fleet import fleet_summary, NodeFleet
 from .intake import CommandIntake
 from .outputs import RobotOutputs
 from .params import (build_config, coerce_to_declared_types, declare_all, ParamError,
@@ -100,9 +100,9 @@ class SimNode(Node):
         robot = cfg.robot
         if self.fleet is not None:
             self.get_logger().info(
-                f'fleet of {len(self.fleet.robots)} at {robot.publish_rate:g} Hz: ' + ', '.join(
-                    f'{r.name} {r.cfg.robot.model} ({r.cfg.robot.method})'
-                    for r in self.fleet.robots.values()))
+                f'fleet of {len(self.fleet.robots)} at {robot.publish_rate:g} Hz: '
+                + fleet_summary([(r.name, r.cfg.robot.model, r.cfg.robot.method)
+                                 for r in self.fleet.robots.values()]))
             return
         self.get_logger().info(
             f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
