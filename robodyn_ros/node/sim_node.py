@@ -111,9 +111,19 @@ class SimNode(Node):
                 else f'cmd_vel as {"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}'))
 
     def destroy_node(self) -> None:
-        """Destroy the intake's (or the fleet's) helper node too."""
+        """
+        Destroy the intake's (or the fleet's) helper node too.
+
+        A fleet's subscriptions and services go before its publishers (rclpy's own order is
+        publishers first): each destruction costs the middleware more the more endpoints remain,
+        and this order measured 63 -> 26 s for a fleet of 1000 robots (doc/fleet.md).
+        """
         if self.fleet is not None:
             self.fleet.destroy()
+            for subscription in list(self.subscriptions):
+                self.destroy_subscription(subscription)
+            for service in list(self.services):
+                self.destroy_service(service)
         else:
             self.intake.destroy()
         super().destroy_node()
