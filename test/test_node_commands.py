@@ -83,8 +83,9 @@ def test_reset_filter_uses_the_local_receive_time_not_the_senders_clock():
     ]
     handled = []
     node = types.SimpleNamespace(
-        MAX_TAKE=CommandIntake.MAX_TAKE, _reset_wall_ns=reset_ns, _received_ns=0,
-        _polled=[(_Subscription(taken), lambda msg, now_ns: handled.append((msg, now_ns)))])
+        MAX_TAKE=CommandIntake.MAX_TAKE, _reset_wall_ns=reset_ns, _received_ns=0)
+    node._polled = [(_Subscription(taken).take_message, object,
+                     lambda msg, now_ns: handled.append((msg, now_ns)), node)]
     CommandIntake.take(node, 42)
     assert handled == [('behind', 42), ('in sync', 42)]
     assert node._received_ns == reset_ns + 2_000_000  # the last taken command's receive time
@@ -133,7 +134,7 @@ def test_a_twist_with_nan_or_inf_in_any_field_is_rejected_and_the_held_one_drive
 def test_a_stale_twist_stamped_is_dropped_counted_and_reported():
     """Was test_node_diff_drive's DDS case (the stamp's wiring stays there, live timeout)."""
     from geometry_msgs.msg import TwistStamped
-    from robodyn_ros.node.diagnostics import robot_status
+    from robodyn_ros.node.diagnostics import robot_snapshot, status_message
     timeout = 0.5
     engine = TickEngine(RobotSpec(model='diff_drive', cmd_vel_timeout=timeout))
     intake, warnings = _intake(engine)
@@ -150,7 +151,8 @@ def test_a_stale_twist_stamped_is_dropped_counted_and_reported():
     assert (engine.counts.stale, engine.counts.rejected, engine.counts.accepted) == (5, 5, 0)
     assert [kind for kind, _ in warnings] == ['stale'] * 5
     assert 'stamped 2.000 s ago, older than cmd_vel_timeout (0.5 s)' in warnings[0][1]
-    values = {kv.key: kv.value for kv in robot_status('robodyn_sim', 'r', engine).values}
+    status = status_message('robodyn_sim', 'r', robot_snapshot(engine))
+    values = {kv.key: kv.value for kv in status.values}
     assert (values['stale stamped commands'], values['commands rejected']) == ('5', '5')
 
 

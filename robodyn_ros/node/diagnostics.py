@@ -25,7 +25,7 @@ from rclpy.clock import Clock, ClockType
 
 from .outputs import QOS
 
-__all__ = ['Diagnostics', 'PERIOD_S', 'robot_snapshot', 'robot_status', 'status_message',
+__all__ = ['Diagnostics', 'PERIOD_S', 'robot_snapshot', 'status_message',
            'Throttle', 'warn_step']
 
 PERIOD_S = 1.0  # [s, steady clock] between two diagnostics messages
@@ -174,12 +174,6 @@ def status_message(node_name: str, robot: str, snapshot: tuple,
     else:
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     return status
-
-
-def robot_status(node_name: str, robot: str, engine: Any,
-                 extra: dict[str, Any] | None = None) -> DiagnosticStatus:
-    """Return the status of one robot of a fleet, with ``extra`` values (under the lock)."""
-    return status_message(node_name, robot, robot_snapshot(engine, extra))
 
 
 class Throttle:

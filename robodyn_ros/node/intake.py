@@ -98,7 +98,9 @@ class CommandIntake:
         self.arrival_ns = 0  # [ns, system clock] arrival of the oldest unused command
         self._own_cmd_node = cmd_node is None
         self._cmd_node = make_command_node(node) if cmd_node is None else cmd_node
-        self._polled: list[tuple[Any, Any]] = []
+        self._subs: list[Any] = []  # the polled subscriptions, on the helper node
+        # (take, message type, handler, self) per polled topic, built once (take_polled).
+        self._polled: list[tuple[Any, Any, Any, CommandIntake]] = []
         cfg = node.config if cfg is None else cfg
         if cfg.command_type == 'ackermann':
             self._poll(_ackermann_type(), prefix + 'ackermann_cmd', self._on_ackermann)
@@ -119,16 +121,17 @@ class CommandIntake:
 
     def remove(self) -> None:
         """Destroy this robot's subscriptions (a fleet's robot removed; the nodes stay)."""
-        for sub, _ in self._polled:
+        for sub in self._subs:
             self._cmd_node.destroy_subscription(sub)
-        self._polled = []
+        self._subs, self._polled = [], []
         self._node.destroy_subscription(self._pose_sub)
 
     def _poll(self, msg_type: Any, name: str, handler: Any) -> None:
         """Subscribe on the helper node to the node's resolved (remapped) topic name."""
         topic = self._node.resolve_topic_name(name)
         sub = self._cmd_node.create_subscription(msg_type, topic, lambda _msg: None, QOS)
-        self._polled.append((sub, handler))
+        self._subs.append(sub)
+        self._polled.append((sub.handle.take_message, sub.msg_type, handler, self))
 
     def mark_reset(self) -> None:
         """Discard from now on the commands received before now (call under the lock)."""
@@ -148,12 +151,11 @@ class CommandIntake:
         clock skew cannot drop (or keep) commands; a command still in flight at the reset is
         taken as sent after it.
         """
-        take_polled(CommandIntake.polls(self), now_ns)  # class-qualified: any stand-in too
+        take_polled(self._polled, now_ns)
 
     def polls(self) -> list[tuple[Any, Any, Any, CommandIntake]]:
         """Return (take, message type, handler, self) per topic this takes (``take_polled``)."""
-        return [(sub.handle.take_message, sub.msg_type, handler, self)
-                for sub, handler in self._polled]
+        return self._polled
 
     # --- refusals ----------------------------------------------------------------------------
 
