@@ -24,7 +24,7 @@ import pathlib
 import tempfile
 
 from bench_fleet_node import Diags, measure, summary
-from benchtools import table
+from benchtools import cpu_figures, table
 from geometry_msgs.msg import Twist
 import rosproc  # bench_fleet_node put test/ on the path
 
@@ -74,7 +74,7 @@ def bench(n: int, rate: float, scan_rate: float, window: float, world: bool) -> 
             out = summary(diags.by_topic['diagnostics'], rate)
     finally:
         os.unlink(path)
-    out['cpu_tick_us'] = cpu / (rate * wall) * 1e-3
+    out.update(cpu_figures(cpu, wall, rate))
     return out
 
 

@@ -218,9 +218,9 @@ class NodeFleet:
 
     # --- live changes ------------------------------------------------------------------------
 
-    def validate(self, cfg: SimConfig, values: dict[str, Any], params: list[Any]) -> tuple:
+    def validate(self, cfg: SimConfig, params: list[Any]) -> tuple:
         """
-        Validate a live change: the node's new config, its values merged, the changed ones.
+        Validate a live change: the node's new config (``cfg.values`` merged), the changed ones.
 
         :returns: (configs, robot_values) to ``apply``.
         :raises ParamError: the reason, naming the parameter or robot.
@@ -242,7 +242,7 @@ class NodeFleet:
                 value = declared_value(node, spec.name)
                 if value is not None:
                     robot_values[spec.name] = value
-        return fleet_configs(values, robot_values, node.get_namespace()), robot_values
+        return fleet_configs(cfg.values, robot_values, node.get_namespace()), robot_values
 
     def apply(self, configs: dict[str, SimConfig], robot_values: dict[str, Any]) -> None:
         """
@@ -324,6 +324,7 @@ class NodeFleet:
         for robot, result, _ in out:
             if result.refusal is not None or result.blocked:
                 warn_step(node, result, robot.engine.counts.collisions, robot.name)
+        batch = self._covering(out, batch)  # None: robot by robot
         if node.middleware_call(self._publish, stamp_ns, out, tf_batch, batch):
             node.middleware_call(self._publish_world, stamp_ns, out, batch)
         t2 = time.perf_counter_ns()
@@ -346,7 +347,7 @@ class NodeFleet:
 
     def _publish(self, stamp_ns: int, out: list, tf_batch: Any,
                  batch: FleetOutputs | None) -> None:
-        batch = self._covering(out, batch)
+        """Publish every robot's outputs and the TF: through ``batch``, else robot by robot."""
         if batch is not None:
             batch.publish(stamp_ns, [item[1] for item in out], [item[2] for item in out],
                           self._tf_pub)
@@ -360,10 +361,9 @@ class NodeFleet:
         """
         Publish every robot's ground truth and due scan (the others in it as discs).
 
-        The ground truths of the batch's ``truth_rows`` went out with the batch.
+        The ground truths of the (covering) batch's ``truth_rows`` went out with the batch.
         """
-        batch = self._covering(out, batch)
-        batched = set(batch.truth_rows) if batch is not None else set()
+        batched = batch.truth_set if batch is not None else frozenset()
         if self.maps.grid is None and len(batched) == len(out):
             return  # no scans without a map, every ground truth published
         discs, rows = self._bodies(out)

@@ -367,6 +367,7 @@ class FleetOutputs:
         truths = [None] * len(outputs) if truths is None else list(truths)
         #: The robots whose ground truth this publishes (the others' worlds publish theirs).
         self.truth_rows = [k for k, t in enumerate(truths) if t is not None]
+        self.truth_set = frozenset(self.truth_rows)
         self._truth = PatchedBatch([truths[k][0] for k in self.truth_rows]) \
             if self.truth_rows else None
         self._truth_publishers = [truths[k][1].handle.publish_raw for k in self.truth_rows]

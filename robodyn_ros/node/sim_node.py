@@ -159,7 +159,7 @@ class SimNode(Node):
                                  'empty) does not become a fleet live; allowed: [] here (start '
                                  'the node with robots set for a fleet)')
             if self.fleet is not None:
-                fleet_change = self.fleet.validate(cfg, values, params)
+                fleet_change = self.fleet.validate(cfg, params)
         except ParamError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         if self.fleet is not None:

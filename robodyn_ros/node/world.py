@@ -208,11 +208,6 @@ class WorldIO:
             return None
         return self._truth.template, self._truth_pub
 
-    @property
-    def scanning(self) -> bool:
-        """Return whether ``publish`` may publish a scan (a laser and a map)."""
-        return self._scan_pub is not None and self._maps.grid is not None
-
     def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1, *,
                 truth: bool = True) -> None:
         """
