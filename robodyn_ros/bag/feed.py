@@ -18,9 +18,7 @@ import numpy as np
 
 from robodyn_ros.bag.recording import AT_TICK, Recording
 from robodyn_ros.core import TickEngine
-
-NEVER = np.iinfo(np.int64).max
-"""``Feed.next_ns`` once every command was offered."""
+from robodyn_ros.core.engine import NEVER  # ``Feed.next_ns`` once every command was offered
 
 
 class Feed:
