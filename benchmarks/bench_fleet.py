@@ -1,9 +1,10 @@
 """
 Benchmark of the fleet stepper's core cost per robot-tick (prints tables; asserts nothing).
 
-Run with ``./robodyn bench bench_fleet`` (about half a minute). For N = 1, 10, 100, 1000
-robots, each driven by a held twist (so every tick maps, limits and steps a command), the
-best wall time of a tick divided by N, in microseconds per robot-tick:
+Run with ``./robodyn bench bench_fleet`` (about a minute; ``--tables 3`` for the node's
+fleet alone). For N = 1, 10, 100, 1000 robots, each driven by a held twist (so every tick
+maps, limits and steps a command), the best wall time of a tick divided by N, in
+microseconds per robot-tick:
 
 - ``single``: N separate ``TickEngine`` objects ticked one after the other (what N nodes, or
   one node looping over N engines, would cost);
@@ -14,9 +15,20 @@ best wall time of a tick divided by N, in microseconds per robot-tick:
 
 Table 1 is a fleet of diff_drive robots; table 2 a mixed fleet (half diff_drive, half
 bicycle, noise on every robot with its own seed), two batches per tick.
+
+Table 3 is the live node's stepping in core: the fleet of ``bench_fleet_node`` (unicycles at
+10 Hz, timeout off, no commands: every tick steps every robot from the zero twist), and the
+same fleet commanded (a fresh twist offered to every robot before each tick, untimed: in the
+node the intake is outside the stepping window). Per tick of ``FleetEngine.tick``: best and
+median wall time and the mean CPU time of the calling thread [ms] over ``--ticks`` ticks
+(garbage collection off while timing), against the numpy floor of the same batched step
+(``batch_step`` of the (N, 3) unicycle state, then the heading wrap), the least such a tick
+can cost. The stepping target of issue 12 is 5 ms (5 % of the 100 ms tick) at N = 1000 in
+the running node.
 """
 
 import argparse
+import gc
 import math
 import os
 import platform
@@ -25,6 +37,7 @@ import time
 from benchtools import table
 import numpy as np
 from robodyn_ros.core import batch_step, FleetEngine, get_model, RobotSpec, TickEngine
+from robodyn_ros.core.integrators import wrap_angle
 
 T0 = 1_000_000_000_000  # [ns]
 DT_NS = 20_000_000  # 50 Hz
@@ -87,18 +100,64 @@ def measure(n, mixed, budget):
             per_tick(floor, budget) / n)
 
 
+def measure_node_fleet(n, commanded, ticks):
+    """Return (best, median, CPU, floor best) [s] per tick for the node's fleet of n robots."""
+    spec = RobotSpec(model='unicycle', publish_rate=10.0, cmd_vel_timeout=0.0)
+    fleet = FleetEngine({f'r{i}': spec for i in range(n)})
+    engines = [fleet[name] for name in fleet]
+    dt_ns = 100_000_000
+    model = get_model('unicycle')
+    x = np.zeros((n, 3))
+    u = np.tile([0.2, 0.1], (n, 1))
+    p = dict(model.param_defaults)
+
+    def floor():
+        y = batch_step(model, 'exact', x, u, 0.1, p)
+        y[:, 2] = wrap_angle(y[:, 2])
+
+    walls, cpus, floors = [], [], []
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(ticks + 5):  # the first 5 are a warm-up
+            t_ns = T0 + k * dt_ns
+            if commanded:  # the intake's work: outside the timed window, as in the node
+                for i, engine in enumerate(engines):
+                    engine.offer_twist(0.2, 0.01 * (i % 50), t_ns)
+            c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
+            fleet.tick(t_ns)
+            t1, c1 = time.perf_counter_ns(), time.thread_time_ns()
+            floor()
+            floors.append(time.perf_counter_ns() - t1)
+            if k >= 5:
+                walls.append(t1 - t0)
+                cpus.append(c1 - c0)
+    finally:
+        if enabled:
+            gc.enable()
+    walls.sort()
+    return (walls[0] * 1e-9, walls[len(walls) // 2] * 1e-9, sum(cpus) / len(cpus) * 1e-9,
+            min(floors) * 1e-9)
+
+
 def main():
     """Print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--budget', type=float, default=1.0,
                         help='seconds of timing per cell (default 1)')
     parser.add_argument('--sizes', type=int, nargs='+', default=[1, 10, 100, 1000])
+    parser.add_argument('--ticks', type=int, default=200,
+                        help='ticks timed per row of table 3 (default 200)')
+    parser.add_argument('--tables', type=int, nargs='+', default=[1, 2, 3],
+                        help='which tables to print (default 1 2 3)')
     args = parser.parse_args()
     print(f'{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, '
           f'Python {platform.python_version()}, numpy {np.__version__}')
-    for title, mixed in (('1. diff_drive fleet, no noise', False),
-                         ('2. mixed fleet (diff_drive + bicycle, noise per robot, 2 batches)',
-                          True)):
+    for number, title, mixed in (
+            (1, '1. diff_drive fleet, no noise', False),
+            (2, '2. mixed fleet (diff_drive + bicycle, noise per robot, 2 batches)', True)):
+        if number not in args.tables:
+            continue
         rows = []
         for n in args.sizes:
             single, fleet, floor = measure(n, mixed, args.budget)
@@ -107,6 +166,18 @@ def main():
         table(f'{title}: best time per robot-tick [us]',
               ['N', 'single', 'fleet', 'numpy floor', 'single/fleet', 'fleet tick [ms]'],
               rows)
+    if 3 not in args.tables:
+        return
+    rows = []
+    for commanded in (False, True):
+        for n in args.sizes:
+            best, median, cpu, floor = measure_node_fleet(n, commanded, args.ticks)
+            rows.append(['commanded' if commanded else 'no commands', n, f'{best * 1e3:.3f}',
+                         f'{median * 1e3:.3f}', f'{cpu * 1e3:.3f}', f'{floor * 1e3:.3f}',
+                         f'{best / floor:.1f}', f'{median / 0.1:.2%}'])
+    table("3. the node's fleet (unicycles, 10 Hz, timeout off): FleetEngine.tick per tick [ms]",
+          ['commands', 'N', 'best', 'median', 'CPU', 'numpy floor', 'best/floor',
+           'median / 100 ms'], rows)
 
 
 if __name__ == '__main__':
