@@ -18,8 +18,9 @@ bicycle, noise on every robot with its own seed), two batches per tick.
 
 Table 3 is the live node's stepping in core: the fleet of ``bench_fleet_node`` (unicycles at
 10 Hz, timeout off, no commands: every tick steps every robot from the zero twist), and the
-same fleet commanded (a fresh twist offered to every robot before each tick, untimed: in the
-node the intake is outside the stepping window). Per tick of ``FleetEngine.tick``: best and
+same fleet commanded (a fresh twist offered to every robot before each tick, not in the
+tick's figures: in the node the intake is outside the stepping window; its own median is the
+last column). Per tick of ``FleetEngine.tick``: best and
 median wall time and the mean CPU time of the calling thread [ms] over ``--ticks`` ticks
 (garbage collection off while timing), against the numpy floor of the same batched step
 (``batch_step`` of the (N, 3) unicycle state, then the heading wrap), the least such a tick
@@ -101,7 +102,7 @@ def measure(n, mixed, budget):
 
 
 def measure_node_fleet(n, commanded, ticks):
-    """Return (best, median, CPU, floor best) [s] per tick for the node's fleet of n robots."""
+    """Return (best, median, CPU, floor best, offers median) [s] per tick for n robots."""
     spec = RobotSpec(model='unicycle', publish_rate=10.0, cmd_vel_timeout=0.0)
     fleet = FleetEngine({f'r{i}': spec for i in range(n)})
     engines = [fleet[name] for name in fleet]
@@ -115,15 +116,17 @@ def measure_node_fleet(n, commanded, ticks):
         y = batch_step(model, 'exact', x, u, 0.1, p)
         y[:, 2] = wrap_angle(y[:, 2])
 
-    walls, cpus, floors = [], [], []
+    walls, cpus, floors, offers = [], [], [], [0]
     enabled = gc.isenabled()
     gc.disable()
     try:
         for k in range(ticks + 5):  # the first 5 are a warm-up
             t_ns = T0 + k * dt_ns
             if commanded:  # the intake's work: outside the timed window, as in the node
+                t0 = time.perf_counter_ns()
                 for i, engine in enumerate(engines):
                     engine.offer_twist(0.2, 0.01 * (i % 50), t_ns)
+                offers.append(time.perf_counter_ns() - t0)
             c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
             fleet.tick(t_ns)
             t1, c1 = time.perf_counter_ns(), time.thread_time_ns()
@@ -136,8 +139,9 @@ def measure_node_fleet(n, commanded, ticks):
         if enabled:
             gc.enable()
     walls.sort()
+    offers.sort()
     return (walls[0] * 1e-9, walls[len(walls) // 2] * 1e-9, sum(cpus) / len(cpus) * 1e-9,
-            min(floors) * 1e-9)
+            min(floors) * 1e-9, offers[len(offers) // 2] * 1e-9)
 
 
 def main():
@@ -171,13 +175,14 @@ def main():
     rows = []
     for commanded in (False, True):
         for n in args.sizes:
-            best, median, cpu, floor = measure_node_fleet(n, commanded, args.ticks)
+            best, median, cpu, floor, offer = measure_node_fleet(n, commanded, args.ticks)
             rows.append(['commanded' if commanded else 'no commands', n, f'{best * 1e3:.3f}',
                          f'{median * 1e3:.3f}', f'{cpu * 1e3:.3f}', f'{floor * 1e3:.3f}',
-                         f'{best / floor:.1f}', f'{median / 0.1:.2%}'])
+                         f'{best / floor:.1f}', f'{median / 0.1:.2%}',
+                         f'{offer * 1e3:.3f}' if commanded else '-'])
     table("3. the node's fleet (unicycles, 10 Hz, timeout off): FleetEngine.tick per tick [ms]",
           ['commands', 'N', 'best', 'median', 'CPU', 'numpy floor', 'best/floor',
-           'median / 100 ms'], rows)
+           'median / 100 ms', 'offers (untimed in tick) median'], rows)
 
 
 if __name__ == '__main__':

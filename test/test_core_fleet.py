@@ -16,7 +16,7 @@ from closed_forms import arc
 import pytest
 from robodyn_ros.core import (
     CoreError, default_integrator, FleetEngine, InputLimits, RobotSpec, TickEngine, TwistLimits)
-from robodyn_ros.core import fleet as fleet_module
+from robodyn_ros.core import fleet as fleet_module, rows
 
 T0 = 1_000_000_000_000  # [ns] an arbitrary clock origin
 DT_NS = 20_000_000  # 50 Hz
@@ -295,3 +295,133 @@ def test_rows_of_one_batch_keep_their_own_timeouts_resets_and_clipping(monkeypat
     assert [r['r5'].epoch for r in outs][48:51] == [0, 1, 1]
     clipped = {name for r in outs for name in specs if r[name].clipped}
     assert clipped == {'r1', 'r3', 'r6'}
+
+
+def engine_view(engine):
+    """Return what a caller reads of an engine between ticks, floats by their bits."""
+    return (bits(engine.state), bits(engine.u_applied), bits(engine.odom_state),
+            engine.timed_out, engine.fresh, engine.epoch, vars(engine.counts),
+            bits(engine.map_to_odom), engine.params)
+
+
+def test_an_engine_on_a_row_is_its_robot_through_configure_reset_teleport_and_remove():
+    # A batch of 30 diff_drives (every rule on arrays, each engine a view onto its row): r7 is
+    # driven, reconfigured, reset, teleported and finally removed; its independent twin, a
+    # plain TickEngine, gets the same calls. After every call and every tick both read the
+    # same, bit for bit, and the others tick on as their own twins do.
+    spec = RobotSpec(model='diff_drive', cmd_vel_timeout=0.3)
+    specs = {f'r{i}': RobotSpec(**{**vars(spec), 'x0': (0.1 * i, 0.0, 0.0)}) for i in range(30)}
+    fleet = FleetEngine(specs)
+    twins = {name: TickEngine(s) for name, s in specs.items()}
+    r7, twin = fleet['r7'], twins['r7']
+    faster = RobotSpec(**{**vars(specs['r7']), 'params': {'wheel_radius': 0.05},
+                          'cmd_vel_timeout': 0.1,
+                          'limits': InputLimits.symmetric((7.0, 7.0), (20.0, 20.0)),
+                          'twist_limits': TwistLimits(angular_upper=0.5)})
+    calls = {3: lambda e, k: e.offer_twist(0.4, 0.9, tick_ns(k)),
+             9: lambda e, k: e.reconfigure(faster),
+             10: lambda e, k: e.offer_twist(0.6, -1.2, tick_ns(k)),
+             18: lambda e, k: e.teleport(1.0, -2.0, 2.5),
+             19: lambda e, k: e.offer_input((3.0, -4.0), tick_ns(k)),
+             24: lambda e, k: e.shift_clock(5 * DT_NS),
+             30: lambda e, k: e.reset(),
+             31: lambda e, k: e.offer_wheel_speeds(2.0, 5.0, tick_ns(k)),
+             33: lambda e, k: e.offer_twist(math.inf, 0.0, tick_ns(k)),
+             34: lambda e, k: e.offer_twist(0.2, 0.3, tick_ns(k), tick_ns(k) - 60 * DT_NS)}
+    for k in range(1, 51):
+        if k == 40:
+            assert fleet.remove('r7') is r7
+            assert not rows.bound(r7) and type(r7) is TickEngine
+        for engine in (r7, twin):
+            if k in calls:
+                calls[k](engine, k)
+        assert engine_view(r7) == engine_view(twin), k
+        for name in (n for n in specs if n != 'r7'):
+            if k % 5 == 1:
+                fleet[name].offer_twist(0.1, 0.2, tick_ns(k))
+                twins[name].offer_twist(0.1, 0.2, tick_ns(k))
+        out = fleet.tick(tick_ns(k))
+        if k < 40:
+            assert rows.bound(r7), k  # a view onto its row: what this test is about
+            got = out['r7']
+        else:
+            assert 'r7' not in out
+            got = r7.tick(tick_ns(k))
+        assert fingerprint(got) == fingerprint(twin.tick(tick_ns(k))), k
+        assert engine_view(r7) == engine_view(twin), k
+        for name in (n for n in specs if n != 'r7'):
+            assert fingerprint(out[name]) == fingerprint(twins[name].tick(tick_ns(k))), k
+    assert twin.counts.timeouts >= 2 and twin.counts.limited_ticks > 0
+    assert twin.counts.stale == 1 and twin.counts.rejected == 2 and twin.epoch == 2
+
+
+def test_a_robot_leaves_the_arrays_and_comes_back_bit_for_bit():
+    # Placed in the map (map -> odom moves), given a footprint, or holding an input of the
+    # wrong length, a robot ticks robot by robot; reset (or the footprint removed) it takes a
+    # row again. Every tick equals its twin's.
+    specs = {f'r{i}': RobotSpec(model='unicycle', cmd_vel_timeout=0.0, x0=(i, 0.0, 0.0))
+             for i in range(FleetEngine.MIN_ROWS + 2)}
+    fleet = FleetEngine(specs)
+    twins = {name: TickEngine(s) for name, s in specs.items()}
+    round_ = RobotSpec(**{**vars(specs['r1']), 'footprint_radius': 0.2})
+    steps = {2: ('r0', lambda e, k: e.place_in_map(3.0, 1.0, 0.5)),
+             6: ('r0', lambda e, k: e.reset()),
+             8: ('r1', lambda e, k: e.reconfigure(round_)),
+             12: ('r1', lambda e, k: e.reconfigure(specs['r1'])),
+             14: ('r2', lambda e, k: e.offer_input((1.0, 0.5, 2.0), tick_ns(k))),
+             18: ('r2', lambda e, k: e.offer_twist(0.3, 0.1, tick_ns(k)))}
+    on_rows = {name: [] for name in ('r0', 'r1', 'r2')}
+    for k in range(1, 25):
+        for name in specs:
+            if k == 1:
+                fleet[name].offer_twist(0.5, 0.2, tick_ns(k))
+                twins[name].offer_twist(0.5, 0.2, tick_ns(k))
+        if k in steps:
+            name, call = steps[k]
+            assert call(fleet[name], k) == call(twins[name], k)
+        out = fleet.tick(tick_ns(k))
+        for name in specs:
+            assert fingerprint(out[name]) == fingerprint(twins[name].tick(tick_ns(k))), (k, name)
+            assert engine_view(fleet[name]) == engine_view(twins[name]), (k, name)
+        for name in on_rows:
+            on_rows[name].append(rows.bound(fleet[name]))
+    # Off the rows exactly while placed, round, or holding the three-value input.
+    assert [k + 1 for k, on in enumerate(on_rows['r0']) if not on] == [2, 3, 4, 5]
+    assert [k + 1 for k, on in enumerate(on_rows['r1']) if not on] == [8, 9, 10, 11]
+    assert [k + 1 for k, on in enumerate(on_rows['r2']) if not on] == [14, 15, 16, 17]
+    assert all(rows.bound(fleet[name]) for name in specs)
+
+
+def test_a_fleet_tick_as_arrays_is_its_robots_results_in_the_fleets_order():
+    # FleetTick.rows / column (what the node publishes from) against each robot's
+    # TickResult: robots on rows, a robot with a footprint (robot by robot), a refused step,
+    # in the order set by reorder.
+    specs = {f'r{i}': RobotSpec(model='diff_drive', cmd_vel_timeout=0.0, x0=(i, 0.0, 0.1 * i))
+             for i in range(FleetEngine.MIN_ROWS)}
+    specs['disc'] = RobotSpec(model='unicycle', footprint_radius=0.1, x0=(0.0, 5.0, 0.0))
+    specs['car'] = RobotSpec(model='bicycle')
+    fleet = FleetEngine(specs)
+    order = list(reversed(list(specs)))
+    fleet.reorder(order)
+    for i, name in enumerate(specs):
+        fleet[name].offer_twist(0.1 * i, 0.3, tick_ns(1))
+    fleet['r3'].offer_input((1e308, 1e308), tick_ns(1))  # overflows: refused, held
+    for k in (1, 2):
+        out = fleet.tick(tick_ns(k))
+        assert list(out) == order
+        assert set(out.alone) == {'disc', 'car', 'r3'}
+        assert out['r3'].refusal is not None
+        assert rows.bound(fleet['r0']) and not rows.bound(fleet['disc'])
+        for field, width in (('state', 3), ('odom', 3), ('twist', 3), ('odom_twist', 3),
+                             ('u_applied', 2)):
+            table = out.rows(field, width)
+            want = [list(getattr(out[name], field))[:width] for name in order]
+            assert [bits(row) for row in table.tolist()] == [bits(row) for row in want]
+        for field in ('fresh', 'epoch', 'clipped', 'timed_out'):
+            assert out.column(field).tolist() == [getattr(out[name], field) for name in order]
+        assert out.column('fresh').any() == (k == 1)
+    with pytest.raises(CoreError, match='every robot'):
+        fleet.reorder(order[1:])
+    other = FleetEngine()
+    with pytest.raises(CoreError, match='another fleet'):
+        other.insert('x', fleet['r0'])

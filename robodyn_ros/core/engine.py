@@ -281,7 +281,7 @@ class TickEngine:
         self._timed_out = False
         self._held = ((0.0, 0.0), False)  # what the hold gave the last decide
         self.epoch = 0
-        self.counts = EngineCounts()
+        self._counts = EngineCounts()
         self._use(spec)
 
     def _use(self, spec: RobotSpec) -> None:
@@ -330,6 +330,15 @@ class TickEngine:
         self._use(spec)
 
     # --- commands ----------------------------------------------------------------------------
+
+    @property
+    def counts(self) -> EngineCounts:
+        """Return what the engine decided so far (the node's diagnostics report them)."""
+        return self._counts
+
+    @counts.setter
+    def counts(self, value: EngineCounts) -> None:
+        self._counts = value
 
     @property
     def fresh(self) -> bool:
@@ -398,7 +407,7 @@ class TickEngine:
         return self._offer(_INPUT, (float(u[0]), float(u[1])), now_ns, 0)
 
     def _refuse(self, kind: str, text: str) -> Refusal:
-        self.counts.rejected += 1
+        self._counts.rejected += 1
         return Refusal(kind, text)
 
     def _offer(self, kind: str, values: tuple[float, ...], now_ns: int,
@@ -409,14 +418,14 @@ class TickEngine:
         if stamp_ns:
             timeout = self._hold.timeout
             if stamp_is_stale(stamp_ns, now_ns, timeout):
-                self.counts.stale += 1
+                self._counts.stale += 1
                 return self._refuse('stale', f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago, '
                                     f'older than cmd_vel_timeout ({timeout:g} s)')
             t_ns = min(stamp_ns, now_ns)
         self._hold.take(values, t_ns * 1e-9)  # values: finite floats (checked above)
         self._kind = kind
         self._fresh = True
-        self.counts.accepted += 1
+        self._counts.accepted += 1
         return None
 
     # --- the tick ----------------------------------------------------------------------------
@@ -560,7 +569,7 @@ class TickEngine:
         """
         self._held = values, timed_out = self._hold.held(t_ns * 1e-9)
         if timed_out and not self._timed_out:
-            self.counts.timeouts += 1
+            self._counts.timeouts += 1
         self._timed_out = timed_out
         sim = self._sim
         # Where the robot stays if the world refuses the step (only with a footprint).
@@ -608,7 +617,7 @@ class TickEngine:
 
         :returns: (x, u, odom, u_measured, blocked, clipped, fresh).
         """
-        counts = self.counts
+        counts = self._counts
         sim = self._sim
         blocked = False
         if self._before is not None and (refused_by_others or (
@@ -633,7 +642,7 @@ class TickEngine:
         A clipped step counts as a limited tick, and as a clipped command once per command.
         The fleet's array path calls it too, so both count a step the same way.
         """
-        counts = self.counts
+        counts = self._counts
         fresh = self._fresh
         if clipped:
             counts.limited_ticks += 1

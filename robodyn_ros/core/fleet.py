@@ -10,9 +10,19 @@ single robot's own rule functions, written elementwise (``simulator.hold_expiry`
 ``commands.yaw_rate_steering``, ``simulator.noise_increment``, ``integrators.wrap_angle``),
 and the robots are advanced by ONE core call on a (B, n) state with (B, m) inputs, per-robot
 model parameters as (B,) arrays; each robot's limits, timeout, noise generator and seed are
-its own row. Robots with a footprint, odometry errors or a moved map -> odom take the robot-by-
-robot parts of their engine (``TickEngine.decide``, ``Simulator.prepare_step`` /
-``finish_step``, ``TickEngine.complete``) around the same batched integration.
+its own row.
+
+The robots on arrays keep their per-tick state in the group's arrays (``core.rows.Rows``):
+each one's engine is a view onto its row (state, applied input, held command, flags, counts),
+its per-robot parameters gathered into arrays once per configuration, so a tick of them is
+array operations with no per-robot Python (in the common case: no noise, no refusal). The
+tick's results are arrays too (``FleetTick``: a robot's ``TickResult`` is built when asked
+for; the node reads ``rows`` / ``column``). Robots with a footprint, odometry errors or a
+moved map -> odom take the robot-by-robot parts of their engine (``TickEngine.decide``,
+``Simulator.prepare_step`` / ``finish_step``, ``TickEngine.complete``) around the same
+batched integration; they leave their row when that happens and take one again when it no
+longer does (``rows.eligible``; the groups are laid out again at the next tick, as after an
+add, remove or ``reorder``).
 
 A robot in a fleet ticks bit for bit as the same robot alone in a ``TickEngine`` fed the same
 commands (test_core_fleet proves it, noise included): the batched formulas are the single-robot
@@ -39,21 +49,18 @@ import math
 import numpy as np
 
 from .commands import speed_step_acceleration, wheel_speeds, yaw_rate_steering
-from .engine import _INPUT, RobotSpec, TickEngine, TickResult
+from .engine import RobotSpec, TickEngine, TickResult
 from .errors import CoreError
 from .integrators import _advance, wrap_angle
 from .limits import limit_input, limit_twist
 from .models import arc_displacement, body_velocity, body_velocity_scalar, Model
+from .rows import bound, eligible, INPUT_KIND, Rows, RowsResult, unbind
 from .simulator import hold_expiry, noise_increment
 from .world import gate_steps
 
 _NAN = math.nan
-_NO_TWIST_LIMITS = (_NAN,) * 6
-_IDENTITY = (0.0, 0.0, 0.0)
-#: Models whose per-robot rules the fleet evaluates on arrays (the others robot by robot).
-_ROW_MODELS = ('unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic')
 
-__all__ = ['FleetEngine', 'batch_step']
+__all__ = ['FleetEngine', 'FleetTick', 'batch_step']
 
 
 def _libm_tan(values: np.ndarray) -> np.ndarray:
@@ -87,6 +94,74 @@ def batch_step(model: Model, method: str, x: np.ndarray, u: np.ndarray, dt: floa
         return _advance(model, method, x, u, dt, p)
 
 
+class FleetTick(Mapping):
+    """
+    One fleet tick's results: robot name -> ``TickResult``, in the fleet's order.
+
+    A robot ticked on arrays gets its TickResult built when it is first asked for; the node
+    reads the tick as arrays instead (``rows``, ``column``), one row per robot in the fleet's
+    order, without a per-robot object. ``alone`` holds the robots whose tick was completed
+    robot by robot (a footprint, odometry errors, a refused step ...): only they can have a
+    refusal or a blocked step.
+    """
+
+    def __init__(self, names: list[str], positions: dict[str, int],
+                 alone: dict[str, TickResult], blocks: list[RowsResult]) -> None:
+        """Keep the tick's results (``FleetEngine.tick`` builds it)."""
+        self._names = names
+        self._positions = positions
+        self.alone = alone
+        self._blocks = blocks
+        self._built: dict[str, TickResult] = {}
+
+    def __getitem__(self, name: str) -> TickResult:
+        """Return the robot's TickResult (KeyError if it did not tick)."""
+        result = self.alone.get(name) or self._built.get(name)
+        if result is not None:
+            return result
+        for block in self._blocks:
+            k = block.index.get(name)
+            if k is not None:
+                result = self._built[name] = block.result(k)
+                return result
+        raise KeyError(name)
+
+    def __iter__(self) -> Iterator[str]:
+        """Iterate over the robots' names, in the fleet's order."""
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        """Return the number of robots ticked."""
+        return len(self._names)
+
+    def rows(self, field: str, width: int) -> np.ndarray:
+        """
+        Return a TickResult field of every robot as an (N, width) array, the fleet's order.
+
+        ``field``: 'state', 'odom', 'u_applied', 'twist' or 'odom_twist'; its first ``width``
+        entries (NaN beyond a robot's own length).
+        """
+        out = np.full((len(self._names), width), _NAN)
+        for block in self._blocks:
+            values = block.array(field)[:, :width]
+            out[block.positions, :values.shape[1]] = values
+        positions = self._positions
+        for name, result in self.alone.items():
+            values = getattr(result, field)[:width]
+            out[positions[name], :len(values)] = values
+        return out
+
+    def column(self, field: str) -> np.ndarray:
+        """Return a scalar TickResult field ('fresh', 'epoch', 'clipped', 'timed_out'), (N,)."""
+        out = np.zeros(len(self._names), dtype=np.int64 if field == 'epoch' else bool)
+        for block in self._blocks:
+            out[block.positions] = block.array(field)
+        positions = self._positions
+        for name, result in self.alone.items():
+            out[positions[name]] = getattr(result, field)
+        return out
+
+
 class FleetEngine:
     """
     Named robots ticking together (see the module docstring).
@@ -107,7 +182,13 @@ class FleetEngine:
         self._engines: dict[str, TickEngine] = {}
         self.min_batch = int(min_batch)
         self.min_rows = int(min_rows)
+        # The layout: ((model, method, dt), names, Rows or None, names ticked robot by robot)
+        # per group; None: laid out again at the next tick (a robot added, removed, reordered
+        # or leaving the array path).
         self._groups: list | None = None
+        self._rows: list[Rows] = []
+        self._names: list[str] = []
+        self._positions: dict[str, int] = {}
         for name, spec in (specs or {}).items():
             self.add(name, spec)
 
@@ -139,6 +220,8 @@ class FleetEngine:
             raise CoreError(f'robot {name!r} is already in the fleet')
         if engine.model.time_varying:
             raise CoreError(f'robot {name!r}: a fleet steps autonomous models only')
+        if bound(engine):
+            raise CoreError(f'robot {name!r}: its engine is in another fleet')
         self._engines[name] = engine
         self._groups = None
         return engine
@@ -147,15 +230,31 @@ class FleetEngine:
         """
         Remove a robot; the others tick on undisturbed.
 
-        :returns: its engine.
+        :returns: its engine (a plain TickEngine again, holding its own state).
         :raises CoreError: no robot of that name.
         """
         try:
             engine = self._engines.pop(name)
         except KeyError:
             raise CoreError(f'no robot {name!r} in the fleet') from None
+        if bound(engine):
+            unbind(engine)
         self._groups = None
         return engine
+
+    def reorder(self, names: Sequence[str]) -> None:
+        """
+        Put the robots in this order (every robot's name once): the order of ``tick``'s results.
+
+        :raises CoreError: the names are not the fleet's robots.
+        """
+        names = list(names)
+        if names == self._names and self._groups is not None:
+            return
+        if sorted(names) != sorted(self._engines):
+            raise CoreError('a new order must name every robot of the fleet once')
+        self._engines = {name: self._engines[name] for name in names}
+        self._groups = None
 
     def __getitem__(self, name: str) -> TickEngine:
         """Return the engine of robot ``name`` (KeyError if absent)."""
@@ -180,35 +279,90 @@ class FleetEngine:
 
     def groups(self) -> list[tuple[tuple[str, str, float], list[str]]]:
         """Return the batches: ((model, method, dt), robot names) in order of first robot."""
-        if self._groups is None:
-            groups: dict[tuple, list[str]] = {}
-            for name, engine in self._engines.items():
-                key = (engine.model.name, engine.simulator.method, engine.dt)
-                groups.setdefault(key, []).append(name)
-            self._groups = list(groups.items())
-        return self._groups
+        return [(key, names) for key, names, _, _ in self._layout()]
+
+    def _layout(self) -> list:
+        """
+        Return the groups, laying them out first if needed (``_groups``).
+
+        In a group of at least ``min_rows`` (and ``min_batch``) robots, those that can tick on
+        arrays (``rows.eligible``) get a row of the group's ``Rows`` (their engines become
+        views onto it), if there are at least as many of them; the others tick robot by robot
+        around a batched integration.
+        """
+        if self._groups is not None:
+            return self._groups
+        engines = self._engines
+        groups: dict[tuple, list[str]] = {}
+        for name, engine in engines.items():
+            key = (engine.model.name, engine.simulator.method, engine.dt)
+            groups.setdefault(key, []).append(name)
+        positions = {name: i for i, name in enumerate(engines)}
+        least = max(self.min_batch, self.min_rows)
+        layout = []
+        rows_list = []
+        for key, names in groups.items():
+            rows, others = None, names
+            if len(names) >= least:
+                chosen = [name for name in names if eligible(engines[name])]
+                if len(chosen) >= least:
+                    rows = Rows(self, chosen, [engines[name] for name in chosen],
+                                [positions[name] for name in chosen], self._params)
+                    rows_list.append(rows)
+                    taken = set(chosen)
+                    others = [name for name in names if name not in taken]
+            layout.append((key, names, rows, others))
+        for rows in self._rows:
+            rows.release()  # robots no longer on arrays
+        self._rows = rows_list
+        self._names = list(engines)
+        self._positions = positions
+        self._groups = layout
+        return layout
+
+    def _stale(self, layout: list) -> bool:
+        """Whether a robot ticked robot by robot could now take a row (laid out again)."""
+        least = max(self.min_batch, self.min_rows)
+        engines = self._engines
+        for _, names, rows, others in layout:
+            if others and len(names) >= least:
+                count = sum(1 for name in others if eligible(engines[name]))
+                if count and (rows is not None or count >= least):
+                    return True
+        return False
 
     # --- the tick ----------------------------------------------------------------------------
 
-    def tick(self, t_ns: int, dt: float | None = None) -> dict[str, TickResult]:
+    def tick(self, t_ns: int, dt: float | None = None) -> FleetTick:
         """
         Tick every robot at ``t_ns`` [ns]: one batched integration per group.
 
         :param dt: this step's length [s] instead of each robot's 1 / publish_rate, as
             ``TickEngine.tick``'s: the offline replay of recorded stamps off the node's grid
             (``bag.spacing``). The node never passes it.
-        :returns: robot name -> its TickResult, in the fleet's order.
+        :returns: robot name -> its TickResult, in the fleet's order (a ``FleetTick``).
         """
-        results: dict[str, TickResult] = {}
+        layout = self._layout()
+        if self._stale(layout):
+            self._groups = None
+            layout = self._layout()
         pending: list = []  # (name, engine, step, refusal, twist_clipped, timed_out)
-        for (_, method, group_dt), names in self.groups():
-            self._tick_group(names, method, group_dt if dt is None else dt, t_ns, results,
-                             pending)
+        blocks: list[RowsResult] = []
+        for (_, method, group_dt), names, rows, others in layout:
+            step_dt = group_dt if dt is None else dt
+            if rows is not None:
+                with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+                    blocks.append(self._tick_rows(rows.names, rows, method, step_dt, t_ns,
+                                                  pending))
+            if others:
+                self._tick_group(others, len(names) < self.min_batch, method, step_dt, t_ns,
+                                 pending)
         refused = self._refused_by_others(pending)
+        alone: dict[str, TickResult] = {}
         for item, other in zip(pending, refused):
             name, engine, *rest = item
-            results[name] = engine.complete(*rest, refused_by_others=other)
-        return {name: results[name] for name in self._engines}
+            alone[name] = engine.complete(*rest, refused_by_others=other)
+        return FleetTick(self._names, self._positions, alone, blocks)
 
     @staticmethod
     def _refused_by_others(pending: list) -> list[bool]:
@@ -228,25 +382,17 @@ class FleetEngine:
             refused[k] = not ok
         return refused
 
-    def _tick_group(self, names: list[str], method: str, dt: float, t_ns: int,
-                    results: dict, pending: list) -> None:
+    def _tick_group(self, names: list[str], small: bool, method: str, dt: float, t_ns: int,
+                    pending: list) -> None:
+        """Tick robots robot by robot (``small``), else around one batched integration."""
         engines = self._engines
-        if len(names) < self.min_batch:
+        if small:
             for name in names:  # TickEngine.tick up to its complete, which the fleet calls
                 engine = engines[name]
                 u_cmd, twist_clipped, timed_out = engine.decide(t_ns, dt)
                 step, refusal = engine.simulator.step_or_hold(u_cmd, dt)
                 pending.append((name, engine, step, refusal, twist_clipped, timed_out))
             return
-        rows = [name for name in names if self._in_rows(engines[name])] \
-            if len(names) >= self.min_rows else []
-        if rows and len(rows) >= max(self.min_batch, self.min_rows):
-            with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
-                self._tick_rows(rows, method, dt, t_ns, results, pending)
-            if len(rows) == len(names):
-                return
-            chosen = set(rows)
-            names = [name for name in names if name not in chosen]
         prepared = []  # (name, engine, u, clipped, twist_clipped, timed_out)
         states = []
         inputs = []
@@ -276,148 +422,144 @@ class FleetEngine:
                 step, refusal = sim.hold_after_refusal(exc, dt)
             pending.append((name, engine, step, refusal, twist_clipped, timed_out))
 
-    @staticmethod
-    def _in_rows(engine: TickEngine) -> bool:
-        """Whether this tick of the robot is evaluated on arrays (``_tick_rows``)."""
-        odometry = engine._odometry
-        return engine._radius == 0.0 and odometry._sim is None and \
-            odometry.map_to_odom == _IDENTITY and engine._model.name in _ROW_MODELS
-
-    def _tick_rows(self, names: list[str], method: str, dt: float, t_ns: int, results: dict,
-                   pending: list) -> None:
+    def _tick_rows(self, names: list[str], rows: Rows, method: str, dt: float, t_ns: int,
+                   pending: list) -> RowsResult:
         """
-        Tick a group's robots with every rule evaluated on arrays, one row per robot.
+        Tick a group's robots held in arrays (``core.rows``): every rule on their rows.
 
         The rules are the single robot's own functions, called on (B,) / (B, m) arrays: the
         hold's timeout (``simulator.hold_expiry``), the twist limits (``limits.limit_twist``),
         the mapping (``commands``), the input limits (``limits.limit_input``), the model's
         input domain, the integration (``batch_step``), the noise (``simulator.
         noise_increment``, each robot's own generator drawing its own row) and the heading
-        wrap; then each robot's engine and Simulator take their row. Robots without a
-        footprint, without odometry errors and with map -> odom the identity (``_in_rows``).
-        A robot whose command or step the core refuses finishes robot by robot, as
-        ``Simulator.step_or_hold`` does (the last applied input, else a hold).
+        wrap; the rows take the new state, input, counts and flags. Robots without a
+        footprint, without odometry errors and with map -> odom the identity (``rows.
+        eligible``). A robot whose command or step the core refuses finishes robot by robot
+        through its engine (a view onto its row), as ``Simulator.step_or_hold`` does (the
+        last applied input, else a hold).
+
+        :returns: the rows' results (the refused robots' are in ``pending``).
         """
-        engines = [self._engines[name] for name in names]
-        sims = [e._sim for e in engines]
-        holds = [e._hold for e in engines]
-        model = engines[0].model
+        cfg = rows.configure()
+        model = rows.model
         mname = model.name
         m = model.n_inputs
-        p = self._params(model, engines)
-        x = np.array([s._x for s in sims])
-        u_prev = np.array([s._u for s in sims])
-        # --- decide: the hold and its timeout (TickEngine.decide, CommandHold.current) ---
-        has = np.array([h._u is not None for h in holds])
-        held = np.array([h._u if h._u is not None else (0.0, 0.0) for h in holds], dtype=float)
-        age = t_ns * 1e-9 - np.array([h._t if h._t is not None else 0.0 for h in holds])
-        timeout = np.array([h.timeout for h in holds])
-        expired, timed_out = hold_expiry(age, timeout, np.array([h._expired_after
-                                                                 for h in holds]))
+        p = cfg.params
+        x = rows.x
+        u_prev = rows.u
+        # --- decide: the hold and its timeout (TickEngine.decide, CommandHold.held) ---
+        has = rows.has
+        expired, timed_out = hold_expiry(t_ns * 1e-9 - rows.t_held, rows.timeout, rows.expired)
+        rows.expired = np.where(has, expired, rows.expired)  # no command: nothing asked
         timed_out &= has
-        values = np.where((has & ~timed_out)[:, None], held, 0.0)
-        as_input = np.array([e._kind is _INPUT for e in engines]) & ~timed_out
+        rows.timeouts += timed_out & ~rows.timed_out
+        rows.timed_out = timed_out.copy()
+        values = np.where((has & ~timed_out)[:, None], rows.held, 0.0)
+        as_input = (rows.kind == INPUT_KIND) & ~timed_out
         # A twist; or no command yet, or timed out: a zero twist (limited, then mapped).
         lin, ang = values[:, 0], values[:, 1]
-        bounds = [e._twist_limits.bounds if e._twist_limits is not None else _NO_TWIST_LIMITS
-                  for e in engines]
         twist_clipped = np.zeros(len(names), dtype=bool)
-        if any(b is not _NO_TWIST_LIMITS for b in bounds):
-            bounds = np.array(bounds, dtype=float).T
+        if cfg.bounds is not None:
             prev = None
-            if np.any(bounds[4:] == bounds[4:]):  # an acceleration bound: the applied twist
+            if cfg.accel:  # an acceleration bound: the applied twist
                 if mname == 'bicycle':  # np.tan one robot at a time, as for one robot
-                    prev = np.array([body_velocity_scalar(model, xi, ui, s._params)
-                                     for xi, ui, s in zip(x.tolist(), u_prev.tolist(), sims)])
+                    prev = np.array([body_velocity_scalar(model, xi, ui, sp) for xi, ui, sp in
+                                     zip(x.tolist(), u_prev.tolist(), cfg.sim_params)])
                     prev = (prev[:, 0], prev[:, 2])
                 else:
                     v_prev, _, w_prev = body_velocity(model, x, u_prev, p)
                     prev = (v_prev, w_prev)
-            has_rate = np.array([e._twist_limits is not None and e._twist_limits.has_rate
-                                 for e in engines])
-            lin_l, ang_l, twist_clipped = limit_twist(
+            has_rate = cfg.has_rate
+            lin, ang, twist_clipped = limit_twist(
                 lin, ang, None if prev is None else np.where(has_rate, prev[0], _NAN),
-                None if prev is None else np.where(has_rate, prev[1], _NAN), dt, bounds)
-            lin, ang = lin_l, ang_l
+                None if prev is None else np.where(has_rate, prev[1], _NAN), dt, cfg.bounds)
         if mname == 'unicycle':
             mapped = np.stack((lin, ang), axis=1)
         elif mname == 'diff_drive':
             omega_l, omega_r = wheel_speeds(lin, ang, p)
             mapped = np.stack((omega_r, omega_l), axis=1) + np.zeros((len(names), 1))
         elif mname == 'bicycle':
-            angle = np.array([e._steering == 'angle' for e in engines])
-            phi = np.where(angle, ang, yaw_rate_steering(lin, ang, p['wheelbase'],
-                                                         u_prev[:, 1]))
+            phi = np.where(cfg.angle, ang, yaw_rate_steering(lin, ang, p['wheelbase'],
+                                                             u_prev[:, 1]))
             mapped = np.stack((lin, phi), axis=1)
         else:  # unicycle_dynamic
             mapped = np.stack((ang, speed_step_acceleration(lin, x[:, 3], dt)), axis=1)
         twist_clipped &= ~as_input
         u_cmd = np.where(as_input[:, None], values[:, :m], mapped)
-        # --- the decision's bookkeeping (TickEngine.decide) ---
-        for e, h, exp, out in zip(engines, holds, expired.tolist(), timed_out.tolist()):
-            h._expired_after = exp
-            if out and not e._timed_out:
-                e.counts.timeouts += 1
-            e._timed_out = out
-            e._before = None
         # --- prepare (Simulator.prepare_step): input limits, the model's domain ---
         ok = np.isfinite(u_cmd).all(axis=1)
         u = u_cmd
         clipped = np.zeros(len(names), dtype=bool)
-        on = np.array([s._limits_on for s in sims])
-        if on.any():
-            lower = np.array([s.limits.lower for s in sims])
-            upper = np.array([s.limits.upper for s in sims])
-            rate = np.array([s.limits.rate for s in sims])
-            limited = limit_input(u_cmd, u_prev, lower, upper, rate, dt)
-            u = np.where(on[:, None], limited, u_cmd)
+        if cfg.any_limits:
+            limited = limit_input(u_cmd, u_prev, cfg.lower, cfg.upper, cfg.rate, dt)
+            u = np.where(cfg.limits_on[:, None], limited, u_cmd)
             clipped = (u != u_cmd).any(axis=1)
-        for j, lo, hi in sims[0]._domain:
+        for j, lo, hi in cfg.domain:
             ok &= (lo < u[:, j]) & (u[:, j] < hi)
         # --- integrate, check, noise, wrap (Simulator.finish_step) ---
-        x_new = np.full_like(x, _NAN)
-        if ok.any():
-            x_new[ok] = batch_step(model, method, x[ok], u[ok], dt,
-                                   {k: v[ok] if isinstance(v, np.ndarray) else v
-                                    for k, v in p.items()})
+        every = bool(ok.all())
+        if every:
+            x_new = batch_step(model, method, x, u, dt, p)
+        else:
+            x_new = np.full_like(x, _NAN)
+            if ok.any():
+                x_new[ok] = batch_step(model, method, x[ok], u[ok], dt,
+                                       {k: v[ok] if isinstance(v, np.ndarray) else v
+                                        for k, v in p.items()})
         finite = np.isfinite(x_new).all(axis=1)
-        noisy = [k for k, s in enumerate(sims) if s._noise_on and finite[k]]
-        if noisy:
-            draws = np.array([sims[k].noise_draw() for k in noisy])
-            std = np.array([sims[k].noise_std for k in noisy])
-            x_new[noisy] = noise_increment(x_new[noisy], std, math.sqrt(dt), draws)
-            finite = np.isfinite(x_new).all(axis=1)
+        if cfg.noisy:
+            sims = rows.sims
+            noisy = [k for k in cfg.noisy if finite[k]]
+            if noisy:
+                draws = np.array([sims[k].noise_draw() for k in noisy])
+                std = cfg.noise_std if len(noisy) == len(cfg.noisy) else \
+                    np.array([sims[k].noise_std for k in noisy])
+                x_new[noisy] = noise_increment(x_new[noisy], std, math.sqrt(dt), draws)
+                finite = np.isfinite(x_new).all(axis=1)
         hi_ = model.heading_index
         if hi_ is not None:
-            x_new[:, hi_] = wrap_angle(x_new[:, hi_])
+            theta = x_new[:, hi_]
+            if ((theta > math.pi) | (theta <= -math.pi)).any():  # else wrap_angle keeps all
+                x_new[:, hi_] = wrap_angle(theta)
         ok &= finite
-        # --- commit and complete (Simulator.finish_step, TickEngine.complete) ---
+        every = every and bool(finite.all())
+        # --- commit (Simulator.finish_step, TickEngine.count_step) ---
         if mname == 'bicycle':  # np.tan one robot at a time, as TickEngine.complete does
-            twists = [body_velocity_scalar(model, xi, ui, s._params)
-                      for xi, ui, s in zip(x_new.tolist(), u.tolist(), sims)]
+            twist = np.array([body_velocity_scalar(model, xi, ui, sp) for xi, ui, sp in
+                              zip(x_new.tolist(), u.tolist(), cfg.sim_params)],
+                             dtype=float).reshape(-1, 3)
         else:
-            vx, vy, wz = body_velocity(model, x_new, u, p)
-            twists = list(zip(vx.tolist(), vy.tolist(), wz.tolist()))
-        cmd_rows = u_cmd.tolist()
-        for k, (name, e, s, xi, ui, tw, good, cl, tcl, out) in enumerate(zip(
-                names, engines, sims, x_new.tolist(), u.tolist(), twists, ok.tolist(),
-                clipped.tolist(), twist_clipped.tolist(), timed_out.tolist())):
-            if not good:  # refused: robot by robot, with the refusal's own message
+            twist = np.column_stack(body_velocity(model, x_new, u, p))
+        clip = clipped | twist_clipped
+        fresh = rows.fresh & ok
+        if every:
+            rows.x = x_new.copy()
+            rows.u = u.copy()
+            rows.ticks += 1
+            rows.time += dt
+            rows.limited += clip
+        else:
+            rows.x = np.where(ok[:, None], x_new, x)
+            rows.u = np.where(ok[:, None], u, u_prev)
+            rows.ticks += ok
+            rows.time = np.where(ok, rows.time + dt, rows.time)
+            rows.limited += clip & ok
+        rows.clipped += clip & fresh
+        rows.fresh &= ~ok
+        rows.steps += ok
+        if not every:  # refused: robot by robot, with the refusal's own message
+            engines, sims = rows.engines, rows.sims
+            cmd_rows = u_cmd.tolist()
+            for k in np.flatnonzero(~ok).tolist():
+                s = sims[k]
                 try:
                     s.prepare_step(cmd_rows[k], dt)
-                    s._check_finite([_NAN], dt, ui)
+                    s._check_finite([_NAN], dt, u[k].tolist())
                 except CoreError as exc:
                     step, refusal = s.hold_after_refusal(exc, dt)
-                pending.append((name, e, step, refusal, tcl, out))
-                continue
-            s._x = xi
-            s._u = ui
-            s.ticks += 1
-            s.time += dt
-            clip = cl or tcl
-            fresh = e.count_step(clip)
-            results[name] = TickResult(xi, ui, tw, clip, out, None, fresh, e.epoch, list(xi),
-                                       tw, False, (0.0, 0.0, 0.0))
+                pending.append((names[k], engines[k], step, refusal, bool(twist_clipped[k]),
+                                bool(timed_out[k])))
+        return RowsResult(rows, x_new, u, twist, clip, timed_out, fresh)
 
     @staticmethod
     def _params(model: Model, engines: list[TickEngine]) -> dict:

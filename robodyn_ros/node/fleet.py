@@ -126,6 +126,7 @@ class NodeFleet:
         self._batch: FleetOutputs | None = None
         self._polls: list = []  # every robot's command topics (intake.take_polled)
         self._stepped: list = []  # (robot, its joint_state or None), the fleet's order
+        self._joints: list = []  # (index, robot, joint_state) of those publishing joint_states
         self._statuses: dict[str, Any] = {}  # robot -> its last DiagnosticStatus
         for name, cfg in configs.items():
             self._add(name, cfg)
@@ -202,10 +203,13 @@ class NodeFleet:
         and ground truths rendered together (``FleetOutputs``; None where not patchable).
         """
         robots = list(self.robots.values())
+        self.engine.reorder(list(self.robots))  # the tick's results in the robots' order
         self._polls = [poll for r in robots for poll in r.intake.polls()]
         # Per robot, its wheel angles' step if it publishes joint_states (RobotOutputs).
         self._stepped = [(r, r.outputs.joint_state if r.cfg.publish_joint_states else None)
                          for r in robots]
+        self._joints = [(k, r, joint_state) for k, (r, joint_state) in enumerate(self._stepped)
+                        if joint_state is not None]
         self.static_tf.publish([r.world.scan_transform for r in robots])
         tf_rows = [r.cfg.enable_odom_tf and r.outputs.transform is not None for r in robots]
         batch = FleetOutputs([r.outputs for r in robots], self._tf_message, tf_rows,
@@ -308,25 +312,30 @@ class NodeFleet:
             return
         t0 = time.perf_counter_ns()
         with node.lock:
+            # Every robot's result as arrays in the robots' order (core.fleet.FleetTick):
+            # per robot here only the fresh commands' latency and the wheels' joint states.
             results = self.engine.tick(stamp_ns)
-            out = []
-            now_ns = time.time_ns()
-            for robot, joint_state in self._stepped:
-                result = results[robot.name]
-                if result.fresh:
-                    node.diagnostics.record_latency(now_ns - robot.intake.arrival_ns)
-                out.append((robot, result, None if joint_state is None else joint_state(result)))
+            stepped = self._stepped
+            fresh = results.column('fresh')
+            if fresh.any():
+                now_ns = time.time_ns()
+                for k in np.flatnonzero(fresh).tolist():
+                    node.diagnostics.record_latency(now_ns - stepped[k][0].intake.arrival_ns)
+            wheels = [None] * len(stepped)
+            for k, robot, joint_state in self._joints:
+                wheels[k] = joint_state(results[robot.name])
             self.ticks += 1
             node.published_ticks += 1
             tf_batch = self._tf_batch
             batch = self._batch
         t1 = time.perf_counter_ns()
-        for robot, result, _ in out:
+        for name, result in results.alone.items():  # only these can be refused or blocked
             if result.refusal is not None or result.blocked:
-                warn_step(node, result, robot.engine.counts.collisions, robot.name)
-        batch = self._covering(out, batch)  # None: robot by robot
-        if node.middleware_call(self._publish, stamp_ns, out, tf_batch, batch):
-            node.middleware_call(self._publish_world, stamp_ns, out, batch)
+                warn_step(node, result, self.engine[name].counts.collisions, name)
+        batch = self._covering(stepped, batch)  # None: robot by robot
+        if node.middleware_call(self._publish, stamp_ns, stepped, results, wheels, tf_batch,
+                                batch):
+            node.middleware_call(self._publish_world, stamp_ns, stepped, results, batch)
         t2 = time.perf_counter_ns()
         self._step_ns.append(t1 - t0)
         self._publish_ns.append(t2 - t1)
@@ -336,42 +345,42 @@ class NodeFleet:
         with self._node.lock:
             for stamp_ns in stamps_ns:
                 results = self.engine.tick(stamp_ns)
-                for robot in self.robots.values():
-                    robot.outputs.joint_state(results[robot.name])
+                for _, robot, joint_state in self._joints:
+                    joint_state(results[robot.name])
 
-    def _covering(self, out: list, batch: FleetOutputs | None) -> FleetOutputs | None:
-        """Return the batch if it renders exactly the robots of ``out``, else None."""
-        if batch is not None and batch.covers([item[0].outputs for item in out]):
+    def _covering(self, stepped: list, batch: FleetOutputs | None) -> FleetOutputs | None:
+        """Return the batch if it renders exactly the robots ``stepped``, else None."""
+        if batch is not None and batch.covers([item[0].outputs for item in stepped]):
             return batch
         return None
 
-    def _publish(self, stamp_ns: int, out: list, tf_batch: Any,
-                 batch: FleetOutputs | None) -> None:
+    def _publish(self, stamp_ns: int, stepped: list, results: Any, wheels: list,
+                 tf_batch: Any, batch: FleetOutputs | None) -> None:
         """Publish every robot's outputs and the TF: through ``batch``, else robot by robot."""
         if batch is not None:
-            batch.publish(stamp_ns, [item[1] for item in out], [item[2] for item in out],
-                          self._tf_pub)
+            batch.publish(stamp_ns, results, wheels, self._tf_pub)
             return
-        for robot, result, wheel in out:
-            robot.outputs.publish(stamp_ns, result, wheel)
+        for (robot, _), wheel in zip(stepped, wheels):
+            robot.outputs.publish(stamp_ns, results[robot.name], wheel)
         if tf_batch is not None:
             self._tf_pub.publish(tf_batch)
 
-    def _publish_world(self, stamp_ns: int, out: list, batch: FleetOutputs | None) -> None:
+    def _publish_world(self, stamp_ns: int, stepped: list, results: Any,
+                       batch: FleetOutputs | None) -> None:
         """
         Publish every robot's ground truth and due scan (the others in it as discs).
 
         The ground truths of the (covering) batch's ``truth_rows`` went out with the batch.
         """
         batched = batch.truth_set if batch is not None else frozenset()
-        if self.maps.grid is None and len(batched) == len(out):
+        if self.maps.grid is None and len(batched) == len(stepped):
             return  # no scans without a map, every ground truth published
-        discs, rows = self._bodies(out)
-        for k, (robot, result, _) in enumerate(out):
-            robot.world.publish(stamp_ns, result, discs, rows.get(robot.name, -1),
+        discs, rows = self._bodies(stepped, results)
+        for k, (robot, _) in enumerate(stepped):
+            robot.world.publish(stamp_ns, results[robot.name], discs, rows.get(robot.name, -1),
                                 truth=k not in batched)
 
-    def _bodies(self, out: list) -> tuple[Any, dict[str, int]]:
+    def _bodies(self, stepped: list, results: Any) -> tuple[Any, dict[str, int]]:
         """
         Return the bodies the scans see: (K, 3) discs (x, y, footprint_radius), robot -> row.
 
@@ -381,11 +390,12 @@ class NodeFleet:
             return None, {}
         rows: dict[str, int] = {}
         discs = []
-        for robot, result, _ in out:
+        for robot, _ in stepped:
             radius = robot.cfg.robot.footprint_radius
             if radius > 0.0:
+                state = results[robot.name].state
                 rows[robot.name] = len(discs)
-                discs.append((result.state[0], result.state[1], radius))
+                discs.append((state[0], state[1], radius))
         return (np.array(discs) if discs else None), rows
 
     def take_timings(self) -> list[tuple[str, list[int]]]:

@@ -40,7 +40,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .params import SimConfig
 from .patched import PatchedBatch, PatchedMessage, ScatteredFields
-from ..core.applied import applied_input_label, applied_input_row, APPLIED_INPUT_TOPIC
+from ..core.applied import (applied_input_label, applied_input_row, APPLIED_INPUT_TOPIC,
+                            HEADER_NAMES)
 from ..core.commands import wheel_rates
 from ..core.engine import TickResult
 from ..core.frames import yaw_to_quaternion
@@ -359,8 +360,9 @@ class FleetOutputs:
         sizes: dict[int, list[int]] = {}
         for k, o in enumerate(outputs):
             sizes.setdefault(len(o._input.template.codes), []).append(k)
-        self._inputs = [(index, PatchedBatch([outputs[k]._input.template for k in index]))
-                        for index in sizes.values()]
+        self._inputs = [(index, size - len(HEADER_NAMES),
+                         PatchedBatch([outputs[k]._input.template for k in index]))
+                        for size, index in sizes.items()]
         self._publishers = [(o._odom_pub.handle.publish_raw, o._pose_pub.handle.publish_raw
                              if o._publish_pose else None, o._applied_pub.handle.publish_raw,
                              o._input_pub.handle.publish_raw) for o in outputs]
@@ -409,29 +411,32 @@ class FleetOutputs:
             return None
         return ScatteredFields(template.data, codes[:k], template.offsets)
 
-    def publish(self, stamp_ns: int, results: list[TickResult],
+    def publish(self, stamp_ns: int, results: Any,
                 wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:
         """
         Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order).
 
-        Per robot odom, pose, cmd_vel_applied, cmd_input_applied (and joint_states); then the
-        TFMessage; then the ground truths of ``truth_rows``.
+        ``results`` is the tick's ``core.fleet.FleetTick``, read as arrays (``rows``,
+        ``column``). Per robot odom, pose, cmd_vel_applied, cmd_input_applied (and
+        joint_states); then the TFMessage; then the ground truths of ``truth_rows``.
         """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
         # odom, pose and TF are the wheel odometry; cmd_vel_applied the truth's body twist.
-        pose = np.array([r.odom[:3] for r in results], dtype=float).reshape(-1, 3)
+        pose = results.rows('odom', 3)
         quats = np.array([yaw_to_quaternion(yaw) for yaw in pose[:, 2].tolist()],
                          dtype=float).reshape(-1, 4)
         px, py, qx, qy, qz, qw = pose[:, 0], pose[:, 1], *quats.T
-        odom_twist = np.array([r.odom_twist for r in results], dtype=float).reshape(-1, 3)
-        twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
+        odom_twist = results.rows('odom_twist', 3)
+        twist = results.rows('twist', 3)
         odoms = self._odom.render((sec, nanosec, px, py, qx, qy, qz, qw, *odom_twist.T))
         poses = self._pose.render((sec, nanosec, px, py, qx, qy, qz, qw))
         applied = self._applied.render((sec, nanosec, *twist.T))
-        inputs: list[Any] = [None] * len(results)
-        for index, batch in self._inputs:
-            rows = np.array([applied_input_row(stamp_ns, results[k].epoch, results[k].u_applied)
-                             for k in index], dtype=float)
+        inputs: list[Any] = [None] * len(self._outputs)
+        epochs = results.column('epoch').tolist()
+        for index, width, batch in self._inputs:
+            u = results.rows('u_applied', width).tolist()
+            rows = np.array([applied_input_row(stamp_ns, epochs[k], u[k]) for k in index],
+                            dtype=float)
             for k, data in zip(index, batch.render(tuple(rows.T))):
                 inputs[k] = data
         for (odom_pub, pose_pub, applied_pub, input_pub), o, wheel, odom, pose_data, \
@@ -449,14 +454,14 @@ class FleetOutputs:
             self._tf.write((sec, nanosec, px[index], py[index], qz[index], qw[index]))
             tf_pub.publish(self._tf.tobytes())
         if self._truth is not None:
-            self._publish_truths(sec, nanosec, [results[k] for k in self.truth_rows])
+            self._publish_truths(sec, nanosec, results.rows('state', 3)[self.truth_rows],
+                                 twist[self.truth_rows])
 
-    def _publish_truths(self, sec: int, nanosec: int, results: list[TickResult]) -> None:
-        """Publish the ground truths (the true state, the body twist) of these robots."""
-        state = np.array([r.state[:3] for r in results], dtype=float).reshape(-1, 3)
+    def _publish_truths(self, sec: int, nanosec: int, state: np.ndarray,
+                        twist: np.ndarray) -> None:
+        """Publish the ground truths (the true state, the body twist) of the truth rows."""
         quats = np.array([yaw_to_quaternion(yaw) for yaw in state[:, 2].tolist()],
                          dtype=float).reshape(-1, 4)
-        twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
         truths = self._truth.render((sec, nanosec, state[:, 0], state[:, 1], *quats.T,
                                      *twist.T))
         for publish_raw, data in zip(self._truth_publishers, truths):
