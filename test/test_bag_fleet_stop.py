@@ -94,3 +94,21 @@ def test_replayed_alone_each_robot_drives_through_the_other(bag):
     for name in 'ab':
         assert f'== robot {name}: FAIL' in run.stdout
         assert f'  {name}      unicycle  {N}    {error}' in run.stdout, run.stdout
+
+
+def test_plot_draws_both_and_fails_as_regress_does(bag, tmp_path):
+    path, params = bag
+
+    def plot(*args):
+        return subprocess.run([sys.executable, '-m', 'robodyn_ros.cli.plot', str(path),
+                               '--params-file', str(params), '-o', str(tmp_path / 'p.png'),
+                               *args], capture_output=True, text=True, timeout=120)
+
+    together = plot()
+    assert together.returncode == 0, together.stdout + together.stderr
+    assert 'wrote' in together.stdout and ': a, b' in together.stdout
+    alone = plot('--alone')
+    assert alone.returncode == 1, alone.stdout + alone.stderr
+    assert (tmp_path / 'p.png').read_bytes()[:4] == b'\x89PNG'
+    for name in 'ab':
+        assert f'plot: robot {name}: max {(N - M) * V * DT_NS * 1e-9:.3e} m' in alone.stderr

@@ -21,6 +21,16 @@ def test_plot_golden_bag(tmp_path):
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     height, width, _ = matplotlib.image.imread(out).shape
     assert (width, height) == (1320, 935)
+    # A lower speed limit: the replay leaves the recorded path; the figure is still written.
+    out.unlink()
+    slow = subprocess.run([sys.executable, '-m', 'robodyn_ros.cli.plot',
+                           str(REPO / 'test' / 'data' / 'diff_drive_figure_eight'),
+                           '--command', 'cmd_vel', '-p', 'linear.x.max_velocity:=0.1',
+                           '-o', str(out)],
+                          capture_output=True, text=True, timeout=120, env={'PATH': '/usr/bin'})
+    assert slow.returncode == 1, slow.stdout + slow.stderr
+    assert 'plot: the replay: max ' in slow.stderr and ': FAIL' in slow.stderr
+    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     bad = subprocess.run([sys.executable, '-m', 'robodyn_ros.cli.plot', str(tmp_path / 'none'),
                           '-o', str(out)], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith('plot: error:')

@@ -9,6 +9,10 @@ odometry draws the replayed trajectory alone; a bag without a command topic (suc
 output of ``replay -o``) draws its odometry against its own twist (``--odometry-only``). A
 fleet bag draws every robot (or those of ``--robot NAME``) in one figure: every path, and each
 robot's heading, speed and error, one colour per robot.
+
+Exit status as ``regress``'s: the figure is written in every case, then 1 if a replay drawn
+against recorded odometry is outside its default tolerance (the failing robots are named), 2
+for bad input.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from robodyn_ros.bag.errors import TopicNotFoundError
 from robodyn_ros.bag.replay import ReplayResult
 from robodyn_ros.bag.topics import relative_name
 from robodyn_ros.cli.common import (
-    add_replay_arguments, CliError, EXIT_OK, RobotReplay, run_main, run_replays)
+    add_replay_arguments, CliError, EXIT_FAIL, EXIT_OK, RobotReplay, run_main, run_replays)
 
 matplotlib.use('Agg')  # headless: before pyplot is imported
 import matplotlib.pyplot as plt  # noqa: E402, I100, I202 - the backend must be chosen first
@@ -52,6 +56,25 @@ def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str) -> None:
     ax.grid(True, alpha=0.3)
 
 
+def _recorded(result: ReplayResult) -> np.ndarray | None:
+    """Return the recorded pose drawn against the replay, or None (no recorded odometry)."""
+    return result.recorded_pose if len(result.recorded_pose) == len(result.pose) else None
+
+
+def failures(runs: Sequence[RobotReplay]) -> list[str]:
+    """Return a line per drawn replay outside its tolerance (none: every one passed)."""
+    lines = []
+    for run in runs:
+        if _recorded(run.result) is None:
+            continue
+        comparison = compare(run.result)
+        if not comparison.passed:
+            who = f'robot {run.robot}' if run.robot else 'the replay'
+            lines.append(f'{who}: max {comparison.max_position_error:.3e} m, '
+                         f'{comparison.max_heading_error:.3e} rad: FAIL')
+    return lines
+
+
 def draw(result: ReplayResult, title: str) -> plt.Figure:
     """
     Return the figure of a replay: path, heading, speed and (with recorded odom) the error.
@@ -61,7 +84,7 @@ def draw(result: ReplayResult, title: str) -> plt.Figure:
     """
     t = result.t
     replayed = result.pose
-    recorded = result.recorded_pose if len(result.recorded_pose) == len(replayed) else None
+    recorded = _recorded(result)
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
     ax = axes[0, 0]
     if recorded is not None:
@@ -146,7 +169,7 @@ def draw_fleet(runs: Sequence[RobotReplay], title: str) -> plt.Figure:
         color = f'C{k % 10}'
         result = run.result
         replayed = result.pose
-        recorded = result.recorded_pose if len(result.recorded_pose) == len(replayed) else None
+        recorded = _recorded(result)
         shown = recorded if recorded is not None else replayed
         if recorded is not None:
             path.plot(recorded[:, 0], recorded[:, 1], color=color, lw=3, alpha=0.4,
@@ -218,7 +241,10 @@ def main(argv: list[str] | None = None) -> int:
             plt.close(fig)
         print(f'wrote {args.output}' + (f': {", ".join(r.robot for r in runs)}'
                                         if runs[0].robot else ''))
-        return EXIT_OK
+        failed = failures(runs)
+        for line in failed:
+            print(f'{PROG}: {line} (outside tolerance; regress reports it)', file=sys.stderr)
+        return EXIT_FAIL if failed else EXIT_OK
 
     return run_main(PROG, body)
 
