@@ -366,3 +366,58 @@ def test_record_resolves_relative_topics_in_the_namespace(capsys):
         assert record.main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith('record: error: ') and says in err and '\n' not in err
+
+
+# The golden head-on bag (tools/record_golden.sh fleet_head_on): config/fleet.yaml's burgers
+# tb0 at x = 0 and tb1 at x = 1 m facing it, each driven at 0.2 m/s straight at the other;
+# their 0.105 m footprints stop them, and every step after that is refused by the node.
+HEAD_ON = REPO / 'test' / 'data' / 'fleet_head_on'
+HEAD_ON_R, HEAD_ON_V, HEAD_ON_DT = 0.105, 0.2, 0.02  # [m], [m/s], [s] (50 Hz)
+
+
+def _head_on_truth():
+    """Read the bag with rosbags alone: each robot's refused steps and final x (no replay)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    refused, final = {}, {}
+    with AnyReader([HEAD_ON], default_typestore=store) as reader:
+        for robot in ('tb0', 'tb1'):
+            rows = {}
+            for topic in ('odom', 'cmd_input_applied'):
+                conns = [c for c in reader.connections if c.topic == f'/{robot}/{topic}']
+                rows[topic] = [reader.deserialize(raw, c.msgtype)
+                               for c, _, raw in reader.messages(connections=conns)]
+            x = [m.pose.pose.position.x for m in rows['odom']]
+            # cmd_input_applied: [stamp_sec, stamp_nanosec, reset_epoch, omega_r, omega_l],
+            # one per odometry, the input of the step that ended at that odometry's stamp.
+            assert [m.header.stamp.sec for m in rows['odom']] == \
+                [int(a.data[0]) for a in rows['cmd_input_applied']]
+            wheels = [tuple(a.data[3:]) for a in rows['cmd_input_applied']]
+            refused[robot] = sum(1 for k in range(1, len(x))
+                                 if x[k] == x[k - 1] and wheels[k] != (0.0, 0.0))
+            final[robot] = x[-1]
+    return refused, final
+
+
+def test_fleet_golden_head_on_bag_replays_its_refusals_exactly():
+    refused, final = _head_on_truth()
+    assert min(refused.values()) > 50  # they pushed against each other for over a second
+    gap = final['tb1'] - final['tb0']  # stopped at the first step that would overlap
+    assert 2 * HEAD_ON_R <= gap < 2 * HEAD_ON_R + 2 * HEAD_ON_V * HEAD_ON_DT
+    for command in ((), ('--command', 'cmd_vel')):  # applied inputs, then the raw commands
+        run = _cli('regress', HEAD_ON, *command)
+        assert run.returncode == 0, run.stdout + run.stderr
+        assert 'robots tb0, tb1 replayed together' in run.stderr
+        blocks = dict(b.split(':', 1) for b in run.stdout.split('== robot ')[1:])
+        for robot, count in refused.items():
+            assert blocks[robot].startswith(' PASS')
+            assert f'collisions: {count} step(s) not taken' in blocks[robot]
+            assert 'max position error: 0.000e+00 m' in blocks[robot]
+    alone = _cli('regress', HEAD_ON, '--alone')  # each drives its refused steps on
+    assert alone.returncode == 1, alone.stdout + alone.stderr
+    blocks = dict(b.split(':', 1) for b in alone.stdout.split('== robot ')[1:])
+    for robot, count in refused.items():
+        assert blocks[robot].startswith(' FAIL')
+        error = count * HEAD_ON_V * HEAD_ON_DT
+        assert f'max position error: {error:.3e} m' in blocks[robot], blocks[robot]

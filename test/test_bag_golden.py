@@ -36,6 +36,7 @@ GOLDEN = {
 }
 LEGACY = 'legacy_unicycle_limits'  # recorded before cmd_input_applied (kept as it was)
 FLEET = 'fleet_mixed'  # a fleet node's bag: two robots (test_bag_fleet.py replays it)
+HEAD_ON = 'fleet_head_on'  # two robots whose footprints stop each other (test_bag_fleet.py)
 
 
 def _replay(name: str, command: str):
@@ -52,10 +53,10 @@ def _replay(name: str, command: str):
 def test_golden_bags_are_small():
     total = sum(f.stat().st_size for f in DATA.rglob('*') if f.is_file())
     # 800 KiB: each bag holds cmd_input_applied besides cmd_vel_applied, and the legacy bag;
-    # 200 more for the fleet bag (two robots' topics).
-    assert total < 1000 * 1024
+    # 200 more for the fleet bag (two robots' topics), 100 for the head-on fleet bag.
+    assert total < 1100 * 1024
     assert sorted(p.name for p in DATA.iterdir() if p.is_dir()) == \
-        sorted([*GOLDEN, LEGACY, FLEET])
+        sorted([*GOLDEN, LEGACY, FLEET, HEAD_ON])
 
 
 @pytest.mark.parametrize('name', sorted(GOLDEN))

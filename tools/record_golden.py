@@ -68,16 +68,26 @@ CASES: dict[str, tuple[str, dict, str, list[str]]] = {
          '--period', '2.0', '--rate', '20', '--duration', '5.0']),
 }
 
-# A fleet in one node: name: (config, the robots kept and each one's drive arguments). The
-# node runs config/fleet.yaml with only these robots; each is driven on its own NAME/cmd_vel.
-FLEET_CASES: dict[str, tuple[str, dict[str, list[str]]]] = {
+# A fleet in one node: name: (config, the robots kept and each one's drive arguments, per-robot
+# overrides). The node runs config/fleet.yaml with only these robots; each is driven on its own
+# NAME/cmd_vel.
+FLEET_CASES: dict[str, tuple[str, dict[str, list[str]], dict[str, dict]]] = {
     'fleet_mixed': (
         'fleet.yaml', {
             'tb0': ['--profile', 'figure-eight', '--linear', '0.2', '--radius', '0.25',
                     '--rate', '20', '--duration', '8.0'],
             'car0': ['--profile', 'slalom', '--linear', '1.0', '--angular', '1.2',
                      '--period', '2.0', '--rate', '20', '--duration', '6.0'],
-        }),
+        }, {}),
+    # Two burgers 1 m apart, face to face, both driven straight at each other: their
+    # footprints (0.105 m) stop them 0.21 m apart, and every further step is refused.
+    'fleet_head_on': (
+        'fleet.yaml', {
+            'tb0': ['--profile', 'constant', '--linear', '0.2', '--angular', '0', '--rate', '20',
+                    '--duration', '4.0'],
+            'tb1': ['--profile', 'constant', '--linear', '0.2', '--angular', '0', '--rate', '20',
+                    '--duration', '4.0'],
+        }, {'tb1': {'initial_pose': {'x': 1.0, 'y': 0.0, 'yaw': 3.141592653589793}}}),
 }
 
 
@@ -92,14 +102,17 @@ def _wait_for(proc: object, text: str, timeout: float) -> None:
 def record_case(name: str, tmp: Path) -> None:
     """Record one golden bag and check it with regress."""
     if name in FLEET_CASES:
-        config, drives = FLEET_CASES[name]
+        config, drives, overrides = FLEET_CASES[name]
         document = yaml.safe_load((REPO / 'config' / config).read_text())
         params_in = document['robodyn_sim']['ros__parameters']
         params_in['robots'] = list(drives)
         for robot in [k for k, v in params_in.items() if isinstance(v, dict)]:
             if robot not in drives and robot not in ('linear', 'angular', 'initial_pose'):
                 del params_in[robot]  # the robots of the file that this case leaves out
-        header = f'# Parameters of golden bag {name}: config/{config}, robots {list(drives)}\n'
+        for robot, values in overrides.items():
+            params_in[robot].update(values)
+        header = (f'# Parameters of golden bag {name}: config/{config}, robots {list(drives)}'
+                  + (f' with {overrides}' if overrides else '') + '\n')
         cmd_type = TWIST
         runs = [(f'{robot}/cmd_vel', args) for robot, args in drives.items()]
         robots = list(drives)
@@ -129,6 +142,7 @@ def record_case(name: str, tmp: Path) -> None:
         with rosproc.RosProcess(domain, rosproc.exe_path('record'), args=rec_args) as rec:
             _wait_for(rec, 'recording', 30.0)
             with rosproc.RosProcess(domain, params_files=[str(params)]) as node:
+                _wait_for_graph(domain, [f'/{r}/odom' if r else '/odom' for r in robots or ['']])
                 with contextlib.ExitStack() as stack:
                     drivers = [stack.enter_context(rosproc.RosProcess(
                         domain, rosproc.exe_path('drive'),
@@ -153,6 +167,16 @@ def record_case(name: str, tmp: Path) -> None:
         print(run.stdout.strip())
         if run.returncode != 0:
             raise RuntimeError(f'regress {command} failed on {bag}:\n{run.stdout}{run.stderr}')
+
+
+def _wait_for_graph(domain: int, topics: list[str]) -> None:
+    """Wait until the node publishes, and the recorder subscribes to, each odometry topic."""
+    with rosproc.Probe(domain) as probe:
+        probe.wait_until(lambda: all(
+            probe.node.get_publishers_info_by_topic(t)
+            and any(i.node_name == 'robodyn_record'
+                    for i in probe.node.get_subscriptions_info_by_topic(t))
+            for t in topics), rosproc.DEADLINE, f'the node and the recorder on {topics}')
 
 
 class LateStart(RuntimeError):
