@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -47,7 +48,7 @@ from ..core.frames import yaw_to_quaternion
 
 __all__ = ['QOS', 'NO_PUBLISHER_EVENTS', 'NO_SUBSCRIPTION_EVENTS', 'event_kwargs',
            'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
-           'APPLIED_FIELDS', 'RobotOutputs', 'FleetOutputs']
+           'APPLIED_FIELDS', 'TF_FIELDS', 'tf_template', 'RobotOutputs', 'FleetOutputs']
 
 #: QoS of every per-tick output and of the command inputs: reliable, keep-last 10.
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -90,6 +91,9 @@ ODOM_FIELDS = STAMP_FIELDS + pose_fields('pose.pose.') + (
 POSE_FIELDS = STAMP_FIELDS + pose_fields('pose.')
 APPLIED_FIELDS = STAMP_FIELDS + tuple(
     (f'twist.{name}', 'd') for name in ('linear.x', 'linear.y', 'angular.z'))
+#: ... and joint_states: the two wheels' angles, then their rates (names set per configuration).
+JOINT_FIELDS = STAMP_FIELDS + (('position[0]', 'd'), ('position[1]', 'd'),
+                               ('velocity[0]', 'd'), ('velocity[1]', 'd'))
 
 
 class _PatchedArray:
@@ -132,6 +136,42 @@ def tf_message_type(node: Any) -> Any:
     return TFMessage
 
 
+#: What a tick writes into each transform of a TFMessage, in this order (one row per transform).
+TF_FIELDS = STAMP_FIELDS + (('transform.translation.x', 'd'), ('transform.translation.y', 'd'),
+                            ('transform.rotation.z', 'd'), ('transform.rotation.w', 'd'))
+
+
+def tf_template(tf_message: Any, frames: list[tuple[str, str]]) -> PatchTemplate:
+    """
+    Return the patch template of a TFMessage of transforms between ``frames``.
+
+    ``frames``: (frame_id, child_frame_id) of each transform. The template's fields are
+    ``TF_FIELDS`` of the first transform, then of the second, ...: a single robot renders its
+    one or two rows (``PatchTemplate.render``), a fleet all robots' rows at once
+    (``patched.ScatteredFields``). Check ``ready``: when False the caller publishes the
+    TFMessage itself.
+    """
+    from geometry_msgs.msg import TransformStamped
+    transforms = []
+    for frame_id, child_frame_id in frames:
+        tf = TransformStamped()
+        tf.header.frame_id = frame_id
+        tf.child_frame_id = child_frame_id
+        transforms.append(tf)
+    message = tf_message(transforms=transforms)
+    k = len(TF_FIELDS)
+
+    def serialise(values: list[Any]) -> bytes:
+        for row, tf in enumerate(transforms):
+            sec, nanosec, tx, ty, rz, rw = values[row * k:(row + 1) * k]
+            tf.header.stamp.sec, tf.header.stamp.nanosec = sec, nanosec
+            tf.transform.translation.x, tf.transform.translation.y = tx, ty
+            tf.transform.rotation.z, tf.transform.rotation.w = rz, rw
+        return serialize_message(message)
+
+    return PatchTemplate([code for _, code in TF_FIELDS] * len(transforms), serialise)
+
+
 class RobotOutputs:
     """
     The publishers and reused messages of one robot.
@@ -157,11 +197,12 @@ class RobotOutputs:
                                                   **kw)
         self._input_pub = node.create_publisher(Float64MultiArray, prefix + APPLIED_INPUT_TOPIC,
                                                 QOS, **kw)
-        self._joints = JointState()
-        # One stamp object shared by joint_states and TF (a message field holds a reference).
-        self._stamp = self._joints.header.stamp
+        # The stamp object of the unpatched TF's transforms (a message field holds a reference).
+        self._stamp = Time()
         self._wheel_angle = [0.0, 0.0]  # [rad] left, right
         self._tf = None
+        self._tf_type = None  # tf2_msgs/TFMessage, with TF on
+        self._tf_patch: PatchTemplate | None = None  # this robot's own TFMessage, patchable
         self._tf_msg = None
         self._shared_tf = shared_tf
         self._map_tf = None
@@ -201,12 +242,13 @@ class RobotOutputs:
             self._map_tf = TransformStamped()
             self._map_tf.header.stamp = self._stamp
             self._map_tf.transform.rotation.w = 1.0
+        self._tf_type = tf_message
+        if not self._shared_tf:
+            # The message holds references to the reused transforms: a tick writes them when
+            # the TFMessage is not patchable (``_tf_patch`` None).
+            self._tf_batch = tf_message(transforms=self.transforms)
+            self._tf = self._node.create_publisher(tf_message, '/tf', TF_QOS)
         self._set_tf_frames(cfg)
-        if self._shared_tf:
-            return
-        # The message holds references to the reused transforms: a tick writes them.
-        self._tf_batch = tf_message(transforms=self.transforms)
-        self._tf = self._node.create_publisher(tf_message, '/tf', TF_QOS)
 
     def configure(self, cfg: SimConfig) -> None:
         """Write a configuration's constant fields into new message templates."""
@@ -228,7 +270,11 @@ class RobotOutputs:
         rows = Float64MultiArray()
         rows.layout.dim = [MultiArrayDimension(label=label, size=size, stride=size)]
         self._input = _PatchedArray(rows, size)
-        self._joints.name = list(cfg.joint_names)
+        joints = JointState()
+        joints.name = list(cfg.joint_names)
+        joints.position = [0.0, 0.0]
+        joints.velocity = [0.0, 0.0]
+        self._joints = PatchedMessage(joints, JOINT_FIELDS)
         self._set_tf_frames(cfg)
         self._model = robot.model
         self._dt = robot.dt
@@ -244,6 +290,12 @@ class RobotOutputs:
         if self._map_tf is not None:
             self._map_tf.header.frame_id = cfg.world.map_frame_id
             self._map_tf.child_frame_id = cfg.robot.odom_frame_id
+        if self._tf is not None:
+            # The robot's own TFMessage serialised once per configuration, as the fleet's
+            # (``tf_template``); refused (not patchable): the message above is published.
+            template = tf_template(self._tf_type, [(t.header.frame_id, t.child_frame_id)
+                                                   for t in self.transforms])
+            self._tf_patch = template if template.ready else None
 
     def reset_wheels(self) -> None:
         """Zero the wheel angles (``~/reset``); call under the node's lock."""
@@ -270,12 +322,9 @@ class RobotOutputs:
     def publish_joints(self, sec: int, nanosec: int,
                        wheel: tuple[list[float], list[float]]) -> None:
         """Publish joint_states (wheel positions, velocities) stamped (sec, nanosec)."""
-        stamp = self._stamp  # of joint_states and TF
-        stamp.sec = sec
-        stamp.nanosec = nanosec
-        self._joints.position = wheel[0]
-        self._joints.velocity = wheel[1]
-        self._joint_pub.publish(self._joints)
+        (left, right), (rate_l, rate_r) = wheel
+        self._joint_pub.publish(self._joints.with_values(sec, nanosec, left, right, rate_l,
+                                                         rate_r))
 
     def publish(self, stamp_ns: int, result: TickResult,
                 wheel: tuple[list[float], list[float]] | None) -> None:
@@ -298,12 +347,21 @@ class RobotOutputs:
             applied_input_row(stamp_ns, result.epoch, u)))
         if wheel is not None:
             self.publish_joints(sec, nanosec, wheel)
-        else:
-            stamp = self._stamp  # of joint_states and TF
+        patch = self._tf_patch
+        if patch is not None:  # this robot's TFMessage, patched (same fields as below)
+            if self._map_tf is None:
+                self._tf.publish(patch.render(sec, nanosec, px, py, qz, qw))
+            else:
+                mx, my, myaw = result.map_to_odom
+                _, _, mz, mw = yaw_to_quaternion(myaw)
+                self._tf.publish(patch.render(sec, nanosec, px, py, qz, qw,
+                                              sec, nanosec, mx, my, mz, mw))
+            return
+        tf = self._tf_msg  # the TFMessage (or the fleet's, robot by robot) as a message
+        if tf is not None:
+            stamp = self._stamp  # of the transforms
             stamp.sec = sec
             stamp.nanosec = nanosec
-        tf = self._tf_msg
-        if tf is not None:
             tf.transform.translation.x = px
             tf.transform.translation.y = py
             tf.transform.rotation.z = qz
@@ -315,11 +373,6 @@ class RobotOutputs:
                 _, _, t.rotation.z, t.rotation.w = yaw_to_quaternion(myaw)
             if self._tf is not None:
                 self._tf.publish(self._tf_batch)
-
-
-#: What a tick writes into each transform of the fleet's TFMessage, in this order.
-TF_FIELDS = STAMP_FIELDS + (('transform.translation.x', 'd'), ('transform.translation.y', 'd'),
-                            ('transform.rotation.z', 'd'), ('transform.rotation.w', 'd'))
 
 
 class FleetOutputs:
@@ -385,29 +438,11 @@ class FleetOutputs:
     @staticmethod
     def _tf_template(tf_message: Any, outputs: list[RobotOutputs]) -> Any:
         """Return the TFMessage of these robots' transforms as ScatteredFields, or None."""
-        from geometry_msgs.msg import TransformStamped
-        transforms = []
-        for o in outputs:
-            tf = TransformStamped()
-            tf.header.frame_id = o._tf_msg.header.frame_id
-            tf.child_frame_id = o._tf_msg.child_frame_id
-            transforms.append(tf)
-        message = tf_message(transforms=transforms)
-        k = len(TF_FIELDS)
-
-        def serialise(values: list[Any]) -> bytes:
-            for row, tf in enumerate(transforms):
-                sec, nanosec, tx, ty, rz, rw = values[row * k:(row + 1) * k]
-                tf.header.stamp.sec, tf.header.stamp.nanosec = sec, nanosec
-                tf.transform.translation.x, tf.transform.translation.y = tx, ty
-                tf.transform.rotation.z, tf.transform.rotation.w = rz, rw
-            return serialize_message(message)
-
-        codes = [code for _, code in TF_FIELDS] * len(transforms)
-        template = PatchTemplate(codes, serialise)
+        template = tf_template(tf_message, [(o._tf_msg.header.frame_id, o._tf_msg.child_frame_id)
+                                            for o in outputs])
         if not template.ready:
             return None
-        return ScatteredFields(template.data, codes[:k], template.offsets)
+        return ScatteredFields(template.data, template.codes[:len(TF_FIELDS)], template.offsets)
 
     def publish(self, stamp_ns: int, results: list[TickResult],
                 wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:

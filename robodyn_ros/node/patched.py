@@ -30,12 +30,24 @@ __all__ = ['PatchedMessage', 'PatchedBatch', 'ScatteredFields']
 _ = _sentinel  # the sentinels the tests check for distinctness
 
 
-def _resolve(msg: Any, path: str) -> tuple[Any, str]:
-    """Return (the sub-message holding the field, the field name) for a dotted path."""
+def _resolve(msg: Any, path: str) -> Any:
+    """
+    Return a setter of the field at a dotted path (``'pose.position.x'``).
+
+    The last part may index a sequence field of the template (``'position[1]'``: its element 1,
+    written in place; the template's sequence has that element already).
+    """
     *parents, name = path.split('.')
     for part in parents:
         msg = getattr(msg, part)
-    return msg, name
+    if name.endswith(']'):
+        name, index = name[:-1].split('[')
+        sequence, position = getattr(msg, name), int(index)
+
+        def set_item(value: Any) -> None:
+            sequence[position] = value
+        return set_item
+    return lambda value: setattr(msg, name, value)
 
 
 class PatchedMessage:
@@ -45,7 +57,8 @@ class PatchedMessage:
     :param msg: the template message (owned by this object from now on); its per-tick fields
         are overwritten, its other fields are published as they are.
     :param fields: dotted paths of the per-tick fields and their struct codes, in the order
-        ``with_values`` takes the values: ``'d'`` float64, ``'i'`` int32, ``'I'`` uint32.
+        ``with_values`` takes the values: ``'d'`` float64, ``'i'`` int32, ``'I'`` uint32. A
+        path may end in an element of a sequence the template holds (``'position[0]'``).
 
     If the serialised form is not little-endian CDR or a field's offset is not unique,
     ``with_values`` sets the fields on the message and returns the message instead (the
@@ -63,8 +76,8 @@ class PatchedMessage:
         return serialize_message(self.message)
 
     def _set(self, values: Sequence[Any]) -> None:
-        for (holder, name), value in zip(self._setters, values):
-            setattr(holder, name, value)
+        for setter, value in zip(self._setters, values):
+            setter(value)
 
     @property
     def template(self) -> PatchTemplate:
