@@ -108,7 +108,7 @@ def test_the_patched_messages_are_the_plain_rclpy_messages(context, monkeypatch)
 
 
 def check_against_closed_forms(recorders):
-    """The TF and joint_states of each tick, from the odometry and the schedule."""
+    """Check the TF and joint_states of each tick against the odometry and the schedule."""
     odoms = [deserialize_message(d, Odometry) for _, d in recorders['_odom_pub'].published]
     tfs = [deserialize_message(d, tf2_msgs.TFMessage) for _, d in recorders['_tf'].published]
     joints = [deserialize_message(d, JointState) for _, d in recorders['_joint_pub'].published]

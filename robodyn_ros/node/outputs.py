@@ -3,13 +3,16 @@ What one robot publishes per tick: odom, pose, joint_states, the applied command
 
 ``RobotOutputs`` owns the publishers and the reused messages of one robot. ``configure(cfg)``
 writes a configuration's constant fields (frame ids, covariances, joint names) into message
-templates: Odometry, PoseStamped and cmd_vel_applied are serialised once per configuration
-(``patched.PatchedMessage``), so a tick only writes its stamp, pose and twist into those
-bytes. New templates each time, swapped in whole, so a tick in progress publishes the old
-configuration or the new one, never a mix. ``joint_state(result)`` integrates the wheel
-angles (call it under the node's lock, as ``reset_wheels``); ``publish(stamp_ns, result,
-wheel)`` sends everything stamped ``stamp_ns`` (outside the lock: it never blocks on the
-executor).
+templates: Odometry, PoseStamped, joint_states and cmd_vel_applied are serialised once per
+configuration (``patched.PatchedMessage``), so a tick only writes its stamp, pose and twist
+(the wheels' angles and rates) into those bytes; cmd_input_applied likewise, and the robot's
+own TFMessage from ``tf_template``, the template a fleet's TFMessage is built from. Where a
+template is refused (not little-endian plain CDR, an offset not unique) the rclpy message is
+published instead, with the same content. New templates each time, swapped in whole, so a
+tick in progress publishes the old configuration or the new one, never a mix.
+``joint_state(result)`` integrates the wheel angles (call it under the node's lock, as
+``reset_wheels``); ``publish(stamp_ns, result, wheel)`` sends everything stamped ``stamp_ns``
+(outside the lock: it never blocks on the executor).
 
 ``FleetOutputs`` publishes a fleet's robots together (node/fleet.py): each message kind's
 templates of every robot in one ``patched.PatchedBatch`` (every robot's stamp, pose and twist
