@@ -206,7 +206,12 @@ def load_config(params_file: str | None, overrides: Sequence[str] = (),
     :raises ParamError: an invalid value (the node would refuse it too).
     """
     values, source = load_values(params_file, overrides, embedded)
-    return build_config({n: v for n, v in values.items() if n in SPECS}), source
+    return config_of(values), source
+
+
+def config_of(values: Mapping[str, Any]) -> SimConfig:
+    """Return the configuration the node builds from ``load_values``' values (its own)."""
+    return build_config({n: v for n, v in values.items() if n in SPECS})
 
 
 def load_fleet(params_file: str | None, overrides: Sequence[str] = (),
@@ -223,11 +228,21 @@ def load_fleet(params_file: str | None, overrides: Sequence[str] = (),
     :raises ParamError: an invalid value, naming ``<robot>.<parameter>``.
     """
     values, source = load_values(params_file, overrides, embedded, robots or ())
+    return fleet_of(values, robots), source
+
+
+def fleet_of(values: Mapping[str, Any], robots: Sequence[str] | None = None
+             ) -> dict[str, SimConfig]:
+    """
+    Return each robot's configuration built from ``load_values``' values (``fleet_configs``).
+
+    :param robots: as ``load_fleet``'s (default: the values' ``robots``).
+    """
     node = {n: v for n, v in values.items() if n in SPECS}
     if robots is not None:
         node[ROBOTS] = list(robots)
     own = {n: v for n, v in values.items() if n not in SPECS}
-    return fleet_configs(node, own), source
+    return fleet_configs(node, own)
 
 
 def load_grid(config: SimConfig) -> Any:
@@ -398,10 +413,11 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom
 
     A fleet bag's robots (``fleet_robots``) are each replayed through its own namespace
     (``load_recording(..., robot=)``: ``odom`` is ``/tb0/odom``) with its own spec from the fleet's
-    parameters (``load_fleet``), exactly as one robot's bag is; robots with footprints that may
+    parameters (``fleet_of``), exactly as one robot's bag is; robots with footprints that may
     stop each other are replayed together (``bag.fleet_replay``, the fleet node's tick), the
     fleet's others with a footprint as obstacles of the chosen ones (``obstacles``: returned
-    too, after the chosen, flagged). ``args.values`` is set to the parameter values used.
+    too, after the chosen, flagged). ``args.values`` is set to the parameter values used
+    (the parameter file read and parsed once, by ``load_values``).
     Raises user errors (a robot's names the robot).
     """
     path = os.fspath(args.bag)
@@ -415,13 +431,12 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom
         robots = fleet_robots(reader, args, values[ROBOTS])
         args.params_source = source
         if robots is None:
-            config, _ = load_config(args.params_file, args.overrides, embedded)
+            config = config_of(values)
             result, grid = _replay_one(reader, args, config, label, require_odom)
             return [RobotReplay('', '/', result, config, grid)]
         members = _joint_members(reader, args, values[ROBOTS], robots)
         everyone = {**robots, **members}
-        configs, _ = load_fleet(args.params_file, args.overrides, embedded,
-                                robots=list(everyone))
+        configs = fleet_of(values, list(everyone))
         if _together(args, configs, robots, members):
             runs = _replay_together(reader, args, configs, robots, everyone, label,
                                     require_odom)
