@@ -10,16 +10,19 @@ twist only) must not replay as a zero input.
 from pathlib import Path
 import subprocess
 import sys
+from types import SimpleNamespace
 
 from closed_forms import arc
 import numpy as np
 import pytest
 from robodyn_ros.bag import BagFormatError, BagReader, TopicNotFoundError
 from robodyn_ros.bag.compare import compare
+from robodyn_ros.bag.reader import TopicInfo
 from robodyn_ros.bag.recording import load_odometry, load_recording
 from robodyn_ros.bag.replay import replay
 from robodyn_ros.bag.synthetic import robot_messages, write_bag, write_messages
-from robodyn_ros.bag.topics import relative_name, topic_name
+from robodyn_ros.bag.topics import find, ODOMETRY, relative_name, topic_name
+from robodyn_ros.cli.common import fleet_robots
 from robodyn_ros.core import RobotSpec
 
 REPO = Path(__file__).resolve().parent.parent
@@ -48,6 +51,35 @@ def test_topic_names_of_a_robot():
     assert relative_name('/r1/cmd_vel', 'r1') == 'cmd_vel'
     assert relative_name('/r2/cmd_vel', 'r1') == 'r2/cmd_vel'
     assert relative_name('/cmd_vel') == 'cmd_vel'
+
+
+def test_a_topic_is_found_in_either_slash_form_that_holds_messages():
+    """
+    ``find``: the name as given, else its other slash form, whichever holds messages.
+
+    The CLI's one-robot check (``fleet_robots``) asks ``find`` too: a bag whose odometry is
+    recorded as ``odom`` (no leading slash) is a one-robot bag for ``--odom /odom`` as well.
+    """
+    def reader(**counts):
+        return SimpleNamespace(topics={name.replace('_', '/'): TopicInfo(
+            name.replace('_', '/'), ODOMETRY, count, 'cdr', (), '') for name, count in
+            counts.items()})
+
+    def found(bag, name):
+        info = find(bag, name)
+        return info.name if info is not None else None
+
+    slashed, bare, both, empty = reader(_odom=3), reader(odom=3), reader(_odom=0, odom=3), \
+        reader(_odom=0)
+    for name in ('odom', '/odom'):
+        assert found(slashed, name) == '/odom'
+        assert found(bare, name) == 'odom'
+        assert found(both, name) == 'odom'  # the empty form is passed over
+        assert found(empty, name) is None
+        for bag in (slashed, bare, both):  # the one robot's odometry: not a fleet
+            assert fleet_robots(bag, SimpleNamespace(robots=[], odom=name), []) is None
+    assert found(reader(_r1_odom=3), 'odom') is None
+    assert found(reader(_r1_odom=3), 'r1/odom') == '/r1/odom'
 
 
 def test_each_robot_of_a_fleet_bag_replays_its_own_topics(tmp_path):

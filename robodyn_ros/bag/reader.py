@@ -425,7 +425,7 @@ class BagReader:
         :raises UnsupportedSerializationError: The topic is not CDR.
 
         """
-        info = self._topics.get(name) or self._topics.get(_toggle_slash(name))
+        info = self._topics.get(name) or self._topics.get(slash_forms(name)[1])
         if info is None:
             present = ', '.join(
                 f'{t.name} ({t.msgtype}, {t.message_count})'
@@ -487,5 +487,6 @@ class BagReader:
             ) from None
 
 
-def _toggle_slash(name: str) -> str:
-    return name[1:] if name.startswith('/') else '/' + name
+def slash_forms(name: str) -> tuple[str, str]:
+    """Return a topic name and its other form: a missing leading slash is tolerated both ways."""
+    return name, name[1:] if name.startswith('/') else '/' + name

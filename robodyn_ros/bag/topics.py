@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from robodyn_ros.bag.errors import TopicNotFoundError, TopicTypeError
-from robodyn_ros.bag.reader import BagReader, TopicInfo
+from robodyn_ros.bag.reader import BagReader, slash_forms, TopicInfo
 from robodyn_ros.core.applied import APPLIED_INPUT_TOPIC
 
 TWIST = 'geometry_msgs/msg/Twist'
@@ -58,9 +58,13 @@ def relative_name(topic: str, robot: str = '') -> str:
 
 
 def find(reader: BagReader, name: str, robot: str = '') -> TopicInfo | None:
-    """Return the topic ``name`` of ``robot`` if it holds messages, else None."""
-    name = topic_name(name, robot)
-    for candidate in (name, '/' + name.lstrip('/')):
+    """
+    Return the topic ``name`` of ``robot`` if it holds messages, else None.
+
+    The name as given, then its other slash form (``reader.slash_forms``): the first of the
+    two that holds messages.
+    """
+    for candidate in slash_forms(topic_name(name, robot)):
         info = reader.topics.get(candidate)
         if info is not None and info.message_count > 0:
             return info
@@ -69,8 +73,7 @@ def find(reader: BagReader, name: str, robot: str = '') -> TopicInfo | None:
 
 def _typed(reader: BagReader, name: str, msgtype: str, robot: str) -> TopicInfo | None:
     """Return the topic ``name`` of ``robot`` if it is there (even empty) and of ``msgtype``."""
-    name = topic_name(name, robot)
-    for candidate in (name, '/' + name.lstrip('/')):
+    for candidate in slash_forms(topic_name(name, robot)):
         info = reader.topics.get(candidate)
         if info is not None and info.msgtype == msgtype:
             return info

@@ -24,6 +24,7 @@ from robodyn_ros.bag.fleet_replay import FleetMember, replay_fleet
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec, Recording
 from robodyn_ros.bag.replay import replay, ReplayResult
+from robodyn_ros.bag.topics import find
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
 from robodyn_ros.node.params import (
@@ -393,17 +394,12 @@ def fleet_robots(reader: BagReader, args: argparse.Namespace,
                        f'{", ".join(listed)}')
     names = chosen or list(listed)
     if not names:
-        if _has_messages(reader, args.odom):
+        if find(reader, args.odom) is not None:  # the one robot's odometry
             return None
         names = detect_robots(reader, args.odom)
         if not names:
             return None
     return robot_topics(reader, names, args.odom)
-
-
-def _has_messages(reader: BagReader, topic: str) -> bool:
-    info = reader.topics.get('/' + topic.lstrip('/')) or reader.topics.get(topic.lstrip('/'))
-    return info is not None and info.message_count > 0
 
 
 def run_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom: bool = True,
