@@ -42,7 +42,7 @@ comparison with the recording is ``bag.compare``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 import math
 from typing import Any
@@ -52,7 +52,7 @@ import numpy as np
 from robodyn_ros.bag.errors import ReplayError
 from robodyn_ros.bag.feed import Feed
 from robodyn_ros.bag.recording import Recording
-from robodyn_ros.bag.spacing import Spacing, substep_dt, substeps
+from robodyn_ros.bag.spacing import Spacing, substep_times
 from robodyn_ros.bag.start import engine_at_start, from_first_input
 from robodyn_ros.core import CoreError, EngineRun, get_model, RobotSpec, RunError, \
     tick_period_ns, TickEngine
@@ -154,14 +154,98 @@ def _tick_times(rec: Recording, spec: RobotSpec, start: str) -> tuple[np.ndarray
     return rec.odom_ns, int(rec.odom_ns[0]) - period_ns  # the node's first tick: one period
 
 
+@dataclass
+class Begun:
+    """
+    A replay's first steps taken (``begin``): the recording checked, the engine at its start.
+
+    ``bag.replay.replay`` and ``bag.fleet_replay`` (each robot) start the same way and build
+    their results the same way (``result``); only the loop between differs.
+    """
+
+    rec: Recording  # from its first recorded input when it starts from the bag
+    spec: RobotSpec
+    start: str  # 'bag' or 'config'
+    model: Any
+    engine: TickEngine
+    noise_skip: int
+    feed: Feed
+    ticks: np.ndarray  # (N,) int64 compared tick times
+    previous: int  # [ns] the time the first interval starts from
+    last: tuple[float, float]  # the body twist (v_x, omega_z) before the first step
+
+    @property
+    def intervals(self) -> np.ndarray:
+        """Return the interval [ns] into each compared tick (the first from ``previous``)."""
+        ticks = np.asarray(self.ticks, dtype=np.int64)
+        if not len(ticks):
+            return np.zeros(0, dtype=np.int64)
+        return ticks - np.concatenate([[self.previous], ticks[:-1]]).astype(np.int64)
+
+    def result(self, period_ns: int, rows: Mapping[str, list], steps: int,
+               timed_out_ticks: int, label: str = '') -> ReplayResult:
+        """
+        Return the ``ReplayResult`` of the replay's rows, one per compared tick.
+
+        :param rows: 'states', 'truth', 'inputs', 'twist' and 'change', each a list (or an
+            array) of one row per compared tick.
+        :param label: put before the error message (``robot tb0: ``).
+        :raises ReplayError: the bag's commands exist but the engine applied none.
+        """
+        rec, spec, engine, model = self.rec, self.spec, self.engine, self.model
+        applied = engine.counts.accepted
+        if applied == 0 and len(rec.command_ns) and rec.command_kind != 'odometry':
+            ticks = self.ticks
+            raise ReplayError(
+                f'{label}none of the {len(rec.command_ns)} commands on {rec.command_topic} was '
+                f'applied (received {rec.command_ns[0] * 1e-9:.9g}..'
+                f'{rec.command_ns[-1] * 1e-9:.9g} s, ticks at {ticks[0] * 1e-9:.9g}..'
+                f'{ticks[-1] * 1e-9:.9g} s); nothing was replayed')
+        first = 1 if self.start == 'bag' else 0
+        return ReplayResult(
+            spec=spec, recording=rec, start=self.start, dt=spec.dt,
+            t_ns=np.asarray(self.ticks, dtype=np.int64), recorded_pose=rec.odom_pose[first:],
+            recorded_twist=rec.odom_twist[first:],
+            state=_rows(rows['states'], model.n_states),
+            u_applied=_rows(rows['inputs'], model.n_inputs), twist=_rows(rows['twist'], 2),
+            timeouts=engine.counts.timeouts, resets=self.feed.resets,
+            noise_skip=self.noise_skip, change=_rows(rows['change'], 2),
+            spacing=Spacing.of(self.intervals, period_ns, steps), applied_commands=applied,
+            timed_out_ticks=timed_out_ticks, truth=_rows(rows['truth'], model.n_states),
+            collisions=engine.counts.collisions)
+
+
+def begin(rec: Recording, spec: RobotSpec, start: str, max_skip: int,
+          grid: Any = None) -> Begun:
+    """
+    Check the recording, put the engine at the start state, find the tick times, start the feed.
+
+    :raises ReplayError: the recording cannot replay with this spec (``_check``), or the
+        engine cannot start (``bag.start``).
+    """
+    start, model = _check(rec, spec, start)
+    if start == 'bag':
+        rec = from_first_input(rec)
+    engine, noise_skip = engine_at_start(rec, spec, model, start, max_skip)
+    engine.set_grid(grid)
+    ticks, previous = _tick_times(rec, spec, start)
+    feed = Feed(rec, engine, spec.dt)
+    if start == 'bag':  # commands up to the first recorded tick are already in the hold
+        feed.before_start(int(rec.odom_ns[0]))
+    last = rec.odom_twist[0] if start == 'bag' else (0.0, 0.0)
+    return Begun(rec, spec, start, model, engine, noise_skip, feed, ticks, previous,
+                 (float(last[0]), float(last[1])))
+
+
 def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
            progress: Callable[[int, int], None] | None = None,
            max_skip: int = 200_000, grid: Any = None) -> ReplayResult:
     """
     Step the core through the recorded ticks under the recorded commands.
 
-    Named steps: check, the engine at the start state, the tick times, the loop (commands fed
-    up to each step's time, sub-steps by ``bag.spacing``), the result.
+    Named steps: check, the engine at the start state, the tick times (``begin``), the loop
+    (commands fed up to each step's time, sub-steps by ``bag.spacing``), the result
+    (``Begun.result``).
 
     :param rec: The decoded recording.
     :param spec: Model, limits, noise, timeout and rate from the node's parameters.
@@ -179,38 +263,15 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
     :raises ReplayError: the spec does not build a Simulator, a command does not map, or the
         bag's commands exist but none was applied.
     """
-    start, model = _check(rec, spec, start)
-    if start == 'bag':
-        rec = from_first_input(rec)
-    engine, noise_skip = engine_at_start(rec, spec, model, start, max_skip)
-    engine.set_grid(grid)
-    ticks, previous = _tick_times(rec, spec, start)
-    feed = Feed(rec, engine, spec.dt)
-    if start == 'bag':  # commands up to the first recorded tick are already in the hold
-        feed.before_start(int(rec.odom_ns[0]))
+    begun = begin(rec, spec, start, max_skip, grid)
     period_ns = tick_period_ns(spec.publish_rate)
-    last = rec.odom_twist[0] if start == 'bag' else (0.0, 0.0)
-    loop = _loop(engine, feed, ticks, previous, period_ns, spec.dt,
-                 (float(last[0]), float(last[1])), progress)
-    n_ticks = len(ticks)
+    loop = _loop(begun, period_ns, progress)
+    n_ticks = len(begun.ticks)
     if progress is not None:
         progress(n_ticks, n_ticks)
-    applied = engine.counts.accepted
-    if applied == 0 and len(rec.command_ns) and rec.command_kind != 'odometry':
-        raise ReplayError(
-            f'none of the {len(rec.command_ns)} commands on {rec.command_topic} was applied '
-            f'(received {rec.command_ns[0] * 1e-9:.9g}..{rec.command_ns[-1] * 1e-9:.9g} s, '
-            f'ticks at {ticks[0] * 1e-9:.9g}..{ticks[-1] * 1e-9:.9g} s); nothing was replayed')
-    first = 1 if start == 'bag' else 0
-    return ReplayResult(
-        spec=spec, recording=rec, start=start, dt=spec.dt, t_ns=np.asarray(ticks),
-        recorded_pose=rec.odom_pose[first:], recorded_twist=rec.odom_twist[first:],
-        state=_rows(loop.states, model.n_states), u_applied=_rows(loop.inputs, model.n_inputs),
-        twist=_rows(loop.twist, 2), timeouts=engine.counts.timeouts, resets=feed.resets,
-        noise_skip=noise_skip, change=_rows(loop.change, 2),
-        spacing=Spacing.of(loop.intervals, period_ns, loop.steps), applied_commands=applied,
-        timed_out_ticks=loop.timed_out_ticks, truth=_rows(loop.truth, model.n_states),
-        collisions=engine.counts.collisions)
+    return begun.result(period_ns, {'states': loop.states, 'truth': loop.truth,
+                                    'inputs': loop.inputs, 'twist': loop.twist,
+                                    'change': loop.change}, loop.steps, loop.timed_out_ticks)
 
 
 @dataclass
@@ -222,7 +283,6 @@ class _Loop:
     inputs: np.ndarray
     twist: np.ndarray
     change: np.ndarray
-    intervals: np.ndarray
     steps: int
     timed_out_ticks: int
 
@@ -250,18 +310,14 @@ def _steps(t_list: list[int], intervals: list[int], period_ns: int,
             dts.append(nominal)
             counts.append(1)
             continue
-        start = t_ns - interval
-        n = substeps(interval, period_ns)
-        dt = substep_dt(interval, n, period_ns, nominal) if n else 0.0
-        times.extend(t_ns if i == n else start + interval * i // n for i in range(1, n + 1))
-        dts.extend([dt] * n)
-        counts.append(n)
+        sub, dt = substep_times(t_ns, interval, period_ns, nominal)
+        times.extend(sub)
+        dts.extend([dt] * len(sub))
+        counts.append(len(sub))
     return times, dts, np.array(counts, dtype=np.int64)
 
 
-def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, period_ns: int,
-          nominal: float, last: tuple[float, float],
-          progress: Callable[[int, int], None] | None) -> _Loop:
+def _loop(begun: Begun, period_ns: int, progress: Callable[[int, int], None] | None) -> _Loop:
     """
     Tick the engine through the compared ticks: the commands fed up to each step's time.
 
@@ -274,12 +330,10 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
 
     :raises ReplayError: a step failed (the message names its time).
     """
-    t_list = ticks.tolist()
-    starts = np.concatenate([[previous], ticks[:-1]]).astype(np.int64) if len(ticks) \
-        else np.zeros(0, dtype=np.int64)
-    intervals = np.asarray(ticks, dtype=np.int64) - starts
+    engine, feed = begun.engine, begun.feed
+    t_list = begun.ticks.tolist()
     first = (engine.odom_state, engine.u_applied, engine.state)  # before the first step
-    times, dts, counts = _steps(t_list, intervals.tolist(), period_ns, nominal)
+    times, dts, counts = _steps(t_list, begun.intervals.tolist(), period_ns, begun.spec.dt)
     ends = np.cumsum(counts)  # steps taken once each tick is done
     n_ticks = len(t_list)
     # Where the run is cut: a repeated stamp (its commands taken at its time), a progress call.
@@ -287,7 +341,7 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
         range(PROGRESS_STEP - 1, n_ticks - 1, PROGRESS_STEP) if progress is not None else ()))
     runs = []
     done = 0
-    t_ns = previous
+    t_ns = begun.previous
     try:
         for k in cuts + [n_ticks - 1]:
             end = int(ends[k]) if n_ticks else 0
@@ -306,11 +360,11 @@ def _loop(engine: TickEngine, feed: Feed, ticks: np.ndarray, previous: int, peri
         raise ReplayError(f'tick at t={err.t_ns * 1e-9:.9f} s: {err}') from None
     except CoreError as err:
         raise ReplayError(f'tick at t={t_ns * 1e-9:.9f} s: {err}') from None
-    return _per_tick(runs, first, counts, ends, dts, last, intervals)
+    return _per_tick(runs, first, counts, ends, dts, begun.last)
 
 
 def _per_tick(runs: list[EngineRun], first: tuple, counts: np.ndarray, ends: np.ndarray,
-              dts: list[float], last: tuple[float, float], intervals: np.ndarray) -> _Loop:
+              dts: list[float], last: tuple[float, float]) -> _Loop:
     """Return the rows of each compared tick: its last step's (or the ones before it)."""
     n, m = len(first[0]), len(first[1])
     odom = np.vstack([np.reshape(first[0], (1, n))] + [run.odom for run in runs])
@@ -331,5 +385,5 @@ def _per_tick(runs: list[EngineRun], first: tuple, counts: np.ndarray, ends: np.
             cv += dv
             cw += dw
         change[k] = (cv, cw)
-    return _Loop(odom[index], truth[index], inputs[index], twist[index], change, intervals,
+    return _Loop(odom[index], truth[index], inputs[index], twist[index], change,
                  int(ends[-1]) if len(ends) else 0, timed_out)

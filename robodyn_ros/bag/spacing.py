@@ -37,6 +37,22 @@ def substep_dt(interval_ns: int, n: int, period_ns: int, nominal_dt: float) -> f
     return interval_ns / n * 1e-9
 
 
+def substep_times(end_ns: int, interval_ns: int, period_ns: int,
+                  nominal_dt: float) -> tuple[list[int], float]:
+    """
+    Return the times [ns] of the sub-steps of the interval that ends at ``end_ns``, and their dt.
+
+    ``substeps`` of them, the i-th at ``start + interval * i // n``, the last exactly at
+    ``end_ns``; each of ``substep_dt`` [s]. None (and dt 0) for a repeated stamp.
+    """
+    n = substeps(interval_ns, period_ns)
+    if not n:
+        return [], 0.0
+    start = end_ns - interval_ns
+    return ([end_ns if i == n else start + interval_ns * i // n for i in range(1, n + 1)],
+            substep_dt(interval_ns, n, period_ns, nominal_dt))
+
+
 @dataclass(frozen=True)
 class Spacing:
     """The recorded tick spacing a replay stepped by."""
