@@ -422,11 +422,15 @@ class TickEngine:
                 return self._refuse('stale', f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago, '
                                     f'older than cmd_vel_timeout ({timeout:g} s)')
             t_ns = min(stamp_ns, now_ns)
-        self._hold.take(values, t_ns * 1e-9)  # values: finite floats (checked above)
-        self._kind = kind
-        self._fresh = True
+        self._take(kind, values, t_ns * 1e-9)  # values: finite floats (checked above)
         self._counts.accepted += 1
         return None
+
+    def _take(self, kind: str, values: tuple[float, ...], t: float) -> None:
+        """Hold an accepted command from t [s]: the hold, its kind, fresh (``core.rows``)."""
+        self._hold.take(values, t)
+        self._kind = kind
+        self._fresh = True
 
     # --- the tick ----------------------------------------------------------------------------
 

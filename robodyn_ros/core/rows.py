@@ -50,8 +50,9 @@ __all__ = ['Rows', 'RowsResult', 'bind', 'unbind', 'bound']
 
 def _field(array: str) -> property:
     """Return a property of a bound object: its row of the group's array ``array``."""
-    def get(obj):
-        return getattr(obj._rows, array)[obj._k].tolist()
+    def get(obj):  # a list of floats for a row of a 2-d array, else a Python scalar
+        values = getattr(obj._rows, array)
+        return values[obj._k].tolist() if values.ndim == 2 else values.item(obj._k)
 
     def set_(obj, value):
         getattr(obj._rows, array)[obj._k] = value
@@ -111,7 +112,7 @@ class RowHold(CommandHold):
     def _u(self):
         """Return the held command, a tuple of floats, or None."""
         rows, k = self._rows, self._k
-        return tuple(rows.held[k].tolist()) if rows.has[k] else None
+        return tuple(rows.held[k].tolist()) if rows.has.item(k) else None
 
     @_u.setter
     def _u(self, value) -> None:
@@ -141,7 +142,7 @@ class RowHold(CommandHold):
     def _t(self):
         """Return the time [s] the held command was accepted, or None."""
         rows, k = self._rows, self._k
-        return rows.t_held[k].tolist() if rows.has[k] else None
+        return rows.t_held.item(k) if rows.has.item(k) else None
 
     @_t.setter
     def _t(self, value) -> None:
@@ -159,7 +160,7 @@ class RowEngine(TickEngine):
     @property
     def _kind(self):
         """Return the held command's kind (None, twist or input)."""
-        return _KINDS[self._rows.kind[self._k]]
+        return _KINDS[self._rows.kind.item(self._k)]
 
     @_kind.setter
     def _kind(self, value) -> None:
@@ -176,7 +177,7 @@ class RowEngine(TickEngine):
         rows, k, counts = self._rows, self._k, self._counts
         for name, array in (('steps', rows.steps), ('limited_ticks', rows.limited),
                             ('clipped', rows.clipped), ('timeouts', rows.timeouts)):
-            added = array[k]
+            added = array.item(k)
             if added:
                 setattr(counts, name, getattr(counts, name) + int(added))
                 array[k] = 0
@@ -188,6 +189,19 @@ class RowEngine(TickEngine):
         for array in (rows.steps, rows.limited, rows.clipped, rows.timeouts):
             array[k] = 0
         self._counts = value
+
+    def _take(self, kind: str, values: tuple[float, ...], t: float) -> None:
+        """Hold an accepted command (``TickEngine._take``), written into the row at once."""
+        if len(values) != HELD_WIDTH:
+            super()._take(kind, values, t)  # the hold takes the robot off its row
+            return
+        rows, k = self._rows, self._k
+        rows.held[k, 0], rows.held[k, 1] = values
+        rows.has[k] = True
+        rows.t_held[k] = t
+        rows.expired[k] = _NAN
+        rows.kind[k] = _KIND_CODES[kind]
+        rows.fresh[k] = True
 
     def reconfigure(self, spec) -> None:
         """Take a live change (``TickEngine.reconfigure``); gathered again, or unbound."""
@@ -394,6 +408,6 @@ class RowsResult:
         """Return row k as the TickResult the robot alone would have given."""
         state = self.state[k].tolist()
         twist = tuple(self.twist[k].tolist())
-        return TickResult(state, self.u[k].tolist(), twist, bool(self.clipped[k]),
-                          bool(self.timed_out[k]), None, bool(self.fresh[k]),
-                          int(self.epoch[k]), list(state), twist, False, _IDENTITY)
+        return TickResult(state, self.u[k].tolist(), twist, self.clipped.item(k),
+                          self.timed_out.item(k), None, self.fresh.item(k), self.epoch.item(k),
+                          list(state), twist, False, _IDENTITY)
