@@ -305,12 +305,14 @@ def engine_view(engine):
 
 
 def test_an_engine_on_a_row_is_its_robot_through_configure_reset_teleport_and_remove():
-    # A batch of 30 diff_drives (every rule on arrays, each engine a view onto its row): r7 is
-    # driven, reconfigured, reset, teleported and finally removed; its independent twin, a
+    # A batch of 30 noisy diff_drives (every rule on arrays, each engine a view onto its row):
+    # r7 is driven, reconfigured, reset, teleported and finally removed (its noise stream mid-
+    # block, after 39 of 64 steps' draws, handed back to its Simulator); its independent twin, a
     # plain TickEngine, gets the same calls. After every call and every tick both read the
     # same, bit for bit, and the others tick on as their own twins do.
-    spec = RobotSpec(model='diff_drive', cmd_vel_timeout=0.3)
-    specs = {f'r{i}': RobotSpec(**{**vars(spec), 'x0': (0.1 * i, 0.0, 0.0)}) for i in range(30)}
+    spec = RobotSpec(model='diff_drive', cmd_vel_timeout=0.3, noise_std=(0.01, 0.02, 0.01))
+    specs = {f'r{i}': RobotSpec(**{**vars(spec), 'x0': (0.1 * i, 0.0, 0.0), 'noise_seed': i})
+             for i in range(30)}
     fleet = FleetEngine(specs)
     twins = {name: TickEngine(s) for name, s in specs.items()}
     r7, twin = fleet['r7'], twins['r7']

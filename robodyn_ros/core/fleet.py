@@ -507,14 +507,11 @@ class FleetEngine:
                                        {k: v[ok] if isinstance(v, np.ndarray) else v
                                         for k, v in p.items()})
         finite = np.isfinite(x_new).all(axis=1)
-        if cfg.noisy:
-            sims = rows.sims
-            noisy = [k for k in cfg.noisy if finite[k]]
-            if noisy:
-                draws = np.array([sims[k].noise_draw() for k in noisy])
-                std = cfg.noise_std if len(noisy) == len(cfg.noisy) else \
-                    np.array([sims[k].noise_std for k in noisy])
-                x_new[noisy] = noise_increment(x_new[noisy], std, math.sqrt(dt), draws)
+        if len(cfg.noisy):
+            noisy = cfg.noisy[finite[cfg.noisy]]  # a refused step draws nothing
+            if len(noisy):
+                x_new[noisy] = noise_increment(x_new[noisy], cfg.noise_std[noisy],
+                                               math.sqrt(dt), rows.noise_draws(noisy))
                 finite = np.isfinite(x_new).all(axis=1)
         hi_ = model.heading_index
         if hi_ is not None:

@@ -4,7 +4,9 @@ A fleet group's robots held in arrays: each robot's engine a view onto its row.
 ``core.fleet`` ticks a group of robots (same model, method and step) with every rule on
 arrays, one row per robot. So that a tick is array operations with no per-robot Python, the
 robots' per-tick state lives in the group's arrays (``Rows``) while the fleet holds them:
-the state and applied input, the tick count and simulated time (``Simulator``), the held
+the state and applied input, the tick count, simulated time and the block of noise draws
+being served (``Simulator``; ``Simulator.noise_block`` draws the next block from the robot's
+own generator, ``Rows.noise_draws`` serves a step of every noisy robot at once), the held
 command, its stamp, expiry and timeout (``CommandHold``), and the engine's command kind,
 fresh and timed-out flags, reset epoch and the counts a tick adds (``TickEngine``).
 
@@ -33,7 +35,7 @@ import math
 import numpy as np
 
 from .engine import _INPUT, _TWIST, EngineCounts, TickEngine, TickResult
-from .simulator import CommandHold, Simulator
+from .simulator import CommandHold, NOISE_BLOCK, Simulator
 
 _NAN = math.nan
 _NO_TWIST_LIMITS = (_NAN,) * 6
@@ -67,7 +69,26 @@ class RowSimulator(Simulator):
     _u = _field('u')
     ticks = _field('ticks')
     time = _field('time')
-    _FIELDS = ('_x', '_u', 'ticks', 'time')
+    _FIELDS = ('_x', '_u', 'ticks', 'time', '_draws')
+
+    @property
+    def _draws(self) -> list:
+        """Return the noise stream's next draws, last first (``Simulator.noise_draw``)."""
+        rows, k = self._rows, self._k
+        return rows.draws[k, rows.cursor.item(k):][::-1].tolist()
+
+    @_draws.setter
+    def _draws(self, draws: list) -> None:
+        rows, k = self._rows, self._k
+        left = len(draws)
+        rows.cursor[k] = NOISE_BLOCK - left
+        if left:
+            rows.draws[k, NOISE_BLOCK - left:] = draws[::-1]
+
+    def noise_draw(self) -> list:
+        """Return the next step's draw (``Simulator.noise_draw``), served from the row."""
+        rows, k = self._rows, self._k
+        return rows.noise_draws(np.array([k]))[0].tolist()
 
     @property
     def state_list(self) -> list:
@@ -301,8 +322,8 @@ class _Config:
             self.lower = np.array([s.limits.lower for s in sims])
             self.upper = np.array([s.limits.upper for s in sims])
             self.rate = np.array([s.limits.rate for s in sims])
-        self.noisy = [k for k, s in enumerate(sims) if s._noise_on]
-        self.noise_std = np.array([sims[k].noise_std for k in self.noisy])
+        self.noisy = np.array([k for k, s in enumerate(sims) if s._noise_on], dtype=np.intp)
+        self.noise_std = np.array([s.noise_std for s in sims])
         self.domain = sims[0]._domain
 
 
@@ -316,7 +337,8 @@ class Rows:
     """
 
     ARRAYS = ('x', 'u', 'ticks', 'time', 'held', 'has', 't_held', 'expired', 'timeout', 'kind',
-              'fresh', 'timed_out', 'epoch', 'steps', 'limited', 'clipped', 'timeouts')
+              'fresh', 'timed_out', 'epoch', 'steps', 'limited', 'clipped', 'timeouts',
+              'draws', 'cursor')
 
     def __init__(self, fleet, names: list[str], engines: list[TickEngine], positions: list[int],
                  params) -> None:
@@ -348,6 +370,9 @@ class Rows:
         self.limited = np.zeros(b, dtype=np.int64)
         self.clipped = np.zeros(b, dtype=np.int64)
         self.timeouts = np.zeros(b, dtype=np.int64)
+        # Each robot's noise stream: its block of draws and the next one (Simulator._draws).
+        self.draws = np.zeros((b, NOISE_BLOCK, model.n_states))
+        self.cursor = np.full(b, NOISE_BLOCK, dtype=np.intp)
         moved: dict[int, tuple[Rows, list[int], list[int]]] = {}  # rows bound elsewhere
         for k, engine in enumerate(engines):
             if bound(engine):
@@ -368,6 +393,22 @@ class Rows:
         if self.config is None:
             self.config = _Config(self, self._params(self.model, self.engines))
         return self.config
+
+    def noise_draws(self, index: np.ndarray) -> np.ndarray:
+        """
+        Return the next step's noise draw of the robots ``index`` (K, n), one row each.
+
+        Each robot's own stream, as ``Simulator.noise_draw`` serves it: a block of
+        ``NOISE_BLOCK`` steps from its generator (``Simulator.noise_block``), a step at a time.
+        """
+        cursor = self.cursor[index]
+        empty = cursor == NOISE_BLOCK
+        if empty.any():
+            for k in index[empty].tolist():
+                self.draws[k] = self.sims[k].noise_block()
+            cursor[empty] = 0
+        self.cursor[index] = cursor + 1
+        return self.draws[index, cursor]
 
     def release(self) -> None:
         """Unbind the robots still bound to these rows (a new layout did not take them)."""

@@ -242,9 +242,13 @@ class Simulator:
         """
         draws = self._draws
         if not draws:
-            draws = self._draws = self._rng.standard_normal((NOISE_BLOCK, self._n)).tolist()
+            draws = self._draws = self.noise_block().tolist()
             draws.reverse()
         return draws.pop()
+
+    def noise_block(self) -> np.ndarray:
+        """Draw the next ``NOISE_BLOCK`` steps' noise, (NOISE_BLOCK, n), from the generator."""
+        return self._rng.standard_normal((NOISE_BLOCK, self._n))
 
     @property
     def params(self) -> dict:
