@@ -9,6 +9,7 @@ single-robot node keeps rclpy's defaults.
 """
 
 import math
+import time
 
 import pytest
 from rclpy.parameter import Parameter
@@ -93,7 +94,8 @@ def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
         batch = fleet._batch
         assert batch is not None and batch.truth_rows == [0, 1]
         recorders = [Recorder(), Recorder()]
-        batch._truth_publishers = [r.publish_raw for r in recorders]
+        # Each stands in for a publisher with a matched subscription (what the batch asks).
+        batch._truth_targets = [(lambda: 1, r.publish_raw) for r in recorders]
         results = []
         tick = fleet.engine.tick
         fleet.engine.tick = lambda t: results.append(tick(t)) or results[-1]
@@ -158,4 +160,100 @@ def test_the_fleets_entities_are_destroyed_only_between_ticks(context):
         assert events == ['tick', 'destroy']
     finally:
         fleet.engine.tick = tick
+        node.destroy_node()
+
+
+def test_a_robots_topic_is_published_exactly_while_it_has_a_subscription(context):
+    # Robot a's odom has a real subscription: every tick's odom reaches it, the pose of the
+    # tick (a unicycle at 0.5 m/s from the origin along x); robot b's odom, not subscribed, is
+    # not handed to the middleware (its publish is recorded here instead) until a subscription
+    # appears, and then it is published at once.
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from robodyn_ros.node.outputs import QOS
+    node = make_node(context, ['a', 'b'], model='unicycle', step_mode=True,
+                     publish_joint_states=False, publish_rate=10.0, cmd_vel_timeout=0.0)
+    listener = rclpy.create_node('listener', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    try:
+        fleet = node.fleet
+        got = {'a': [], 'b': []}
+        listener.create_subscription(Odometry, '/a/odom', got['a'].append, QOS)
+        odom_pubs = {name: fleet.robots[name].outputs._odom_pub for name in 'ab'}
+        deadline = time.monotonic() + 30.0
+        while odom_pubs['a'].get_subscription_count() < 1:
+            assert time.monotonic() < deadline, 'the subscription never matched'
+            executor.spin_once(timeout_sec=0.05)
+        handed = []
+        count_b, raw_b = fleet._batch._odom_targets[1]
+        fleet._batch._odom_targets[1] = (count_b, lambda data: handed.append(data) or raw_b(data))
+        t0 = 10 ** 12
+        fleet.robots['a'].engine.offer_twist(0.5, 0.0, t0)
+        stamps = [t0 + k * 100_000_000 for k in range(1, 4)]
+        for stamp in stamps:
+            fleet.tick(stamp)
+        deadline = time.monotonic() + 30.0
+        while len(got['a']) < len(stamps):
+            assert time.monotonic() < deadline, f'{len(got["a"])} of {len(stamps)} odoms'
+            executor.spin_once(timeout_sec=0.05)
+        assert [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in got['a']] \
+            == stamps
+        assert [m.pose.pose.position.x for m in got['a']] == pytest.approx(
+            [0.05, 0.10, 0.15], abs=1e-12)
+        assert handed == []  # b: nobody listens, nothing handed to the middleware
+        listener.create_subscription(Odometry, '/b/odom', got['b'].append, QOS)
+        deadline = time.monotonic() + 30.0
+        while odom_pubs['b'].get_subscription_count() < 1:
+            assert time.monotonic() < deadline, 'the second subscription never matched'
+            executor.spin_once(timeout_sec=0.05)
+        fleet.tick(t0 + 4 * 100_000_000)
+        assert len(handed) == 1
+        deadline = time.monotonic() + 30.0
+        while not got['b']:
+            assert time.monotonic() < deadline, 'no odom of b'
+            executor.spin_once(timeout_sec=0.05)
+        assert got['b'][0].header.stamp.nanosec == 400_000_000
+    finally:
+        executor.shutdown()
+        listener.destroy_node()
+        node.destroy_node()
+
+
+def test_batched_joint_states_are_each_robots_wheels(context):
+    # Two diff_drive robots with their own joint names and wheel speeds, and a third with
+    # joint_states off: each published JointState deserialises to the robot's names, the
+    # wheel speeds it was given and their sums over the ticks; the third publishes none.
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    per_robot = {'b.left_wheel_joint_name': 'lw', 'b.right_wheel_joint_name': 'rw',
+                 'c.publish_joint_states': False}
+    node = make_node(context, ['a', 'b', 'c'], model='diff_drive', step_mode=True,
+                     publish_rate=10.0, cmd_vel_timeout=0.0, **per_robot)
+    try:
+        fleet = node.fleet
+        batch = fleet._batch
+        assert batch is not None and batch._joint_index == [0, 1]
+        recorders = [Recorder(), Recorder()]
+        batch._joint_targets = [(lambda: 1, r.publish_raw) for r in recorders]
+        t0 = 10 ** 12
+        speeds = {'a': (1.0, 2.0), 'b': (-0.5, 0.25)}
+        for name, (left, right) in speeds.items():
+            fleet.robots[name].engine.offer_wheel_speeds(left, right, t0)
+        for k in range(1, 4):
+            fleet.tick(t0 + k * 100_000_000)
+        for recorder, name, names in zip(recorders, 'ab', [['wheel_left_joint',
+                                                            'wheel_right_joint'], ['lw', 'rw']]):
+            assert len(recorder.published) == 3
+            left, right = speeds[name]
+            for k, data in enumerate(recorder.published, start=1):
+                msg = deserialize_message(data, JointState)
+                assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (
+                    1000, k * 100_000_000)
+                assert list(msg.name) == names
+                assert list(msg.velocity) == [left, right]
+                assert list(msg.position) == pytest.approx([k * 0.1 * left, k * 0.1 * right],
+                                                           abs=1e-12)
+    finally:
         node.destroy_node()

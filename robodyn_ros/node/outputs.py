@@ -404,7 +404,8 @@ class FleetOutputs:
         self._size = len(outputs)
         # A robot's map -> odom transform (publish_map_odom_tf) goes robot by robot.
         self.ready = all(o._odom.serialised and o._pose.serialised and o._applied.serialised
-                         and o._input.template.ready and o._map_tf is None for o in outputs)
+                         and o._input.template.ready and o._joints.serialised
+                         and o._map_tf is None for o in outputs)
         if not self.ready or not outputs:
             self.ready = False
             return
@@ -417,16 +418,31 @@ class FleetOutputs:
             sizes.setdefault(len(o._input.template.codes), []).append(k)
         self._inputs = [(index, PatchedBatch([outputs[k]._input.template for k in index]))
                         for index in sizes.values()]
-        self._publishers = [(o._odom_pub.handle.publish_raw, o._pose_pub.handle.publish_raw
-                             if o._publish_pose else None, o._applied_pub.handle.publish_raw,
-                             o._input_pub.handle.publish_raw) for o in outputs]
+        # Per message kind, each robot's (subscription count, publish) of its rclpy handle.
+        self._odom_targets = [_target(o._odom_pub) for o in outputs]
+        self._pose_targets = [_target(o._pose_pub) if o._publish_pose else _NOWHERE
+                              for o in outputs]
+        self._applied_targets = [_target(o._applied_pub) for o in outputs]
+        self._input_targets = [_target(o._input_pub) for o in outputs]
+        #: The robots publishing joint_states, and their templates in one batch.
+        self._joint_index = [k for k, o in enumerate(outputs) if o._publish_joints]
+        self._joints = PatchedBatch([outputs[k]._joints.template for k in self._joint_index]) \
+            if self._joint_index else None
+        self._joint_targets = [_target(outputs[k]._joint_pub) for k in self._joint_index]
         truths = [None] * len(outputs) if truths is None else list(truths)
         #: The robots whose ground truth this publishes (the others' worlds publish theirs).
         self.truth_rows = [k for k, t in enumerate(truths) if t is not None]
         self.truth_set = frozenset(self.truth_rows)
         self._truth = PatchedBatch([truths[k][0] for k in self.truth_rows]) \
             if self.truth_rows else None
-        self._truth_publishers = [truths[k][1].handle.publish_raw for k in self.truth_rows]
+        self._truth_targets = [_target(truths[k][1]) for k in self.truth_rows]
+        # Per kind, the robots' topics found subscribed (published without asking again);
+        # forgotten every RECHECK_TICKS ticks, so a topic left by its subscribers is asked
+        # (and skipped) again.
+        self._listened = {kind: [False] * len(getattr(self, kind)) for kind in (
+            '_odom_targets', '_pose_targets', '_applied_targets', '_input_targets',
+            '_joint_targets', '_truth_targets')}
+        self._ticks = 0
         self._tf_index = [k for k, on in enumerate(tf_rows) if on]
         self._tf = None
         if tf_message is not None and self._tf_index:
@@ -452,50 +468,105 @@ class FleetOutputs:
         """
         Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order).
 
-        Per robot odom, pose, cmd_vel_applied, cmd_input_applied (and joint_states); then the
-        TFMessage; then the ground truths of ``truth_rows``.
+        Every robot's odom, then pose, cmd_vel_applied, cmd_input_applied and joint_states;
+        then the TFMessage; then the ground truths of ``truth_rows``. A message goes only to
+        topic with a matched subscription (``_send``).
         """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
+        self._ticks += 1
+        if self._ticks % RECHECK_TICKS == 0:
+            for flags in self._listened.values():
+                flags[:] = [False] * len(flags)
         # odom, pose and TF are the wheel odometry; cmd_vel_applied the truth's body twist.
-        pose = np.array([r.odom[:3] for r in results], dtype=float).reshape(-1, 3)
-        quats = np.array([yaw_to_quaternion(yaw) for yaw in pose[:, 2].tolist()],
+        # One pass over the results: x, y, yaw of odom, its twist, the body twist.
+        rows = np.array([(*r.odom[:3], *r.odom_twist, *r.twist) for r in results],
+                        dtype=float).reshape(-1, 9)
+        quats = np.array([yaw_to_quaternion(yaw) for yaw in rows[:, 2].tolist()],
                          dtype=float).reshape(-1, 4)
-        px, py, qx, qy, qz, qw = pose[:, 0], pose[:, 1], *quats.T
-        odom_twist = np.array([r.odom_twist for r in results], dtype=float).reshape(-1, 3)
-        twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
-        odoms = self._odom.render((sec, nanosec, px, py, qx, qy, qz, qw, *odom_twist.T))
-        poses = self._pose.render((sec, nanosec, px, py, qx, qy, qz, qw))
-        applied = self._applied.render((sec, nanosec, *twist.T))
+        px, py, qx, qy, qz, qw = rows[:, 0], rows[:, 1], *quats.T
+        self._send('_odom_targets', self._odom.render(
+            (sec, nanosec, px, py, qx, qy, qz, qw, rows[:, 3], rows[:, 4], rows[:, 5])))
+        self._send('_pose_targets', self._pose.render(
+            (sec, nanosec, px, py, qx, qy, qz, qw)))
+        self._send('_applied_targets', self._applied.render(
+            (sec, nanosec, rows[:, 6], rows[:, 7], rows[:, 8])))
         inputs: list[Any] = [None] * len(results)
         for index, batch in self._inputs:
-            rows = np.array([applied_input_row(stamp_ns, results[k].epoch, results[k].u_applied)
-                             for k in index], dtype=float)
-            for k, data in zip(index, batch.render(tuple(rows.T))):
+            columns = np.array([applied_input_row(stamp_ns, results[k].epoch,
+                                                  results[k].u_applied) for k in index],
+                               dtype=float)
+            for k, data in zip(index, batch.render(tuple(columns.T))):
                 inputs[k] = data
-        for (odom_pub, pose_pub, applied_pub, input_pub), o, wheel, odom, pose_data, \
-                applied_data, input_data in zip(self._publishers, self._outputs, wheels, odoms,
-                                                poses, applied, inputs):
-            odom_pub(odom)
-            if pose_pub is not None:
-                pose_pub(pose_data)
-            applied_pub(applied_data)
-            input_pub(input_data)
-            if wheel is not None:
-                o.publish_joints(sec, nanosec, wheel)
-        if self._tf is not None:
+        self._send('_input_targets', inputs)
+        if self._joints is not None:
+            self._publish_joints(sec, nanosec, [wheels[k] for k in self._joint_index])
+        if self._tf is not None and tf_pub.get_subscription_count():
             index = self._tf_index
             self._tf.write((sec, nanosec, px[index], py[index], qz[index], qw[index]))
             tf_pub.publish(self._tf.tobytes())
         if self._truth is not None:
             self._publish_truths(sec, nanosec, [results[k] for k in self.truth_rows])
 
+    def _send(self, kind: str, messages: list[Any]) -> None:
+        """
+        Publish each robot's message (bytes) of a kind if its topic has a subscription.
+
+        The per-tick outputs are volatile (QOS, TF_QOS): a subscription matched later never
+        gets a message published before it, so a message published to no subscription reaches
+        nobody, and skipping it changes nothing any subscriber sees. A topic not found
+        subscribed is asked at every tick (asking costs about a third of publishing, measured
+        over 3000 publishers: doc/fleet.md, Performance); one found subscribed is published
+        without asking until the flags are forgotten.
+        """
+        listened = self._listened[kind]
+        for k, (count, publish_raw), data in zip(range(len(listened)), getattr(self, kind),
+                                                 messages):
+            if listened[k]:
+                publish_raw(data)
+            elif count():
+                listened[k] = True
+                publish_raw(data)
+
+    def _publish_joints(self, sec: int, nanosec: int, wheels: list) -> None:
+        """Publish the joint_states (wheel angles, rates) of the robots of ``_joint_index``."""
+        if any(wheel is None for wheel in wheels):  # not integrated this tick: none to send
+            for k, wheel in zip(self._joint_index, wheels):
+                if wheel is not None:
+                    self._outputs[k].publish_joints(sec, nanosec, wheel)
+            return
+        angles = np.array([wheel[0] for wheel in wheels], dtype=float).reshape(-1, 2)
+        rates = np.array([wheel[1] for wheel in wheels], dtype=float).reshape(-1, 2)
+        self._send('_joint_targets', self._joints.render(
+            (sec, nanosec, angles[:, 0], angles[:, 1], rates[:, 0], rates[:, 1])))
+
     def _publish_truths(self, sec: int, nanosec: int, results: list[TickResult]) -> None:
         """Publish the ground truths (the true state, the body twist) of these robots."""
-        state = np.array([r.state[:3] for r in results], dtype=float).reshape(-1, 3)
-        quats = np.array([yaw_to_quaternion(yaw) for yaw in state[:, 2].tolist()],
+        rows = np.array([(*r.state[:3], *r.twist) for r in results],
+                        dtype=float).reshape(-1, 6)
+        quats = np.array([yaw_to_quaternion(yaw) for yaw in rows[:, 2].tolist()],
                          dtype=float).reshape(-1, 4)
-        twist = np.array([r.twist for r in results], dtype=float).reshape(-1, 3)
-        truths = self._truth.render((sec, nanosec, state[:, 0], state[:, 1], *quats.T,
-                                     *twist.T))
-        for publish_raw, data in zip(self._truth_publishers, truths):
-            publish_raw(data)
+        self._send('_truth_targets', self._truth.render(
+            (sec, nanosec, rows[:, 0], rows[:, 1], *quats.T, rows[:, 3], rows[:, 4],
+             rows[:, 5])))
+
+
+def _target(publisher: Any) -> tuple[Any, Any]:
+    """
+    Return (the matched subscription count, publish bytes) of a publisher's rclpy handle.
+
+    Through the handle, without ``Publisher``'s ``with handle`` guard: the fleet destroys its
+    robots' publishers only between ticks (see ``FleetOutputs``).
+    """
+    handle = publisher.handle
+    return handle.get_subscription_count, handle.publish_raw
+
+
+def _nobody() -> int:
+    """Return 0 subscriptions (a robot whose output of that kind is off)."""
+    return 0
+
+
+#: The target of an output a robot does not publish (its pose with publish_pose off).
+_NOWHERE = (_nobody, None)
+#: A fleet asks again, after this many ticks, whether its robots' subscribed topics still are.
+RECHECK_TICKS = 50
