@@ -19,7 +19,9 @@ templates of every robot in one ``patched.PatchedBatch`` (every robot's stamp, p
 written by one numpy assignment per field type, then the bytes cut per robot and published on
 the robot's publisher), and the one TFMessage of every robot's transform serialised once and
 patched the same way (``patched.ScatteredFields``). Same bytes as each robot's own
-``publish``; a configuration whose messages are not patchable publishes robot by robot.
+``publish``, but handed to the middleware only while the topic has a subscription (they are
+volatile: nobody would receive the others); a configuration whose messages are not patchable
+publishes robot by robot.
 
 Message layouts (doc/node.md): odom's twist is the body twist in the body frame (REP-105);
 cmd_vel_applied (TwistStamped, body frame) is the applied body twist only (``linear.x``,
@@ -389,7 +391,8 @@ class FleetOutputs:
     what ``Publisher.publish(bytes)`` calls, without its type checks and without its
     ``with handle`` (the guard against the publisher's destruction during the call; two more
     C++ calls per message): the fleet destroys its robots' publishers only between ticks
-    (``NodeFleet._in_tick``). At 1000 robots a tick publishes some 5000 messages.
+    (``NodeFleet._in_tick``). At 1000 robots a tick renders some 5000 messages; those of
+    topics without a subscription are not published (``_send``).
 
     :param outputs: the robots' RobotOutputs, in the fleet's order.
     :param tf_message: tf2_msgs/TFMessage, or None (no TF).
