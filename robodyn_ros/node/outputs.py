@@ -46,7 +46,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .params import SimConfig
 from .patched import PatchedBatch, PatchedMessage, ScatteredFields
-from ..core.applied import applied_input_label, applied_input_row, APPLIED_INPUT_TOPIC
+from ..core.applied import (applied_input_label, applied_input_row, APPLIED_INPUT_TOPIC,
+                            HEADER_NAMES)
 from ..core.commands import wheel_rates
 from ..core.engine import TickResult
 from ..core.frames import yaw_to_quaternion
@@ -419,8 +420,9 @@ class FleetOutputs:
         sizes: dict[int, list[int]] = {}
         for k, o in enumerate(outputs):
             sizes.setdefault(len(o._input.template.codes), []).append(k)
-        self._inputs = [(index, PatchedBatch([outputs[k]._input.template for k in index]))
-                        for index in sizes.values()]
+        self._inputs = [(index, size - len(HEADER_NAMES),
+                         PatchedBatch([outputs[k]._input.template for k in index]))
+                        for size, index in sizes.items()]
         # Per message kind, each robot's (subscription count, publish) of its rclpy handle.
         self._odom_targets = [_target(o._odom_pub) for o in outputs]
         self._pose_targets = [_target(o._pose_pub) if o._publish_pose else _NOWHERE
@@ -466,14 +468,15 @@ class FleetOutputs:
             return None
         return ScatteredFields(template.data, template.codes[:len(TF_FIELDS)], template.offsets)
 
-    def publish(self, stamp_ns: int, results: list[TickResult],
+    def publish(self, stamp_ns: int, results: Any,
                 wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:
         """
         Publish one tick of every robot (``results`` and ``wheels`` in the fleet's order).
 
-        Every robot's odom, then pose, cmd_vel_applied, cmd_input_applied and joint_states;
-        then the TFMessage; then the ground truths of ``truth_rows``. A message goes only to
-        topic with a matched subscription (``_send``).
+        ``results`` is the tick's ``core.fleet.FleetTick``, read as arrays (``rows``,
+        ``column``). Every robot's odom, then pose, cmd_vel_applied, cmd_input_applied and
+        joint_states; then the TFMessage; then the ground truths of ``truth_rows``. A message
+        goes only to a topic with a matched subscription (``_send``).
         """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
         self._ticks += 1
@@ -481,24 +484,23 @@ class FleetOutputs:
             for flags in self._listened.values():
                 flags[:] = [False] * len(flags)
         # odom, pose and TF are the wheel odometry; cmd_vel_applied the truth's body twist.
-        # One pass over the results: x, y, yaw of odom, its twist, the body twist.
-        rows = np.array([(*r.odom[:3], *r.odom_twist, *r.twist) for r in results],
-                        dtype=float).reshape(-1, 9)
-        quats = np.array([yaw_to_quaternion(yaw) for yaw in rows[:, 2].tolist()],
+        pose = results.rows('odom', 3)
+        quats = np.array([yaw_to_quaternion(yaw) for yaw in pose[:, 2].tolist()],
                          dtype=float).reshape(-1, 4)
-        px, py, qx, qy, qz, qw = rows[:, 0], rows[:, 1], *quats.T
+        px, py, qx, qy, qz, qw = pose[:, 0], pose[:, 1], *quats.T
+        odom_twist = results.rows('odom_twist', 3)
+        twist = results.rows('twist', 3)
         self._send('_odom_targets', self._odom.render(
-            (sec, nanosec, px, py, qx, qy, qz, qw, rows[:, 3], rows[:, 4], rows[:, 5])))
-        self._send('_pose_targets', self._pose.render(
-            (sec, nanosec, px, py, qx, qy, qz, qw)))
-        self._send('_applied_targets', self._applied.render(
-            (sec, nanosec, rows[:, 6], rows[:, 7], rows[:, 8])))
-        inputs: list[Any] = [None] * len(results)
-        for index, batch in self._inputs:
-            columns = np.array([applied_input_row(stamp_ns, results[k].epoch,
-                                                  results[k].u_applied) for k in index],
-                               dtype=float)
-            for k, data in zip(index, batch.render(tuple(columns.T))):
+            (sec, nanosec, px, py, qx, qy, qz, qw, *odom_twist.T)))
+        self._send('_pose_targets', self._pose.render((sec, nanosec, px, py, qx, qy, qz, qw)))
+        self._send('_applied_targets', self._applied.render((sec, nanosec, *twist.T)))
+        inputs: list[Any] = [None] * len(self._outputs)
+        epochs = results.column('epoch').tolist()
+        for index, width, batch in self._inputs:
+            u = results.rows('u_applied', width).tolist()
+            rows = np.array([applied_input_row(stamp_ns, epochs[k], u[k]) for k in index],
+                            dtype=float)
+            for k, data in zip(index, batch.render(tuple(rows.T))):
                 inputs[k] = data
         self._send('_input_targets', inputs)
         if self._joints is not None:
@@ -508,7 +510,8 @@ class FleetOutputs:
             self._tf.write((sec, nanosec, px[index], py[index], qz[index], qw[index]))
             tf_pub.publish(self._tf.tobytes())
         if self._truth is not None:
-            self._publish_truths(sec, nanosec, [results[k] for k in self.truth_rows])
+            self._publish_truths(sec, nanosec, results.rows('state', 3)[self.truth_rows],
+                                 twist[self.truth_rows])
 
     def _send(self, kind: str, messages: list[Any]) -> None:
         """
@@ -542,15 +545,13 @@ class FleetOutputs:
         self._send('_joint_targets', self._joints.render(
             (sec, nanosec, angles[:, 0], angles[:, 1], rates[:, 0], rates[:, 1])))
 
-    def _publish_truths(self, sec: int, nanosec: int, results: list[TickResult]) -> None:
-        """Publish the ground truths (the true state, the body twist) of these robots."""
-        rows = np.array([(*r.state[:3], *r.twist) for r in results],
-                        dtype=float).reshape(-1, 6)
-        quats = np.array([yaw_to_quaternion(yaw) for yaw in rows[:, 2].tolist()],
+    def _publish_truths(self, sec: int, nanosec: int, state: np.ndarray,
+                        twist: np.ndarray) -> None:
+        """Publish the ground truths (the true state, the body twist) of the truth rows."""
+        quats = np.array([yaw_to_quaternion(yaw) for yaw in state[:, 2].tolist()],
                          dtype=float).reshape(-1, 4)
         self._send('_truth_targets', self._truth.render(
-            (sec, nanosec, rows[:, 0], rows[:, 1], *quats.T, rows[:, 3], rows[:, 4],
-             rows[:, 5])))
+            (sec, nanosec, state[:, 0], state[:, 1], *quats.T, *twist.T)))
 
 
 def _target(publisher: Any) -> tuple[Any, Any]:
