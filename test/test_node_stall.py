@@ -61,6 +61,7 @@ def test_sigstop_stall_is_caught_up_on_the_arc():
             probe.spin_for(STALL_S)
         finally:
             proc.proc.send_signal(signal.SIGCONT)
+        resumed = len(diags)  # the node was stopped: what follows was published after it
         after = probe.wait_for('odom', Odometry,
                                lambda m: stamp_nanoseconds(m.header.stamp) > last_before,
                                count=50, timeout=10.0)
@@ -83,6 +84,6 @@ def test_sigstop_stall_is_caught_up_on_the_arc():
     values = [diagnostic_values(d) for d in diags]
     skipped = int(values[-1]['skipped ticks']) - skipped_before
     assert skipped >= 0.8 * STALL_S * RATE
-    levels = [d.status[0].level for d in diags[n_diag - 1:]]
+    levels = [d.status[0].level for d in diags[resumed:]]
     assert DiagnosticStatus.WARN in levels and levels[-1] == DiagnosticStatus.OK, levels
     assert out.count('the tick thread was') == 1, out
