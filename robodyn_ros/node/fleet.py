@@ -27,17 +27,20 @@ destroyed) at the start of the next tick, from the tick's thread.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
+import os
 import threading
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
+from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
 from .diagnostics import robot_snapshot, status_message, warn_step
 from .intake import CommandIntake, make_command_node, take_polled
-from .outputs import FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
+from .outputs import event_kwargs, FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
 from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
                      SimConfig, split_robot_param, start_up_robot_values)
 from .world import MapIO, StaticTransforms, WorldIO
@@ -63,6 +66,49 @@ class FleetRobot:
 
 #: Up to this many robots, the start-up line names each; beyond, it counts them per model.
 NAMED_IN_LOG = 10
+
+
+@contextlib.contextmanager
+def type_anchors(node: Any, owners: list[Any]) -> Iterator[None]:
+    """
+    Inside the block, hold one hidden subscription per message type that ``owners`` use.
+
+    Fast DDS 2.14 (Jazzy's rmw_fastrtps) unregisters the type of every destroyed endpoint:
+    it walks the participant's readers in topic-name order, copying each one's topic
+    attributes (type objects included), until one of that type is found; a publisher or a
+    service reply type, which no reader has, walks all of them. With thousands of readers that
+    is most of a fleet's shutdown. An anchor is a reader of the type on a topic that sorts
+    before every ROS topic (no ``rt/`` prefix: ``avoid_ros_namespace_conventions``; hidden
+    from ``ros2 topic list``), so each walk stops at the first readers. No writer is ever on
+    an anchor's topic; the anchors are destroyed at the end of the block.
+    """
+    types: dict[str, Any] = {}
+    for owner in owners:
+        for entity in list(owner.publishers) + list(owner.subscriptions):
+            types.setdefault(_type_key(entity.msg_type), entity.msg_type)
+        for service in list(owner.services):
+            for msg_type in (service.srv_type.Request, service.srv_type.Response):
+                types.setdefault(_type_key(msg_type), msg_type)
+    anchors = [node.create_subscription(msg_type, f'/_robodyn_type_anchor_{os.getpid()}_{k}',
+                                        _ignore, ANCHOR_QOS, **event_kwargs(False, True))
+               for k, msg_type in enumerate(types.values())]
+    try:
+        yield
+    finally:
+        for anchor in anchors:
+            node.destroy_subscription(anchor)
+
+
+#: The anchors' QoS: hidden topics (no ROS prefix), one sample, no QoS event handlers.
+ANCHOR_QOS = QoSProfile(depth=1, avoid_ros_namespace_conventions=True)
+
+
+def _type_key(msg_type: Any) -> str:
+    return f'{msg_type.__module__}.{msg_type.__qualname__}'
+
+
+def _ignore(_msg: Any) -> None:
+    """Take nothing (an anchor never has a writer)."""
 
 
 def fleet_summary(robots: list[tuple[str, str, str]]) -> str:
@@ -137,9 +183,18 @@ class NodeFleet:
         return {} if self._service_qos is None else {'qos_profile': self._service_qos}
 
     def destroy(self) -> None:
-        """Stop ticking (after a tick in progress) and destroy the helper node of the commands."""
+        """
+        Stop ticking (after a tick in progress); destroy the robots, then the commands' node.
+
+        The robots' entities go robot by robot in the order they were made, under type anchors
+        (``type_anchors``): the middleware's cost of each destruction then no longer grows
+        with the entities that remain, except for its endpoint matching (doc/fleet.md).
+        """
         with self._in_tick:
             self._closed = True
+            robots, self._removed = list(self.robots.values()) + self._removed, []
+            self.robots = {}
+            self._destroy_robots(robots)
         self._cmd_node.destroy_node()
 
     # --- robots ------------------------------------------------------------------------------
@@ -187,8 +242,15 @@ class NodeFleet:
     def _destroy_removed(self) -> None:
         """Destroy the entities of the removed robots (the executor's thread; between ticks)."""
         with self._in_tick:
-            while self._removed:
-                robot = self._removed.pop(0)
+            robots, self._removed = self._removed, []
+            self._destroy_robots(robots)
+
+    def _destroy_robots(self, robots: list[FleetRobot]) -> None:
+        """Destroy the robots' publishers, subscriptions and services (under ``_in_tick``)."""
+        if not robots:
+            return
+        with type_anchors(self._node, [self._node, self._cmd_node]):
+            for robot in robots:
                 robot.intake.remove()
                 robot.outputs.remove()
                 robot.world.remove()

@@ -114,9 +114,10 @@ class SimNode(Node):
         """
         Destroy the intake's (or the fleet's) helper node too.
 
-        A fleet's subscriptions and services go before its publishers (rclpy's own order is
-        publishers first): each destruction costs the middleware more the more endpoints remain,
-        and this order measured 63 -> 26 s for a fleet of 1000 robots (doc/fleet.md).
+        A fleet destroys its robots first (``NodeFleet.destroy``: robot by robot, under type
+        anchors), then the node's own subscriptions and services before its publishers
+        (rclpy's own order is publishers first): each destruction costs the middleware more the
+        more endpoints remain (doc/fleet.md, "Start-up and shutdown").
         """
         if self.fleet is not None:
             self.fleet.destroy()
