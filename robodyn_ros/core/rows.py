@@ -4,7 +4,9 @@ A fleet group's robots held in arrays: each robot's engine a view onto its row.
 ``core.fleet`` ticks a group of robots (same model, method and step) with every rule on
 arrays, one row per robot. So that a tick is array operations with no per-robot Python, the
 robots' per-tick state lives in the group's arrays (``Rows``) while the fleet holds them:
-the state and applied input, the tick count and simulated time (``Simulator``), the held
+the state and applied input, the tick count, simulated time and the block of noise draws
+being served (``Simulator``; ``Simulator.noise_block`` draws the next block from the robot's
+own generator, ``Rows.noise_draws`` serves a step of every noisy robot at once), the held
 command, its stamp, expiry and timeout (``CommandHold``), and the engine's command kind,
 fresh and timed-out flags, reset epoch and the counts a tick adds (``TickEngine``).
 
@@ -33,7 +35,7 @@ import math
 import numpy as np
 
 from .engine import _INPUT, _TWIST, EngineCounts, TickEngine, TickResult
-from .simulator import CommandHold, Simulator
+from .simulator import CommandHold, NOISE_BLOCK, Simulator
 
 _NAN = math.nan
 _NO_TWIST_LIMITS = (_NAN,) * 6
@@ -50,8 +52,9 @@ __all__ = ['Rows', 'RowsResult', 'bind', 'unbind', 'bound']
 
 def _field(array: str) -> property:
     """Return a property of a bound object: its row of the group's array ``array``."""
-    def get(obj):
-        return getattr(obj._rows, array)[obj._k].tolist()
+    def get(obj):  # a list of floats for a row of a 2-d array, else a Python scalar
+        values = getattr(obj._rows, array)
+        return values[obj._k].tolist() if values.ndim == 2 else values.item(obj._k)
 
     def set_(obj, value):
         getattr(obj._rows, array)[obj._k] = value
@@ -66,7 +69,26 @@ class RowSimulator(Simulator):
     _u = _field('u')
     ticks = _field('ticks')
     time = _field('time')
-    _FIELDS = ('_x', '_u', 'ticks', 'time')
+    _FIELDS = ('_x', '_u', 'ticks', 'time', '_draws')
+
+    @property
+    def _draws(self) -> list:
+        """Return the noise stream's next draws, last first (``Simulator.noise_draw``)."""
+        rows, k = self._rows, self._k
+        return rows.draws[k, rows.cursor.item(k):][::-1].tolist()
+
+    @_draws.setter
+    def _draws(self, draws: list) -> None:
+        rows, k = self._rows, self._k
+        left = len(draws)
+        rows.cursor[k] = NOISE_BLOCK - left
+        if left:
+            rows.draws[k, NOISE_BLOCK - left:] = draws[::-1]
+
+    def noise_draw(self) -> list:
+        """Return the next step's draw (``Simulator.noise_draw``), served from the row."""
+        rows, k = self._rows, self._k
+        return rows.noise_draws(np.array([k]))[0].tolist()
 
     @property
     def state_list(self) -> list:
@@ -111,7 +133,7 @@ class RowHold(CommandHold):
     def _u(self):
         """Return the held command, a tuple of floats, or None."""
         rows, k = self._rows, self._k
-        return tuple(rows.held[k].tolist()) if rows.has[k] else None
+        return tuple(rows.held[k].tolist()) if rows.has.item(k) else None
 
     @_u.setter
     def _u(self, value) -> None:
@@ -141,7 +163,7 @@ class RowHold(CommandHold):
     def _t(self):
         """Return the time [s] the held command was accepted, or None."""
         rows, k = self._rows, self._k
-        return rows.t_held[k].tolist() if rows.has[k] else None
+        return rows.t_held.item(k) if rows.has.item(k) else None
 
     @_t.setter
     def _t(self, value) -> None:
@@ -159,7 +181,7 @@ class RowEngine(TickEngine):
     @property
     def _kind(self):
         """Return the held command's kind (None, twist or input)."""
-        return _KINDS[self._rows.kind[self._k]]
+        return _KINDS[self._rows.kind.item(self._k)]
 
     @_kind.setter
     def _kind(self, value) -> None:
@@ -176,7 +198,7 @@ class RowEngine(TickEngine):
         rows, k, counts = self._rows, self._k, self._counts
         for name, array in (('steps', rows.steps), ('limited_ticks', rows.limited),
                             ('clipped', rows.clipped), ('timeouts', rows.timeouts)):
-            added = array[k]
+            added = array.item(k)
             if added:
                 setattr(counts, name, getattr(counts, name) + int(added))
                 array[k] = 0
@@ -188,6 +210,19 @@ class RowEngine(TickEngine):
         for array in (rows.steps, rows.limited, rows.clipped, rows.timeouts):
             array[k] = 0
         self._counts = value
+
+    def _take(self, kind: str, values: tuple[float, ...], t: float) -> None:
+        """Hold an accepted command (``TickEngine._take``), written into the row at once."""
+        if len(values) != HELD_WIDTH:
+            super()._take(kind, values, t)  # the hold takes the robot off its row
+            return
+        rows, k = self._rows, self._k
+        rows.held[k, 0], rows.held[k, 1] = values
+        rows.has[k] = True
+        rows.t_held[k] = t
+        rows.expired[k] = _NAN
+        rows.kind[k] = _KIND_CODES[kind]
+        rows.fresh[k] = True
 
     def reconfigure(self, spec) -> None:
         """Take a live change (``TickEngine.reconfigure``); gathered again, or unbound."""
@@ -287,8 +322,8 @@ class _Config:
             self.lower = np.array([s.limits.lower for s in sims])
             self.upper = np.array([s.limits.upper for s in sims])
             self.rate = np.array([s.limits.rate for s in sims])
-        self.noisy = [k for k, s in enumerate(sims) if s._noise_on]
-        self.noise_std = np.array([sims[k].noise_std for k in self.noisy])
+        self.noisy = np.array([k for k, s in enumerate(sims) if s._noise_on], dtype=np.intp)
+        self.noise_std = np.array([s.noise_std for s in sims])
         self.domain = sims[0]._domain
 
 
@@ -302,7 +337,8 @@ class Rows:
     """
 
     ARRAYS = ('x', 'u', 'ticks', 'time', 'held', 'has', 't_held', 'expired', 'timeout', 'kind',
-              'fresh', 'timed_out', 'epoch', 'steps', 'limited', 'clipped', 'timeouts')
+              'fresh', 'timed_out', 'epoch', 'steps', 'limited', 'clipped', 'timeouts',
+              'draws', 'cursor')
 
     def __init__(self, fleet, names: list[str], engines: list[TickEngine], positions: list[int],
                  params) -> None:
@@ -334,6 +370,9 @@ class Rows:
         self.limited = np.zeros(b, dtype=np.int64)
         self.clipped = np.zeros(b, dtype=np.int64)
         self.timeouts = np.zeros(b, dtype=np.int64)
+        # Each robot's noise stream: its block of draws and the next one (Simulator._draws).
+        self.draws = np.zeros((b, NOISE_BLOCK, model.n_states))
+        self.cursor = np.full(b, NOISE_BLOCK, dtype=np.intp)
         moved: dict[int, tuple[Rows, list[int], list[int]]] = {}  # rows bound elsewhere
         for k, engine in enumerate(engines):
             if bound(engine):
@@ -354,6 +393,22 @@ class Rows:
         if self.config is None:
             self.config = _Config(self, self._params(self.model, self.engines))
         return self.config
+
+    def noise_draws(self, index: np.ndarray) -> np.ndarray:
+        """
+        Return the next step's noise draw of the robots ``index`` (K, n), one row each.
+
+        Each robot's own stream, as ``Simulator.noise_draw`` serves it: a block of
+        ``NOISE_BLOCK`` steps from its generator (``Simulator.noise_block``), a step at a time.
+        """
+        cursor = self.cursor[index]
+        empty = cursor == NOISE_BLOCK
+        if empty.any():
+            for k in index[empty].tolist():
+                self.draws[k] = self.sims[k].noise_block()
+            cursor[empty] = 0
+        self.cursor[index] = cursor + 1
+        return self.draws[index, cursor]
 
     def release(self) -> None:
         """Unbind the robots still bound to these rows (a new layout did not take them)."""
@@ -394,6 +449,6 @@ class RowsResult:
         """Return row k as the TickResult the robot alone would have given."""
         state = self.state[k].tolist()
         twist = tuple(self.twist[k].tolist())
-        return TickResult(state, self.u[k].tolist(), twist, bool(self.clipped[k]),
-                          bool(self.timed_out[k]), None, bool(self.fresh[k]),
-                          int(self.epoch[k]), list(state), twist, False, _IDENTITY)
+        return TickResult(state, self.u[k].tolist(), twist, self.clipped.item(k),
+                          self.timed_out.item(k), None, self.fresh.item(k), self.epoch.item(k),
+                          list(state), twist, False, _IDENTITY)
