@@ -499,19 +499,20 @@ class TickEngine:
         t_ns = 0
         try:
             for t_ns, dt in zip(times_ns, dts):
+                now = None  # what the hold gave at t_ns, once asked
                 if next_ns <= t_ns:
                     next_ns = feed(t_ns)
                     plan = None
                 elif plan is not None:
-                    values, timed_out = held(t_ns * 1e-9)
-                    if values is not plan[0] or timed_out != plan[1] or dt != plan[2]:
+                    now = held(t_ns * 1e-9)
+                    if now[0] is not plan[0] or now[1] != plan[1] or dt != plan[2]:
                         plan = None
-                if plan is None:
-                    u_cmd, twist_clipped, timed_out = decide(t_ns, dt)
+                if plan is None:  # decided again (the hold asked once: ``now``)
+                    u_cmd, twist_clipped, timed_out = decide(t_ns, dt, now)
                     if not collide and (twist_once or self._kind is _INPUT and not timed_out):
                         plan = (self._held[0], timed_out, dt, u_cmd, twist_clipped)
                 else:
-                    u_cmd, twist_clipped = plan[3], plan[4]
+                    timed_out, u_cmd, twist_clipped = plan[1], plan[3], plan[4]
                 try:  # Simulator.step_or_hold, the input prepared once while it holds
                     if prepared is not None and prepared[0] is u_cmd and prepared[1] == dt:
                         u, clipped, step_dt = prepared[2]
@@ -549,16 +550,18 @@ class TickEngine:
     # inputs in one batch and still give each robot exactly this tick:
     # decide (hold, timeout, twist limits, mapping) -> step -> complete (counts, result).
 
-    def decide(self, t_ns: int, dt: float | None = None) -> tuple:
+    def decide(self, t_ns: int, dt: float | None = None, held: tuple | None = None) -> tuple:
         """
         Decide the input of the tick ``t_ns``: the part of ``tick`` before the step.
 
         :param dt: the step's length [s] the rate limits use (default 1 / publish_rate).
+        :param held: what the hold gave at ``t_ns`` (``CommandHold.held``), when the caller has
+            just asked it (``run``); None asks it here.
 
         :returns: (u_cmd, twist_clipped, timed_out): the model input to step (before the input
             limits), whether the twist limits changed the command, whether the hold timed out.
         """
-        self._held = values, timed_out = self._hold.held(t_ns * 1e-9)
+        self._held = values, timed_out = self._hold.held(t_ns * 1e-9) if held is None else held
         if timed_out and not self._timed_out:
             self.counts.timeouts += 1
         self._timed_out = timed_out
