@@ -115,14 +115,16 @@ def stepped(engine, times, dts, feed):
 
 
 def batched(engine, times, dts, feed, cuts):
-    """Run the steps in ``run`` calls cut at ``cuts``; return the rows concatenated."""
-    next_ns = feed(times[0] - 1) if times else NEVER
+    """Run the steps in ``run`` calls cut at ``cuts``; return them and the feed's last answer."""
+    answer = [feed(times[0] - 1) if times else NEVER]  # the next receive time, as the feed says
+
+    def told(t_ns):
+        answer[0] = feed(t_ns)
+        return answer[0]
     parts = []
     for lo, hi in zip([0, *cuts], [*cuts, len(times)]):
-        result = engine.run(times[lo:hi], dts[lo:hi], feed, next_ns)
-        next_ns = result.next_ns
-        parts.append(result)
-    return parts, next_ns
+        parts.append(engine.run(times[lo:hi], dts[lo:hi], told, answer[0]))
+    return parts, answer[0]
 
 
 def bits(rows):
@@ -234,7 +236,7 @@ def test_run_of_no_steps_and_its_error():
     engine = TickEngine(RobotSpec(model='unicycle'))
     empty = engine.run([], [], None, NEVER)
     assert empty.state.shape == (0, 3) and empty.u_applied.shape == (0, 2)
-    assert empty.odom_twist.shape == (0, 3) and empty.next_ns == NEVER
+    assert empty.odom_twist.shape == (0, 3) and empty.timed_out.shape == (0,)
 
     def bad_feed(t_ns):
         engine.reset([math.nan, 0.0, 0.0])  # an invalid state: the core refuses it

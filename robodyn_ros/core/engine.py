@@ -198,8 +198,6 @@ class EngineRun(NamedTuple):
     """(k, 3) the body twist the odometry reports after each step."""
     timed_out: np.ndarray
     """(k,) bool: whether the held command had timed out at that step."""
-    next_ns: int
-    """The feed's next receive time after the last step (``NEVER``: none left)."""
 
 
 class RunError(CoreError):
@@ -544,7 +542,7 @@ class TickEngine:
         _, odom_twist = step_twists(self._model, x, u, odom, u_measured,
                                     np.array(blocked if collide else [False] * len(x),
                                              dtype=bool), self._params)
-        return EngineRun(odom, x, u, odom_twist, np.array(timed, dtype=bool), next_ns)
+        return EngineRun(odom, x, u, odom_twist, np.array(timed, dtype=bool))
 
     # ``tick`` in two halves around the step, so that core.fleet can step many robots' decided
     # inputs in one batch and still give each robot exactly this tick:
