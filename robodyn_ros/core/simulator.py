@@ -117,7 +117,6 @@ class StepResult:
     """
 
     __slots__ = ('_x', '_u', 'clipped', '_state', '_u_applied')
-    _fields = ('state', 'u_applied', 'clipped')
 
     def __init__(self, state, u_applied, clipped: bool) -> None:
         """Keep the state and input (sequences of floats, not changed afterwards)."""
