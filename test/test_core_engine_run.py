@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 import pytest
-from robodyn_ros.core import InputLimits, OccupancyGrid, RobotSpec, TickEngine, TwistLimits
+from robodyn_ros.core import get_model, InputLimits, model_names, OccupancyGrid, RobotSpec, \
+    TickEngine, TwistLimits
 from robodyn_ros.core.commands import twist_mapping_is_constant, twist_to_input
 from robodyn_ros.core.engine import NEVER, RunError
 
@@ -247,19 +248,19 @@ def test_run_of_no_steps_and_its_error():
     assert engine.counts.steps == 1
 
 
-@pytest.mark.parametrize('model', ['unicycle', 'diff_drive', 'bicycle', 'unicycle_dynamic',
-                                   'double_integrator'])
+@pytest.mark.parametrize('model', model_names())
 @pytest.mark.parametrize('steering', ['yaw_rate', 'angle'])
 def test_the_mapping_is_constant_exactly_where_it_says(model, steering):
     """
     ``twist_mapping_is_constant`` is true exactly where the mapping ignores the state.
 
     True where random states, last inputs and dts never change the mapped input, false where
-    some do (there ``run`` would be wrong to map a held twist once).
+    some do (there ``run`` would be wrong to map a held twist once). Every registered model
+    (its own declaration, ``Model.twist_reads``, decides), so a new one is checked too.
     """
     rng = np.random.default_rng(5)
-    n = {'unicycle': 3, 'diff_drive': 3, 'bicycle': 3}.get(model, 4)
-    p = {'wheelbase': 0.3} if model == 'bicycle' else {}
+    n = get_model(model).n_states
+    p = {'wheelbase': 0.3} if model == 'bicycle' else dict(get_model(model).param_defaults)
     if model == 'diff_drive':
         p = {'wheel_radius': 0.033, 'wheel_separation': 0.16}
     changed = False

@@ -72,12 +72,13 @@ def twist_mapping_is_constant(model, steering_input='yaw_rate') -> bool:
     """
     Whether ``twist_to_input`` reads the command alone (not the state, the last input or dt).
 
-    True for the unicycle, diff_drive and the bicycle steered by angle; the bicycle's yaw-rate
-    rule holds the last steering angle at v = 0, the dynamic models reach a speed from the
-    current one. ``TickEngine.run`` maps such a held twist once, not at every step.
+    From the model's own declaration (``Model.twist_reads``, ``Model.angle_steering``): true
+    for the unicycle, diff_drive and the bicycle steered by angle; the bicycle's yaw-rate rule
+    holds the last steering angle at v = 0, the dynamic models reach a speed from the current
+    one. ``TickEngine.run`` maps such a held twist once, not at every step.
     """
-    name = get_model(model).name
-    return name in ('unicycle', 'diff_drive') or (name == 'bicycle' and steering_input == 'angle')
+    model = get_model(model)
+    return not model.twist_reads or (model.angle_steering and steering_input == 'angle')
 
 
 def twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, steering_input='yaw_rate',

@@ -96,6 +96,13 @@ class Model:
         on time: ``f`` (and ``exact``, as ``exact(t, x, u, dt, p)``) then take the time [s]
         first, and the integrators pass each stage's time. False (every registered robot):
         ``f(x, u, p)``.
+    :ivar twist_reads: what ``commands.twist_to_input`` reads of the robot besides the
+        command and the parameters, with angular.z as a yaw rate: any of 'state',
+        'last_input', 'dt'. Empty: a held twist maps to the same input at every step
+        (``commands.twist_mapping_is_constant``). The default is all three, so a model that
+        does not declare it is mapped at every step: never wrongly once, only slower.
+    :ivar angle_steering: whether angular.z can be the steering angle itself
+        (``steering_input='angle'``), which the mapping then reads alone.
     """
 
     name: str
@@ -113,6 +120,8 @@ class Model:
     exact_scalar: Optional[Callable] = None
     time_varying: bool = False
     constraints: tuple = ()
+    twist_reads: tuple = ('state', 'last_input', 'dt')
+    angle_steering: bool = False
 
     @classmethod
     def ode(cls, f, state_names=('x',), *, name='ode', state_units=None, time_varying=True,
@@ -461,7 +470,7 @@ MODELS = {
         f=_unicycle_f, exact=_unicycle_exact, heading_index=2, constraint=_no_slip,
         constraints=_NO_SLIP,
         exact_scalar=_unicycle_exact_scalar,
-        input_domain=(_FREE, _FREE),
+        input_domain=(_FREE, _FREE), twist_reads=(),
         description='kinematic unicycle: forward speed and yaw rate'),
     'diff_drive': Model(
         name='diff_drive',
@@ -472,7 +481,7 @@ MODELS = {
         f=_diff_drive_f, exact=_diff_drive_exact, heading_index=2, constraint=_no_slip,
         constraints=_NO_SLIP,
         exact_scalar=_diff_drive_exact_scalar,
-        input_domain=(_FREE, _FREE),
+        input_domain=(_FREE, _FREE), twist_reads=(),
         description='differential drive: right and left wheel speeds'),
     'bicycle': Model(
         name='bicycle',
@@ -485,6 +494,8 @@ MODELS = {
                      Constraint('front_wheel', bicycle_front_wheel, needs_input=True)),
         exact_scalar=_bicycle_exact_scalar,
         input_domain=(_FREE, (-_HALF_PI, _HALF_PI)),
+        # The yaw-rate rule holds the last steering angle at v = 0.
+        twist_reads=('last_input',), angle_steering=True,
         description='kinematic bicycle (rear-axle centre): speed and steering angle'),
     'unicycle_dynamic': Model(
         name='unicycle_dynamic',
