@@ -114,7 +114,9 @@ def test_initial_pose_magnitudes_are_bounded(name, value):
 
 # --- quaternions of any finite scale ---------------------------------------------------------
 
-@pytest.mark.parametrize('scale', [1e200, 1e-200, 1.7e308, 5e-324, 1.0, 0.5])
+@pytest.mark.parametrize('scale', [1e200, 1e-200, 1.7e308, 5e-324, 1.0, 0.5, 2.0 ** 244,
+                                   2.0 ** -244, 2.0 ** 246, 2.0 ** -246, 2.0 ** 251,
+                                   2.0 ** -251])
 def test_unnormalised_quarter_turn_at_any_scale(scale):
     assert quaternion_to_yaw(0.0, 0.0, scale, scale) == pytest.approx(math.pi / 2, abs=1e-15)
     assert quaternion_to_yaw(0.0, 0.0, -scale, scale) == pytest.approx(-math.pi / 2, abs=1e-15)

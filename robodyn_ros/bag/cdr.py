@@ -16,7 +16,8 @@ import struct
 from robodyn_ros.cdr_patch import CDR_LE
 
 _CDR_LE = tuple(CDR_LE)  # the encapsulation id of plain little-endian CDR, as two ints
-_SEC_NSEC = struct.Struct('<iI')
+_LE0, _LE1 = _CDR_LE
+_STAMP_FRAME = struct.Struct('<iII')  # header.stamp (sec, nanosec), header.frame_id's length
 _U32 = struct.Struct('<I')
 _POSE7 = struct.Struct('<7d')
 _TWIST6 = struct.Struct('<6d')
@@ -24,10 +25,9 @@ _TWIST6 = struct.Struct('<6d')
 
 def _header(data: bytes) -> tuple[int, int] | None:
     """Return (stamp_ns, offset after header.frame_id) or None if not plain LE CDR."""
-    if len(data) < 16 or (data[0], data[1]) != _CDR_LE:
+    if len(data) < 16 or data[1] != _LE1 or data[0] != _LE0:
         return None
-    sec, nsec = _SEC_NSEC.unpack_from(data, 4)
-    (length,) = _U32.unpack_from(data, 12)
+    sec, nsec, length = _STAMP_FRAME.unpack_from(data, 4)
     return sec * 1_000_000_000 + nsec, 16 + length
 
 

@@ -11,7 +11,7 @@ message they cannot read).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 import math
 from typing import Any
@@ -37,25 +37,32 @@ class LegacyLayout:
     linear.z, angular.x, angular.y, angular.z); the node since ``cmd_input_applied`` writes the
     body twist only, the other three fields zero. A topic whose rows move the robot (a nonzero
     body twist) but never carry an input or an epoch is in the new layout: its input is zero
-    only because it is not there.
+    only because it is not there. The rows (each message's six fields) are kept as read and
+    counted when asked.
     """
 
-    rows: int = 0
-    with_input: int = 0  # rows with a nonzero u or epoch (angular.x, angular.y, linear.z)
-    with_twist: int = 0  # rows with a nonzero body twist (linear.x, linear.y, angular.z)
+    fields: list[tuple[float, ...]] = field(default_factory=list)
 
-    def count(self, fields: tuple[float, ...]) -> None:
-        """Count one row's six twist fields."""
-        self.rows += 1
-        if fields[2] or fields[3] or fields[4]:
-            self.with_input += 1
-        if fields[0] or fields[1] or fields[5]:
-            self.with_twist += 1
+    @property
+    def rows(self) -> int:
+        """Return the number of rows read."""
+        return len(self.fields)
+
+    @property
+    def with_input(self) -> int:
+        """Return the rows with a nonzero u or epoch (angular.x, angular.y, linear.z)."""
+        return sum(1 for f in self.fields if f[2] or f[3] or f[4])
+
+    @property
+    def with_twist(self) -> int:
+        """Return the rows with a nonzero body twist (linear.x, linear.y, angular.z)."""
+        return sum(1 for f in self.fields if f[0] or f[1] or f[5])
 
     @property
     def twist_only(self) -> bool:
         """Whether the rows are the new node's body twists, with no applied input in them."""
-        return self.with_twist > 0 and self.with_input == 0
+        return not any(f[2] or f[3] or f[4] for f in self.fields) \
+            and any(f[0] or f[1] or f[5] for f in self.fields)
 
 
 @dataclass
@@ -76,30 +83,43 @@ class Decoded:
     rejected: int = 0
     legacy: dict[str, LegacyLayout] = field(default_factory=dict)  # per cmd_vel_applied read
 
-    def add_odometry(self, reader: BagReader, t_receive: int, data: bytes) -> None:
-        """Append one odometry message: stamp, receive time, (x, y, yaw, v_x, omega_z)."""
-        stamp, pose, twist = odometry(reader, data)
-        self.odom_ns.append(stamp)
-        self.odom_receive.append(t_receive)
-        self.odom.append((pose[0], pose[1], quaternion_to_yaw(*pose[3:7]), twist[0], twist[5]))
-
-    def read_applied(self, reader: BagReader, topic: str,
-                     data: bytes) -> tuple[int, float, list[float]]:
+    def odometry_reader(self, reader: BagReader) -> Callable[[int, bytes], None]:
         """
-        Return (tick stamp [ns], reset epoch, applied input u) of one applied-input message.
+        Return ``add(t_receive, data)`` appending one odometry message.
+
+        Its stamp, its receive time and (x, y, yaw, v_x, omega_z) (``odometry``).
+        """
+        stamps, receive, rows = self.odom_ns.append, self.odom_receive.append, self.odom.append
+
+        def add(t_receive: int, data: bytes) -> None:
+            stamp, pose, twist = odometry_fields(data) or odometry(reader, data)  # (fast first)
+            stamps(stamp)
+            receive(t_receive)
+            rows((pose[0], pose[1], quaternion_to_yaw(pose[3], pose[4], pose[5], pose[6]),
+                  twist[0], twist[5]))
+        return add
+
+    def applied_reader(self, reader: BagReader,
+                       topic: str) -> Callable[[bytes], tuple[int, float, float, float]]:
+        """
+        Return ``read(data) -> (tick stamp [ns], reset epoch, u_0, u_1)`` of ``topic``'s rows.
 
         ``cmd_input_applied`` rows (``core.applied``); in a bag from before that topic,
         ``cmd_vel_applied`` (stamp in the header, epoch in linear.z, u in angular.x /
-        angular.y), whose content is counted in ``legacy`` (``LegacyLayout``).
+        angular.y), whose rows are kept in ``legacy`` (``LegacyLayout``).
         """
         if is_applied_input(topic):
-            return applied_input(reader, topic, data)
-        stamp, fields = twist_stamped(reader, data)
-        layout = self.legacy.get(topic)
-        if layout is None:
-            layout = self.legacy[topic] = LegacyLayout()
-        layout.count(fields)
-        return stamp, fields[2], [fields[3], fields[4]]
+            def read(data: bytes) -> tuple[int, float, float, float]:
+                stamp, epoch, u = applied_input(reader, topic, data)
+                return stamp, epoch, u[0], u[1]
+            return read
+        keep = self.legacy.setdefault(topic, LegacyLayout()).fields.append
+
+        def read_legacy(data: bytes) -> tuple[int, float, float, float]:
+            stamp, fields = twist_stamped_fields(data) or twist_stamped(reader, data)
+            keep(fields)
+            return stamp, fields[2], fields[3], fields[4]
+        return read_legacy
 
 
 def decode(reader: BagReader, src: Sources, model: str,
@@ -107,27 +127,32 @@ def decode(reader: BagReader, src: Sources, model: str,
     """
     Decode every message of the chosen topics; drop what is invalid whatever the clock.
 
+    Each topic's reader is chosen once (``_command_reader``, ``Decoded.odometry_reader``, ...),
+    then every message goes to its topic's.
+
     :param model: the model name, to map wheel speeds on arrival as the node does.
     :param wheel_params: the model parameters of that mapping.
     :raises ReplayError: a wheel speed does not map to the model's input.
     :raises BagFormatError: an applied-input row with a bad layout.
     """
     out = Decoded()
-    command = _command_reader(reader, src, model, wheel_params)
-    odom_name = src.odom.name if src.odom is not None else None
-    teleport_name = src.teleport.name if src.teleport is not None else None
-    applied_name = src.applied.name if src.applied is not None else None
+    readers = {src.command.name: _command_reader(reader, src, model, wheel_params, out)}
+    if src.applied is not None:
+        read = out.applied_reader(reader, src.applied.name)
+        stamps, inputs = out.applied_ns.append, out.applied.append
+
+        def add_applied(t_receive: int, data: bytes) -> None:
+            stamp, _, u0, u1 = read(data)
+            stamps(stamp)
+            inputs((u0, u1))
+        readers[src.applied.name] = add_applied
+    if src.teleport is not None:
+        readers[src.teleport.name] = lambda t_receive, data: _add_teleport(
+            reader, out, t_receive, data)
+    if src.odom is not None:
+        readers[src.odom.name] = out.odometry_reader(reader)
     for topic, t_receive, data in reader.messages(src.names()):
-        if topic == odom_name:
-            out.add_odometry(reader, t_receive, data)
-        elif topic == teleport_name:
-            _add_teleport(reader, out, t_receive, data)
-        elif topic == applied_name:
-            stamp, _, u = out.read_applied(reader, topic, data)
-            out.applied_ns.append(stamp)
-            out.applied.append((u[0], u[1]))
-        else:
-            command(out, t_receive, data)
+        readers[topic](t_receive, data)
     return out
 
 
@@ -145,55 +170,65 @@ def _add_teleport(reader: BagReader, out: Decoded, t_receive: int, data: bytes) 
 
 
 def _command_reader(reader: BagReader, src: Sources, model: str,
-                    wheel_params: Mapping[str, float] | None) -> Any:
-    """Return ``add(out, t_receive, data)`` appending one command of the source's kind."""
+                    wheel_params: Mapping[str, float] | None,
+                    out: Decoded) -> Callable[[int, bytes], None]:
+    """Return ``add(t_receive, data)`` appending one command of the source's kind to ``out``."""
     name = src.command.name
+    receive, stamps, commands = out.cmd_receive.append, out.cmd_stamp.append, out.cmd.append
 
-    def add_applied(out: Decoded, t_receive: int, data: bytes) -> None:
-        stamp, epoch, u = out.read_applied(reader, name, data)  # taken at its tick stamp
-        out.cmd_receive.append(stamp)
-        out.cmd_stamp.append(stamp)
-        out.cmd.append((u[0], u[1]))
-        out.epochs.append(epoch)
+    if src.kind == 'applied':
+        read, epochs = out.applied_reader(reader, name), out.epochs.append
 
-    def add_wheels(out: Decoded, t_receive: int, data: bytes) -> None:
-        values = list(reader.decode(WHEELS, data).data)
-        if len(values) != 2 or not all(math.isfinite(v) for v in values):
-            out.rejected += 1  # the node rejects a wrong length or a NaN / Inf speed
-            return
-        try:
-            u = wheel_speeds_to_input(model, values[0], values[1], wheel_params or {})
-        except (CoreError, KeyError) as err:
-            raise ReplayError(f'{name}: {err}') from None
-        out.cmd_receive.append(t_receive)
-        out.cmd_stamp.append(0)
-        out.cmd.append((float(u[0]), float(u[1])))
+        def add_applied(t_receive: int, data: bytes) -> None:
+            stamp, epoch, u0, u1 = read(data)  # taken at its tick stamp
+            receive(stamp)
+            stamps(stamp)
+            commands((u0, u1))
+            epochs(epoch)
+        return add_applied
 
-    def add_ackermann(out: Decoded, t_receive: int, data: bytes) -> None:
-        msg = reader.decode(ACKERMANN, data)
-        drive = msg.drive
-        values = [drive.steering_angle, drive.steering_angle_velocity, drive.speed,
-                  drive.acceleration, drive.jerk]
-        if not all(math.isfinite(v) for v in values):
-            out.rejected += 1  # as the node: a NaN / Inf in any field
-            return
-        out.cmd_receive.append(t_receive)  # stale ones go with the others (drop_stale)
-        out.cmd_stamp.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-        out.cmd.append((float(drive.speed), float(drive.steering_angle)))
+    if src.kind == 'wheels':
+        def add_wheels(t_receive: int, data: bytes) -> None:
+            values = list(reader.decode(WHEELS, data).data)
+            if len(values) != 2 or not all(math.isfinite(v) for v in values):
+                out.rejected += 1  # the node rejects a wrong length or a NaN / Inf speed
+                return
+            try:
+                u = wheel_speeds_to_input(model, values[0], values[1], wheel_params or {})
+            except (CoreError, KeyError) as err:
+                raise ReplayError(f'{name}: {err}') from None
+            receive(t_receive)
+            stamps(0)
+            commands((float(u[0]), float(u[1])))
+        return add_wheels
+
+    if src.kind == 'ackermann':
+        def add_ackermann(t_receive: int, data: bytes) -> None:
+            msg = reader.decode(ACKERMANN, data)
+            drive = msg.drive
+            values = [drive.steering_angle, drive.steering_angle_velocity, drive.speed,
+                      drive.acceleration, drive.jerk]
+            if not all(math.isfinite(v) for v in values):
+                out.rejected += 1  # as the node: a NaN / Inf in any field
+                return
+            receive(t_receive)  # stale ones go with the others (drop_stale)
+            stamps(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            commands((float(drive.speed), float(drive.steering_angle)))
+        return add_ackermann
 
     stamped = src.command.msgtype == TWIST_STAMPED
+    isfinite = math.isfinite
 
-    def add_twist(out: Decoded, t_receive: int, data: bytes) -> None:
-        stamp, fields = twist_stamped(reader, data) if stamped else (0, twist(reader, data))
-        if not all(math.isfinite(v) for v in fields):
+    def add_twist(t_receive: int, data: bytes) -> None:
+        stamp, fields = (twist_stamped_fields(data) or twist_stamped(reader, data)) if stamped \
+            else (0, twist_fields(data) or twist(reader, data))
+        if not all(map(isfinite, fields)):
             out.rejected += 1
             return
-        out.cmd_receive.append(t_receive)
-        out.cmd_stamp.append(stamp)
-        out.cmd.append((fields[0], fields[5]))
-
-    return {'applied': add_applied, 'wheels': add_wheels, 'ackermann': add_ackermann,
-            'twist': add_twist}[src.kind]
+        receive(t_receive)
+        stamps(stamp)
+        commands((fields[0], fields[5]))
+    return add_twist
 
 
 def odometry(reader: BagReader, data: bytes) -> tuple[int, tuple[float, ...],

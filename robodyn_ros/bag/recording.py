@@ -95,7 +95,8 @@ def load_recording(reader: BagReader, *, command_topic: str | None = None,
                              'compare or tick on')
     notes = check_layout(raw, src)
     clock = align_clocks(raw, src)
-    drop_stale(raw, timeout)
+    if src.kind != 'applied':  # an applied input is taken at its own stamp: never stale
+        drop_stale(raw, timeout)
     rec = assemble(raw, src, clock)
     rec.notes.extend(notes)
     return rec
@@ -138,12 +139,12 @@ def align_clocks(raw: Decoded, src: Sources) -> clocks.ClockCheck:
 
     :raises ReplayError: the clocks differ and the bag does not relate them.
     """
-    check = clocks.check(np.array(raw.odom_receive, dtype=np.int64),
-                         np.array(raw.odom_ns, dtype=np.int64))
+    receive, stamps = (np.array(raw.odom_receive, dtype=np.int64),
+                       np.array(raw.odom_ns, dtype=np.int64))
+    check = clocks.check(receive, stamps)
     if not check.aligned:
         return check
-    align = clocks.Alignment(np.array(raw.odom_receive, dtype=np.int64),
-                             np.array(raw.odom_ns, dtype=np.int64))
+    align = clocks.Alignment(receive, stamps)
     mapped = False
     try:
         if src.kind != 'applied' and raw.cmd_receive:
@@ -171,6 +172,8 @@ def drop_stale(raw: Decoded, timeout: float) -> None:
     """Drop stamped commands stale on arrival (so stale at their tick too: the node drops them)."""
     keep = [i for i, (t, s) in enumerate(zip(raw.cmd_receive, raw.cmd_stamp))
             if not stamp_is_stale(s, t, timeout)]
+    if len(keep) == len(raw.cmd_receive):
+        return
     raw.rejected += len(raw.cmd_receive) - len(keep)
     raw.cmd_receive = [raw.cmd_receive[i] for i in keep]
     raw.cmd_stamp = [raw.cmd_stamp[i] for i in keep]
@@ -224,8 +227,9 @@ def load_odometry(reader: BagReader, *, odom_topic: str = 'odom',
     """
     info = reader.topic(topic_name(odom_topic, robot), (ODOMETRY,))
     raw = Decoded()
+    add = raw.odometry_reader(reader)
     for _, t_receive, data in reader.messages([info.name]):
-        raw.add_odometry(reader, t_receive, data)
+        add(t_receive, data)
     if len(raw.odom_ns) < 2:
         raise BagFormatError(f'{reader.path}: {info.name} holds {len(raw.odom_ns)} message(s); '
                              'an odometry-only check needs at least two')

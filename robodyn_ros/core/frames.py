@@ -26,7 +26,10 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
 
     :raises ValueError: a zero or non-finite quaternion.
     """
-    isfinite = math.isfinite  # four calls, not a generator: read once per odometry message
+    norm2 = x * x + y * y + z * z + w * w
+    if _NORM2_LOW < norm2 < _NORM2_HIGH:  # finite, non-zero, every product in range (below)
+        return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+    isfinite = math.isfinite
     if not (isfinite(x) and isfinite(y) and isfinite(z) and isfinite(w)):
         raise ValueError(f'quaternion ({x}, {y}, {z}, {w}) is not finite')
     largest = max(abs(x), abs(y), abs(z), abs(w))
@@ -43,6 +46,11 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
 # lose precision to underflow (a quaternion in this range is used exactly as given).
 _SAFE_LOW = 2.0 ** -250
 _SAFE_HIGH = 2.0 ** 250
+# The squared norm of every quaternion whose largest component lies well inside that range
+# (2^-245 .. 2^245, rounding included): the first test of quaternion_to_yaw, one comparison
+# for the common case, false for a NaN, an infinity, zero or anything near the limits.
+_NORM2_LOW = 2.0 ** -490
+_NORM2_HIGH = 2.0 ** 490
 
 
 def compose_pose(a, b) -> tuple[float, float, float]:
