@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 import heapq
+from operator import itemgetter
 import os
 from pathlib import Path
 import shutil
@@ -457,7 +458,10 @@ class BagReader:
             conns = [c for c in reader.connections if c.topic in names]
             if conns:
                 streams.append(self._stream(reader, conns))
-        yield from heapq.merge(*streams, key=lambda item: item[1])
+        if len(streams) == 1:  # one storage file: its messages are in time order already
+            yield from streams[0]
+        else:
+            yield from heapq.merge(*streams, key=itemgetter(1))  # by receive time
 
     def _stream(self, reader: Any, conns: list[Connection]) -> Iterator[tuple[str, int, bytes]]:
         try:

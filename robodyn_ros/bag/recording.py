@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from itertools import repeat
 
 import numpy as np
 
@@ -170,10 +171,10 @@ def align_clocks(raw: Decoded, src: Sources) -> clocks.ClockCheck:
 
 def drop_stale(raw: Decoded, timeout: float) -> None:
     """Drop stamped commands stale on arrival (so stale at their tick too: the node drops them)."""
-    keep = [i for i, (t, s) in enumerate(zip(raw.cmd_receive, raw.cmd_stamp))
-            if not stamp_is_stale(s, t, timeout)]
-    if len(keep) == len(raw.cmd_receive):
+    stale = list(map(stamp_is_stale, raw.cmd_stamp, raw.cmd_receive, repeat(timeout)))
+    if not any(stale):
         return
+    keep = [i for i, old in enumerate(stale) if not old]
     raw.rejected += len(raw.cmd_receive) - len(keep)
     raw.cmd_receive = [raw.cmd_receive[i] for i in keep]
     raw.cmd_stamp = [raw.cmd_stamp[i] for i in keep]
@@ -185,13 +186,14 @@ def assemble(raw: Decoded, src: Sources, clock: clocks.ClockCheck) -> Recording:
     order = np.argsort(np.array(raw.odom_ns, dtype=np.int64), kind='stable')
     odom_arr = np.array(raw.odom, dtype=float).reshape(-1, 5)[order]
     cmd_order = np.argsort(np.array(raw.cmd_receive, dtype=np.int64), kind='stable')
-    accept = [s if s != 0 else AT_TICK for s in raw.cmd_stamp]  # a zero stamp counts as now
+    accept = np.array(raw.cmd_stamp, dtype=np.int64)
+    accept[accept == 0] = AT_TICK  # a zero stamp counts as now
     rec = Recording(
         command_topic=src.command.name,
         command_kind=src.kind,
         command_ns=np.array(raw.cmd_receive, dtype=np.int64)[cmd_order],
         command=np.array(raw.cmd, dtype=float).reshape(-1, 2)[cmd_order],
-        accept_ns=np.array(accept, dtype=np.int64)[cmd_order],
+        accept_ns=accept[cmd_order],
         odom_topic=src.odom.name if src.odom is not None else '',
         odom_ns=np.array(raw.odom_ns, dtype=np.int64)[order],
         odom_pose=odom_arr[:, :3],
