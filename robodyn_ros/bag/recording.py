@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from itertools import repeat
 
 import numpy as np
 
@@ -95,7 +96,8 @@ def load_recording(reader: BagReader, *, command_topic: str | None = None,
                              'compare or tick on')
     notes = check_layout(raw, src)
     clock = align_clocks(raw, src)
-    drop_stale(raw, timeout)
+    if src.kind != 'applied':  # an applied input is taken at its own stamp: never stale
+        drop_stale(raw, timeout)
     rec = assemble(raw, src, clock)
     rec.notes.extend(notes)
     return rec
@@ -138,12 +140,12 @@ def align_clocks(raw: Decoded, src: Sources) -> clocks.ClockCheck:
 
     :raises ReplayError: the clocks differ and the bag does not relate them.
     """
-    check = clocks.check(np.array(raw.odom_receive, dtype=np.int64),
-                         np.array(raw.odom_ns, dtype=np.int64))
+    receive, stamps = (np.array(raw.odom_receive, dtype=np.int64),
+                       np.array(raw.odom_ns, dtype=np.int64))
+    check = clocks.check(receive, stamps)
     if not check.aligned:
         return check
-    align = clocks.Alignment(np.array(raw.odom_receive, dtype=np.int64),
-                             np.array(raw.odom_ns, dtype=np.int64))
+    align = clocks.Alignment(receive, stamps)
     mapped = False
     try:
         if src.kind != 'applied' and raw.cmd_receive:
@@ -169,8 +171,10 @@ def align_clocks(raw: Decoded, src: Sources) -> clocks.ClockCheck:
 
 def drop_stale(raw: Decoded, timeout: float) -> None:
     """Drop stamped commands stale on arrival (so stale at their tick too: the node drops them)."""
-    keep = [i for i, (t, s) in enumerate(zip(raw.cmd_receive, raw.cmd_stamp))
-            if not stamp_is_stale(s, t, timeout)]
+    stale = list(map(stamp_is_stale, raw.cmd_stamp, raw.cmd_receive, repeat(timeout)))
+    if not any(stale):
+        return
+    keep = [i for i, old in enumerate(stale) if not old]
     raw.rejected += len(raw.cmd_receive) - len(keep)
     raw.cmd_receive = [raw.cmd_receive[i] for i in keep]
     raw.cmd_stamp = [raw.cmd_stamp[i] for i in keep]
@@ -182,13 +186,14 @@ def assemble(raw: Decoded, src: Sources, clock: clocks.ClockCheck) -> Recording:
     order = np.argsort(np.array(raw.odom_ns, dtype=np.int64), kind='stable')
     odom_arr = np.array(raw.odom, dtype=float).reshape(-1, 5)[order]
     cmd_order = np.argsort(np.array(raw.cmd_receive, dtype=np.int64), kind='stable')
-    accept = [s if s != 0 else AT_TICK for s in raw.cmd_stamp]  # a zero stamp counts as now
+    accept = np.array(raw.cmd_stamp, dtype=np.int64)
+    accept[accept == 0] = AT_TICK  # a zero stamp counts as now
     rec = Recording(
         command_topic=src.command.name,
         command_kind=src.kind,
         command_ns=np.array(raw.cmd_receive, dtype=np.int64)[cmd_order],
         command=np.array(raw.cmd, dtype=float).reshape(-1, 2)[cmd_order],
-        accept_ns=np.array(accept, dtype=np.int64)[cmd_order],
+        accept_ns=accept[cmd_order],
         odom_topic=src.odom.name if src.odom is not None else '',
         odom_ns=np.array(raw.odom_ns, dtype=np.int64)[order],
         odom_pose=odom_arr[:, :3],
@@ -224,8 +229,9 @@ def load_odometry(reader: BagReader, *, odom_topic: str = 'odom',
     """
     info = reader.topic(topic_name(odom_topic, robot), (ODOMETRY,))
     raw = Decoded()
+    add = raw.odometry_reader(reader)
     for _, t_receive, data in reader.messages([info.name]):
-        raw.add_odometry(reader, t_receive, data)
+        add(t_receive, data)
     if len(raw.odom_ns) < 2:
         raise BagFormatError(f'{reader.path}: {info.name} holds {len(raw.odom_ns)} message(s); '
                              'an odometry-only check needs at least two')
