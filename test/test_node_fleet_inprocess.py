@@ -257,3 +257,30 @@ def test_batched_joint_states_are_each_robots_wheels(context):
                                                            abs=1e-12)
     finally:
         node.destroy_node()
+
+
+def test_a_live_add_validates_once_and_keeps_later_sets_checked(context, monkeypatch):
+    """Robots added live declare their parameters without re-validating the fleet each time."""
+    from robodyn_ros.node.fleet import NodeFleet
+    calls = []
+    validate = NodeFleet.validate
+    monkeypatch.setattr(NodeFleet, 'validate',
+                        lambda self, *args: calls.append(args) or validate(self, *args))
+    # A start-up value for a robot not yet listed is kept for when it is added.
+    node = make_node(context, ['a'], model='unicycle', **{'c.initial_pose.x': 2.5})
+    try:
+        result = node.set_parameters([Parameter('robots', value=['a', 'b', 'c'])])[0]
+        assert result.successful, result.reason
+        node.fleet._apply_pending()  # what the next tick does first
+        assert list(node.fleet.robots) == ['a', 'b', 'c']
+        assert len(calls) == 1  # the change of robots, not one per declared parameter
+        assert list(node.fleet.engine['c'].spec.x0) == [2.5, 0.0, 0.0]
+        assert node.has_parameter('b.wheel_radius')  # declared, unset: follows the node
+        # After the add, a set of an added robot's parameter is validated as any other.
+        bad = node.set_parameters([Parameter('b.wheel_radius', value=-1.0)])[0]
+        assert not bad.successful and 'wheel_radius' in bad.reason
+        good = node.set_parameters([Parameter('b.linear.x.max_velocity', value=0.5)])[0]
+        assert good.successful, good.reason
+        assert [p.name for p in calls[-1][1]] == ['b.linear.x.max_velocity']  # validated
+    finally:
+        node.destroy_node()

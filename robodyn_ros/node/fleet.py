@@ -151,6 +151,10 @@ class NodeFleet:
         self.static_tf = StaticTransforms(node)
         self.ticks = 0
         self._pending: dict[str, SimConfig] | None = None
+        # The robots whose per-robot parameters ``_apply_pending`` is declaring, and its thread
+        # (``declaring``).
+        self._declaring: frozenset[str] = frozenset()
+        self._declaring_thread: int | None = None
         self._step_ns: list[int] = []
         self._publish_ns: list[int] = []
         self._cmd_node = make_command_node(node)
@@ -284,6 +288,20 @@ class NodeFleet:
 
     # --- live changes ------------------------------------------------------------------------
 
+    def declaring(self, params: list[Any]) -> bool:
+        """
+        Whether ``params`` are per-robot parameters being declared for robots being added.
+
+        Such a declaration needs no validation: the robot's configuration, its start-up
+        values included, was validated with the change of ``robots`` that added it, and each
+        start-up value is checked as it is declared (``declare_robot``). Validating the whole
+        fleet once per declared parameter made a live add cost robots x parameters
+        validations (40 robots added to 40: 2361 validations, 55 s). Only the declaring thread
+        is answered yes: a parameter set from the services meanwhile is validated as ever.
+        """
+        return (bool(self._declaring) and self._declaring_thread == threading.get_ident()
+                and all(split_robot_param(p.name, self._declaring) is not None for p in params))
+
     def validate(self, cfg: SimConfig, params: list[Any]) -> tuple:
         """
         Validate a live change: the node's new config (``cfg.values`` merged), the changed ones.
@@ -342,10 +360,15 @@ class NodeFleet:
                 return
             for name in [n for n in self.robots if n not in configs]:
                 self._remove(name)
-        for name in configs:
-            if name not in self.robots:
-                # Outside the lock: declaring runs the node's parameter callbacks.
+        added = [name for name in configs if name not in self.robots]
+        # Outside the lock: declaring runs the node's parameter callbacks, which accept these
+        # declarations at once (``declaring``).
+        self._declaring, self._declaring_thread = frozenset(added), threading.get_ident()
+        try:
+            for name in added:
                 self.robot_values.update(declare_robot(node, name))
+        finally:
+            self._declaring, self._declaring_thread = frozenset(), None
         with node.lock:
             for name, cfg in configs.items():
                 if name not in self.robots:

@@ -149,6 +149,8 @@ class SimNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a live change as a whole; apply it at the next tick or refuse it all."""
+        if self.fleet is not None and self.fleet.declaring(params):
+            return SetParametersResult(successful=True)  # validated with the robots' add
         values = dict(self.config.values)
         for param in params:
             if param.name in SPECS:
