@@ -427,3 +427,25 @@ def test_a_fleet_tick_as_arrays_is_its_robots_results_in_the_fleets_order():
     other = FleetEngine()
     with pytest.raises(CoreError, match='another fleet'):
         other.insert('x', fleet['r0'])
+
+
+def test_a_removed_robot_takes_its_counts_off_the_rows_unread():
+    # Counts of robots on rows live in the rows until read: a robot removed after ticks whose
+    # counts nobody read keeps every one of them (steps, limited ticks, a clipped command), as
+    # its twin alone counts them.
+    spec = RobotSpec(model='unicycle', cmd_vel_timeout=0.0,
+                     twist_limits=TwistLimits(linear_upper=0.3))
+    specs = {f'r{i}': RobotSpec(**{**vars(spec), 'x0': (float(i), 0.0, 0.0)}) for i in range(8)}
+    fleet = FleetEngine(specs, min_batch=1, min_rows=1)  # every robot on the rows
+    twin = TickEngine(specs['r3'])
+    fleet['r3'].offer_twist(0.5, 0.2, tick_ns(0))  # clipped to 0.3 m/s on every tick
+    twin.offer_twist(0.5, 0.2, tick_ns(0))
+    for k in range(1, 11):
+        fleet.tick(tick_ns(k))
+        twin.tick(tick_ns(k))
+        assert rows.bound(fleet['r3'])  # a view onto its row (nothing read its counts)
+    removed = fleet.remove('r3')
+    assert (removed.counts.steps, removed.counts.limited_ticks, removed.counts.clipped) == \
+        (10, 10, 1)
+    assert removed.counts == twin.counts
+    assert removed.state == twin.state

@@ -242,6 +242,17 @@ def step_twists(model, x, u, odom, u_measured, blocked, p) -> tuple:
     return twist, odom_twist
 
 
+def step_counts(clipped, fresh) -> tuple:
+    """
+    Return what a step taken adds to the counts: (limited ticks, clipped commands).
+
+    A clipped step counts as a limited tick, and as a clipped command once per command (while
+    its command is fresh). One robot's bools (``TickEngine.count_step``) or, elementwise, a
+    fleet's arrays of the robots that stepped (``core.fleet``'s array path).
+    """
+    return clipped, clipped & fresh
+
+
 def stamp_is_stale(stamp_ns: int, now_ns: int, timeout: float) -> bool:
     """
     Whether a command stamped ``stamp_ns`` is too old to accept at ``now_ns`` (both [ns]).
@@ -644,15 +655,14 @@ class TickEngine:
         """
         Count a step taken (clipped or not); return whether its command was fresh.
 
-        A clipped step counts as a limited tick, and as a clipped command once per command.
-        The fleet's array path calls it too, so both count a step the same way.
+        The rule is ``step_counts``, which the fleet's array path applies to its rows.
         """
         counts = self._counts
         fresh = self._fresh
         if clipped:
-            counts.limited_ticks += 1
-            if fresh:
-                counts.clipped += 1
+            limited, clipped_command = step_counts(True, fresh)
+            counts.limited_ticks += limited
+            counts.clipped += clipped_command
         self._fresh = False
         counts.steps += 1
         return fresh

@@ -49,7 +49,7 @@ import math
 import numpy as np
 
 from .commands import speed_step_acceleration, wheel_speeds, yaw_rate_steering
-from .engine import RobotSpec, TickEngine, TickResult
+from .engine import RobotSpec, step_counts, TickEngine, TickResult
 from .errors import CoreError
 from .integrators import _advance, wrap_angle
 from .limits import limit_input, limit_twist
@@ -529,19 +529,19 @@ class FleetEngine:
             twist = np.column_stack(body_velocity(model, x_new, u, p))
         clip = clipped | twist_clipped
         fresh = rows.fresh & ok
+        limited, clipped_command = step_counts(clip & ok, rows.fresh)
         if every:
             rows.x = x_new.copy()
             rows.u = u.copy()
             rows.ticks += 1
             rows.time += dt
-            rows.limited += clip
         else:
             rows.x = np.where(ok[:, None], x_new, x)
             rows.u = np.where(ok[:, None], u, u_prev)
             rows.ticks += ok
             rows.time = np.where(ok, rows.time + dt, rows.time)
-            rows.limited += clip & ok
-        rows.clipped += clip & fresh
+        rows.limited += limited
+        rows.clipped += clipped_command
         rows.fresh &= ~ok
         rows.steps += ok
         if not every:  # refused: robot by robot, with the refusal's own message

@@ -22,8 +22,9 @@ commands, timeouts) are kept per row and folded into the robot's ``EngineCounts`
 read (``engine.counts``), so ``vars(engine.counts)`` is what the robot alone would count.
 
 ``bind`` takes a plain engine into a row (its values moved into the arrays), ``unbind`` gives
-them back (a robot removed from the fleet, or one that leaves the array path: a footprint,
-odometry errors, a moved map -> odom, a held command of another length). A new ``Rows`` of a
+them back (a robot removed from the fleet, or one that leaves the array path: a footprint, a
+moved map -> odom, a change of method, a held command of another length; a robot with odometry
+errors never takes a row). A new ``Rows`` of a
 group (robots added or removed) takes the rows of robots bound elsewhere array to array.
 Not thread-safe, like the engine.
 """
