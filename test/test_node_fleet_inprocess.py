@@ -79,6 +79,17 @@ class Recorder:
         self.published.append(bytes(data))
 
 
+def record_targets(batch, kind, count):
+    """
+    Replace a fleet batch's targets of one kind with ``count`` recorders; return them.
+
+    Each stands in for a publisher with a matched subscription (what the batch asks).
+    """
+    recorders = [Recorder() for _ in range(count)]
+    setattr(batch, kind, [(lambda: 1, r.publish_raw) for r in recorders])
+    return recorders
+
+
 def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
     # Three robots with different frames (so different message lengths and offsets) and one
     # with the ground truth off: each published ground truth deserialises to the Odometry
@@ -93,9 +104,7 @@ def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
         fleet = node.fleet
         batch = fleet._batch
         assert batch is not None and batch.truth_rows == [0, 1]
-        recorders = [Recorder(), Recorder()]
-        # Each stands in for a publisher with a matched subscription (what the batch asks).
-        batch._truth_targets = [(lambda: 1, r.publish_raw) for r in recorders]
+        recorders = record_targets(batch, '_truth_targets', 2)
         results = []
         tick = fleet.engine.tick
         fleet.engine.tick = lambda t: results.append(tick(t)) or results[-1]
@@ -235,8 +244,7 @@ def test_batched_joint_states_are_each_robots_wheels(context):
         fleet = node.fleet
         batch = fleet._batch
         assert batch is not None and batch._joint_index == [0, 1]
-        recorders = [Recorder(), Recorder()]
-        batch._joint_targets = [(lambda: 1, r.publish_raw) for r in recorders]
+        recorders = record_targets(batch, '_joint_targets', 2)
         t0 = 10 ** 12
         speeds = {'a': (1.0, 2.0), 'b': (-0.5, 0.25)}
         for name, (left, right) in speeds.items():
