@@ -262,9 +262,9 @@ def test_rows_of_one_batch_keep_their_own_timeouts_resets_and_clipping(monkeypat
     taken = []
     original = FleetEngine._tick_rows
 
-    def spy(self, names, *args):
-        taken.append(list(names))
-        return original(self, names, *args)
+    def spy(self, rows, *args):
+        taken.append(list(rows.names))
+        return original(self, rows, *args)
 
     monkeypatch.setattr(FleetEngine, '_tick_rows', spy)
     specs = {f'r{i}': RobotSpec(

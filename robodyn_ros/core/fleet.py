@@ -352,7 +352,7 @@ class FleetEngine:
             step_dt = group_dt if dt is None else dt
             if rows is not None:
                 with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
-                    blocks.append(self._tick_rows(rows.names, rows, method, step_dt, t_ns,
+                    blocks.append(self._tick_rows(rows, method, step_dt, t_ns,
                                                   pending))
             if others:
                 self._tick_group(others, len(names) < self.min_batch, method, step_dt, t_ns,
@@ -422,7 +422,7 @@ class FleetEngine:
                 step, refusal = sim.hold_after_refusal(exc, dt)
             pending.append((name, engine, step, refusal, twist_clipped, timed_out))
 
-    def _tick_rows(self, names: list[str], rows: Rows, method: str, dt: float, t_ns: int,
+    def _tick_rows(self, rows: Rows, method: str, dt: float, t_ns: int,
                    pending: list) -> RowsResult:
         """
         Tick a group's robots held in arrays (``core.rows``): every rule on their rows.
@@ -440,6 +440,7 @@ class FleetEngine:
 
         :returns: the rows' results (the refused robots' are in ``pending``).
         """
+        names = rows.names
         cfg = rows.configure()
         model = rows.model
         mname = model.name

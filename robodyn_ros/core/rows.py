@@ -313,9 +313,9 @@ class _Config:
         self.accel = False
         if any(b is not _NO_TWIST_LIMITS for b in bounds):
             self.bounds = np.array(bounds, dtype=float).T
-            self.accel = bool(np.any(self.bounds[4:] == self.bounds[4:]))
             self.has_rate = np.array([e._twist_limits is not None and e._twist_limits.has_rate
                                       for e in engines])
+            self.accel = bool(self.has_rate.any())
         self.angle = np.array([e._steering == 'angle' for e in engines])
         self.limits_on = np.array([s._limits_on for s in sims])
         self.any_limits = bool(self.limits_on.any())
