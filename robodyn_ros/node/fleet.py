@@ -417,7 +417,6 @@ class NodeFleet:
         for name, result in results.alone.items():  # only these can be refused or blocked
             if result.refusal is not None or result.blocked:
                 warn_step(node, result, self.engine[name].counts.collisions, name)
-        batch = self._covering(stepped, batch)  # None: robot by robot
         if node.middleware_call(self._publish, stamp_ns, stepped, results, wheels, tf_batch,
                                 batch):
             node.middleware_call(self._publish_world, stamp_ns, stepped, results, batch)
@@ -432,12 +431,6 @@ class NodeFleet:
                 results = self.engine.tick(stamp_ns)
                 for _, robot, joint_state in self._joints:
                     joint_state(results[robot.name])
-
-    def _covering(self, stepped: list, batch: FleetOutputs | None) -> FleetOutputs | None:
-        """Return the batch if it renders exactly the robots ``stepped``, else None."""
-        if batch is not None and batch.covers([item[0].outputs for item in stepped]):
-            return batch
-        return None
 
     def _publish(self, stamp_ns: int, stepped: list, results: Any, wheels: list,
                  tf_batch: Any, batch: FleetOutputs | None) -> None:
@@ -455,7 +448,7 @@ class NodeFleet:
         """
         Publish every robot's ground truth and due scan (the others in it as discs).
 
-        The ground truths of the (covering) batch's ``truth_rows`` went out with the batch.
+        The ground truths of the batch's ``truth_rows`` went out with the batch.
         """
         batched = batch.truth_set if batch is not None else frozenset()
         if self.maps.grid is None and len(batched) == len(stepped):

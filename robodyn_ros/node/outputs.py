@@ -405,7 +405,6 @@ class FleetOutputs:
     def __init__(self, outputs: list[RobotOutputs], tf_message: Any,
                  tf_rows: list[bool], truths: list[Any] | None = None) -> None:
         self._outputs = list(outputs)
-        self._size = len(outputs)
         # A robot's map -> odom transform (publish_map_odom_tf) goes robot by robot.
         self.ready = all(o._odom.serialised and o._pose.serialised and o._applied.serialised
                          and o._input.template.ready and o._joints.serialised
@@ -453,11 +452,6 @@ class FleetOutputs:
         if tf_message is not None and self._tf_index:
             self._tf = self._tf_template(tf_message, [outputs[k] for k in self._tf_index])
             self.ready = self._tf is not None
-
-    def covers(self, outputs: list[RobotOutputs]) -> bool:
-        """Whether this renders exactly these robots' outputs, in this order."""
-        return len(outputs) == self._size and all(
-            a is b for a, b in zip(outputs, self._outputs))
 
     @staticmethod
     def _tf_template(tf_message: Any, outputs: list[RobotOutputs]) -> Any:
@@ -525,8 +519,7 @@ class FleetOutputs:
         without asking until the flags are forgotten.
         """
         listened = self._listened[kind]
-        for k, (count, publish_raw), data in zip(range(len(listened)), getattr(self, kind),
-                                                 messages):
+        for k, ((count, publish_raw), data) in enumerate(zip(getattr(self, kind), messages)):
             if listened[k]:
                 publish_raw(data)
             elif count():
@@ -535,11 +528,6 @@ class FleetOutputs:
 
     def _publish_joints(self, sec: int, nanosec: int, wheels: list) -> None:
         """Publish the joint_states (wheel angles, rates) of the robots of ``_joint_index``."""
-        if any(wheel is None for wheel in wheels):  # not integrated this tick: none to send
-            for k, wheel in zip(self._joint_index, wheels):
-                if wheel is not None:
-                    self._outputs[k].publish_joints(sec, nanosec, wheel)
-            return
         angles = np.array([wheel[0] for wheel in wheels], dtype=float).reshape(-1, 2)
         rates = np.array([wheel[1] for wheel in wheels], dtype=float).reshape(-1, 2)
         self._send('_joint_targets', self._joints.render(
