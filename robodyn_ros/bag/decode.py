@@ -92,7 +92,7 @@ class Decoded:
         stamps, receive, rows = self.odom_ns.append, self.odom_receive.append, self.odom.append
 
         def add(t_receive: int, data: bytes) -> None:
-            stamp, pose, twist = odometry_fields(data) or odometry(reader, data)  # (fast first)
+            stamp, pose, twist = odometry_fields(data) or _odometry_msg(reader, data)  # fast first
             stamps(stamp)
             receive(t_receive)
             rows((pose[0], pose[1], quaternion_to_yaw(pose[3], pose[4], pose[5], pose[6]),
@@ -116,7 +116,7 @@ class Decoded:
         keep = self.legacy.setdefault(topic, LegacyLayout()).fields.append
 
         def read_legacy(data: bytes) -> tuple[int, float, float, float]:
-            stamp, fields = twist_stamped_fields(data) or twist_stamped(reader, data)
+            stamp, fields = twist_stamped_fields(data) or _twist_stamped_msg(reader, data)
             keep(fields)
             return stamp, fields[2], fields[3], fields[4]
         return read_legacy
@@ -220,8 +220,8 @@ def _command_reader(reader: BagReader, src: Sources, model: str,
     isfinite = math.isfinite
 
     def add_twist(t_receive: int, data: bytes) -> None:
-        stamp, fields = (twist_stamped_fields(data) or twist_stamped(reader, data)) if stamped \
-            else (0, twist_fields(data) or twist(reader, data))
+        stamp, fields = (twist_stamped_fields(data) or _twist_stamped_msg(reader, data)) \
+            if stamped else (0, twist_fields(data) or _twist_tuple(reader.decode(TWIST, data)))
         if not all(map(isfinite, fields)):
             out.rejected += 1
             return
@@ -234,9 +234,12 @@ def _command_reader(reader: BagReader, src: Sources, model: str,
 def odometry(reader: BagReader, data: bytes) -> tuple[int, tuple[float, ...],
                                                       tuple[float, ...]]:
     """Return (stamp [ns], pose (x, y, z, qx, qy, qz, qw), twist (6 values)) of an Odometry."""
-    fields = odometry_fields(data)
-    if fields is not None:
-        return fields
+    return odometry_fields(data) or _odometry_msg(reader, data)
+
+
+def _odometry_msg(reader: BagReader,
+                  data: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
+    """``odometry`` through the full message decoder (what the fast reader does not take)."""
     msg = reader.decode(ODOMETRY, data)
     p, q, lin, ang = (msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear,
                       msg.twist.twist.angular)
@@ -244,11 +247,8 @@ def odometry(reader: BagReader, data: bytes) -> tuple[int, tuple[float, ...],
             (p.x, p.y, p.z, q.x, q.y, q.z, q.w), (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z))
 
 
-def twist_stamped(reader: BagReader, data: bytes) -> tuple[int, tuple[float, ...]]:
-    """Return (stamp [ns], (lx, ly, lz, ax, ay, az)) of a TwistStamped."""
-    fields = twist_stamped_fields(data)
-    if fields is not None:
-        return fields
+def _twist_stamped_msg(reader: BagReader, data: bytes) -> tuple[int, tuple[float, ...]]:
+    """Return (stamp [ns], (lx, ly, lz, ax, ay, az)) of a TwistStamped (the full decoder)."""
     msg = reader.decode(TWIST_STAMPED, data)
     return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
             _twist_tuple(msg.twist))
@@ -268,12 +268,6 @@ def applied_input(reader: BagReader, topic: str, data: bytes) -> tuple[int, floa
         return parse_applied_input(*row)
     except CoreError as err:
         raise BagFormatError(f'{topic}: {err}') from None
-
-
-def twist(reader: BagReader, data: bytes) -> tuple[float, ...]:
-    """Return (lx, ly, lz, ax, ay, az) of a Twist."""
-    fields = twist_fields(data)
-    return fields if fields is not None else _twist_tuple(reader.decode(TWIST, data))
 
 
 def _twist_tuple(msg: Any) -> tuple[float, ...]:
