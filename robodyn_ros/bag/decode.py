@@ -61,8 +61,7 @@ class LegacyLayout:
     @property
     def twist_only(self) -> bool:
         """Whether the rows are the new node's body twists, with no applied input in them."""
-        return not any(f[2] or f[3] or f[4] for f in self.fields) \
-            and any(f[0] or f[1] or f[5] for f in self.fields)
+        return self.with_input == 0 and self.with_twist > 0
 
 
 @dataclass
