@@ -133,10 +133,8 @@ def replay_fleet(members: Mapping[str, FleetMember], *, start: str = 'auto',
         raise ReplayError(f'tick at t={t_sub * 1e-9:.9f} s: {err}') from None
     if progress is not None:
         progress(len(timeline), len(timeline))
-    return {robot.name: robot.begun.result(
-        period_ns, {'states': robot.states, 'truth': robot.truth, 'inputs': robot.inputs,
-                    'twist': robot.twist, 'change': robot.change}, robot.steps,
-        robot.timed_out_ticks, f'robot {robot.name}: ') for robot in robots}
+    return {robot.name: robot.begun.result(period_ns, robot, f'robot {robot.name}: ')
+            for robot in robots}
 
 
 def _step(fleet: FleetEngine, present: list[_Robot], t_ns: int, dt: float | None,

@@ -42,7 +42,7 @@ comparison with the recording is ``bag.compare``.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 import math
 from typing import Any
@@ -182,13 +182,13 @@ class Begun:
             return np.zeros(0, dtype=np.int64)
         return ticks - np.concatenate([[self.previous], ticks[:-1]]).astype(np.int64)
 
-    def result(self, period_ns: int, rows: Mapping[str, list], steps: int,
-               timed_out_ticks: int, label: str = '') -> ReplayResult:
+    def result(self, period_ns: int, rows: Any, label: str = '') -> ReplayResult:
         """
         Return the ``ReplayResult`` of the replay's rows, one per compared tick.
 
-        :param rows: 'states', 'truth', 'inputs', 'twist' and 'change', each a list (or an
-            array) of one row per compared tick.
+        :param rows: what the loop kept (``_Loop``, a fleet replay's robot): ``states``,
+            ``truth``, ``inputs``, ``twist`` and ``change``, each a list (or an array) of one
+            row per compared tick, and its ``steps`` and ``timed_out_ticks``.
         :param label: put before the error message (``robot tb0: ``).
         :raises ReplayError: the bag's commands exist but the engine applied none.
         """
@@ -206,12 +206,12 @@ class Begun:
             spec=spec, recording=rec, start=self.start, dt=spec.dt,
             t_ns=np.asarray(self.ticks, dtype=np.int64), recorded_pose=rec.odom_pose[first:],
             recorded_twist=rec.odom_twist[first:],
-            state=_rows(rows['states'], model.n_states),
-            u_applied=_rows(rows['inputs'], model.n_inputs), twist=_rows(rows['twist'], 2),
+            state=_rows(rows.states, model.n_states),
+            u_applied=_rows(rows.inputs, model.n_inputs), twist=_rows(rows.twist, 2),
             timeouts=engine.counts.timeouts, resets=self.feed.resets,
-            noise_skip=self.noise_skip, change=_rows(rows['change'], 2),
-            spacing=Spacing.of(self.intervals, period_ns, steps), applied_commands=applied,
-            timed_out_ticks=timed_out_ticks, truth=_rows(rows['truth'], model.n_states),
+            noise_skip=self.noise_skip, change=_rows(rows.change, 2),
+            spacing=Spacing.of(self.intervals, period_ns, rows.steps), applied_commands=applied,
+            timed_out_ticks=rows.timed_out_ticks, truth=_rows(rows.truth, model.n_states),
             collisions=engine.counts.collisions)
 
 
@@ -269,9 +269,7 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
     n_ticks = len(begun.ticks)
     if progress is not None:
         progress(n_ticks, n_ticks)
-    return begun.result(period_ns, {'states': loop.states, 'truth': loop.truth,
-                                    'inputs': loop.inputs, 'twist': loop.twist,
-                                    'change': loop.change}, loop.steps, loop.timed_out_ticks)
+    return begun.result(period_ns, loop)
 
 
 @dataclass
