@@ -23,14 +23,20 @@ from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.dds
 R, B, V, DT = 0.033, 0.16, 0.3, 0.02  # [m], [m], [m/s], [s]
+STEP = 5  # ticks per step request (below the recorder's queue depth of 10)
 
 
 def record_straight_run(bag, batches, sigma):
-    """Record ``batches`` x 50 stepped ticks of diff_drive at V, encoder noise ``sigma``."""
+    """
+    Record ``batches`` x 50 stepped ticks of diff_drive at V, encoder noise ``sigma``.
+
+    Stepped STEP ticks per request, each received before the next: a burst of 50 at once
+    overflowed the recorder's keep-last-10 queues (it lost up to half the ticks).
+    """
     stepped = {'model': 'diff_drive', 'publish_clock': True, 'step_mode': True,
                'cmd_vel_timeout': 0.0, 'publish_joint_states': False, 'publish_scan': False}
     noise = {'odom_noise.wheel_speed_std': sigma, 'odom_noise.seed': 7}
-    with sim_session({**stepped, **noise, 'step_count': 50}, ready_topic=None) as (node, probe):
+    with sim_session({**stepped, **noise, 'step_count': STEP}, ready_topic=None) as (node, probe):
         odom = probe.subscribe('/odom', Odometry)
         probe.wait_until(lambda: probe.node.count_publishers('/odom') > 0, 15.0,
                          'the node to start', detail=node.output)
@@ -46,9 +52,9 @@ def record_straight_run(bag, batches, sigma):
             msg.linear.x = V
             pub.publish(msg)
             deliver(pub)
-            for k in range(1, batches + 1):
+            for k in range(1, batches * 50 // STEP + 1):
                 assert probe.call(Trigger, f'/{NODE_NAME}/step', Trigger.Request()).success
-                probe.wait_until(lambda: len(odom) >= 50 * k, 10.0, f'batch {k}')
+                probe.wait_until(lambda: len(odom) >= STEP * k, 10.0, f'request {k}')
             assert rec.stop() == 0, rec.output()
 
 
