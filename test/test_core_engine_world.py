@@ -162,7 +162,7 @@ def test_two_robots_of_a_fleet_driven_head_on_stop_at_their_footprints():
         'a': RobotSpec(model='unicycle', cmd_vel_timeout=0.0, footprint_radius=r,
                        x0=(0.0, 0.0, 0.0)),
         'b': RobotSpec(model='unicycle', cmd_vel_timeout=0.0, footprint_radius=r,
-                       x0=(2.0, 0.0, math.pi))}, min_batch=1)
+                       x0=(2.0, 0.0, math.pi))})
     for name in fleet:
         fleet[name].offer_twist(v, 0.0, T0)
     for k in range(1, 200):

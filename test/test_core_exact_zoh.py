@@ -160,7 +160,7 @@ def test_double_integrator_exact_is_the_polynomial():
 def test_auto_picks_the_exact_discretisation(name):
     assert default_integrator(name) == 'exact'
     assert integrator_names(name)[0] == 'exact'
-    assert get_model(name).exact is not None and get_model(name).exact_scalar is not None
+    assert get_model(name).exact is not None
     sim = Simulator(name)
     assert sim.method == 'exact'
 

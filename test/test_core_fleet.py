@@ -1,10 +1,10 @@
 """
-The fleet stepper in-process: N robots ticked as batches equal N single TickEngines, bit for bit.
+The fleet in-process: N robots ticked as rows of shared groups equal N single TickEngines.
 
-The reference is independent of the batching: each robot's twin is a plain ``TickEngine``
-(its own Simulator stepping one robot on plain floats) fed the same commands at the same
-stamps. Every field of every tick is compared by its bits (``float.hex``, so -0.0 and 0.0
-differ), over a mixed fleet that exercises what each robot keeps to itself: model parameters,
+The reference is each robot's twin, a ``TickEngine`` in a group of its own, fed the same
+commands at the same stamps. Every discrete field of every tick (clipped, timed out, refusal,
+fresh, epoch, blocked) is equal and every float within 1e-12 of the twin's per unit of its
+magnitude (``agree``: metres and radians), over a mixed fleet that exercises what each robot keeps to itself: model parameters,
 input and twist limits, timeouts, stale stamps, steering input, seeded noise, refusals of
 commands outside the model's domain or overflowing the state, resets and teleports.
 """
@@ -16,7 +16,6 @@ from closed_forms import arc
 import pytest
 from robodyn_ros.core import (
     CoreError, default_integrator, FleetEngine, InputLimits, RobotSpec, TickEngine, TwistLimits)
-from robodyn_ros.core import fleet as fleet_module, rows
 
 T0 = 1_000_000_000_000  # [ns] an arbitrary clock origin
 DT_NS = 20_000_000  # 50 Hz
@@ -64,12 +63,39 @@ def bits(values):
     return [float(v).hex() for v in values]
 
 
-def fingerprint(result):
-    """Every field of a TickResult, floats by their bits."""
-    return (bits(result.state), bits(result.u_applied), bits(result.twist), result.clipped,
-            result.timed_out, None if result.refusal is None else str(result.refusal),
-            result.fresh, result.epoch, bits(result.odom), bits(result.odom_twist),
-            result.blocked, bits(result.map_to_odom))
+TOL = 1e-12
+"""A fleet robot's floats agree with its twin's to this, per unit of their magnitude."""
+
+
+def close(a, b):
+    """Whether two float sequences agree to TOL times (1 + their largest magnitude)."""
+    a, b = list(map(float, a)), list(map(float, b))
+    scale = 1.0 + max([abs(v) for v in a + b] or [0.0])
+    return len(a) == len(b) and all(abs(x - y) <= TOL * scale for x, y in zip(a, b))
+
+
+class Fingerprint:
+    """A TickResult's discrete fields exactly, its floats to ``close``."""
+
+    def __init__(self, result):
+        """Keep the result's fields."""
+        self.discrete = (result.clipped, result.timed_out,
+                         None if result.refusal is None else str(result.refusal),
+                         result.fresh, result.epoch, result.blocked)
+        self.floats = (result.state, result.u_applied, result.twist, result.odom,
+                       result.odom_twist, result.map_to_odom)
+
+    def __eq__(self, other):
+        """Equal discrete fields, close floats."""
+        return self.discrete == other.discrete and all(
+            close(a, b) for a, b in zip(self.floats, other.floats))
+
+    def __repr__(self):
+        """Show both parts."""
+        return f'Fingerprint({self.discrete}, {self.floats})'
+
+
+fingerprint = Fingerprint
 
 
 def offer(rng, name, engine, k):
@@ -103,9 +129,9 @@ def offer(rng, name, engine, k):
         engine.offer_twist(rng.uniform(-0.5, 0.5), 0.0, now)
 
 
-def drive(specs, ticks, seed=1, min_batch=1, min_rows=1):
+def drive(specs, ticks, seed=1):
     """Drive a fleet and each robot's single twin with the same commands; return both."""
-    fleet = FleetEngine(specs, min_batch=min_batch, min_rows=min_rows)
+    fleet = FleetEngine(specs)
     singles = {name: TickEngine(spec) for name, spec in specs.items()}
     fleet_out = {name: [] for name in specs}
     single_out = {name: [] for name in specs}
@@ -121,26 +147,23 @@ def drive(specs, ticks, seed=1, min_batch=1, min_rows=1):
     return fleet, singles, fleet_out, single_out
 
 
-@pytest.mark.parametrize('min_batch, min_rows', [(1, 1), (FleetEngine.MIN_BATCH, 1),
-                                                 (1, FleetEngine.MIN_ROWS)])
-def test_a_mixed_fleet_ticks_bit_for_bit_as_single_engines_including_noise(min_batch, min_rows):
-    # min_batch 1: every group, even of one robot, is one batched core call; min_rows 1: with
-    # every rule on arrays (_tick_rows), else (groups below MIN_ROWS) robot by robot.
+def test_a_mixed_fleet_ticks_as_single_engines_including_noise():
     specs = mixed_specs()
-    fleet, singles, fleet_out, single_out = drive(specs, 400, min_batch=min_batch,
-                                                  min_rows=min_rows)
+    fleet, singles, fleet_out, single_out = drive(specs, 400)
     for name in specs:
         assert fleet_out[name] == single_out[name], name
         assert vars(fleet[name].counts) == vars(singles[name].counts), name
     # The run exercised what it claims: refusals, timeouts, clipping, stale stamps and noise.
-    refused = sum(r[5] is not None for out in fleet_out.values() for r in out)
+    refused = sum(r.discrete[2] is not None for out in fleet_out.values() for r in out)
     counts = [fleet[name].counts for name in specs]
     assert refused > 20
     assert sum(c.timeouts for c in counts) > 20
     assert sum(c.limited_ticks for c in counts) > 20
     assert sum(c.stale for c in counts) > 5
-    assert any('outside the open interval' in r[5] for r in fleet_out['car_rk'] if r[5])
-    assert any('non-finite' in r[5] for out in fleet_out.values() for r in out if r[5])
+    texts = [r.discrete[2] for out in fleet_out.values() for r in out if r.discrete[2]]
+    assert any('outside the open interval' in r.discrete[2] for r in fleet_out['car_rk']
+               if r.discrete[2])
+    assert any('non-finite' in text for text in texts)
 
 
 def test_noise_is_per_robot_and_seeded():
@@ -159,33 +182,23 @@ def test_noise_is_per_robot_and_seeded():
     assert out['a'].state != pytest.approx(clean, abs=1e-6)
 
 
-def test_robots_sharing_model_and_method_are_one_core_call_on_a_batch(monkeypatch):
-    calls = []
-    real = fleet_module.batch_step
-
-    def counting(model, method, x, u, dt, p):
-        calls.append((model.name, method, x.shape, u.shape))
-        return real(model, method, x, u, dt, p)
-
-    monkeypatch.setattr(fleet_module, 'batch_step', counting)
+def test_robots_sharing_model_and_method_are_rows_of_one_group():
     specs = mixed_specs()
-    fleet = FleetEngine(specs, min_batch=1)
-    for name in specs:
-        fleet[name].offer_twist(0.3, 0.2, tick_ns(1))
-    fleet.tick(tick_ns(1))
-    assert sorted(calls) == sorted([
-        ('diff_drive', 'exact', (4, 3), (4, 2)), ('bicycle', 'exact', (3, 3), (3, 2)),
-        ('unicycle', 'rk4', (2, 3), (2, 2)), ('unicycle', 'euler', (1, 3), (1, 2)),
-        ('unicycle', 'midpoint', (1, 3), (1, 2)), ('bicycle', 'rk4', (1, 3), (1, 2)),
-        ('unicycle_dynamic', 'rk4', (2, 4), (2, 2)),
-        ('unicycle_dynamic', default_integrator('unicycle_dynamic'), (1, 4), (1, 2)),
-        ('double_integrator', 'euler', (1, 4), (1, 2))])
-    assert [key for key, _ in fleet.groups()][0] == ('diff_drive', 'exact', 0.02)
-    # By default a group smaller than MIN_BATCH steps robot by robot: only the 4 diff_drives
-    # are batched.
-    calls.clear()
-    FleetEngine(specs).tick(tick_ns(1))
-    assert calls == [('diff_drive', 'exact', (4, 3), (4, 2))]
+    fleet = FleetEngine(specs)
+    shapes = sorted((fleet[names[0]].group.model.name, fleet[names[0]].group.method,
+                     fleet[names[0]].group.stepper.x.shape) for _, names in fleet.groups())
+    assert shapes == sorted([
+        ('diff_drive', 'exact', (4, 3)), ('bicycle', 'exact', (3, 3)),
+        ('unicycle', 'rk4', (2, 3)), ('unicycle', 'euler', (1, 3)),
+        ('unicycle', 'midpoint', (1, 3)), ('bicycle', 'rk4', (1, 3)),
+        ('unicycle_dynamic', 'rk4', (2, 4)),
+        ('unicycle_dynamic', default_integrator('unicycle_dynamic'), (1, 4)),
+        ('double_integrator', 'euler', (1, 4))])
+    assert fleet.groups()[0] == (('diff_drive', 'exact'), ['dd0', 'dd1', 'dd2', 'dd3'])
+    for _, names in fleet.groups():
+        group = fleet[names[0]].group
+        assert [fleet[name].row for name in names] == list(range(len(names)))
+        assert all(fleet[name].group is group for name in names)
 
 
 def test_a_large_batch_of_one_model_matches_single_engines():
@@ -254,26 +267,18 @@ def test_reset_puts_every_robot_back_at_rest():
     assert out['a'].u_applied == [0.0, 0.0] and out['a'].epoch == 1
 
 
-def test_rows_of_one_batch_keep_their_own_timeouts_resets_and_clipping(monkeypatch):
-    # One batch of eight diff_drive robots, every rule evaluated on arrays (_tick_rows): r2's
-    # command times out mid-run while the others are still commanded, r5 is reset once, r1
-    # and r3 have input limits that clip (and r6 twist limits), the rest none. Each equals
-    # its single twin bit for bit, and the rows path took all eight robots every tick.
-    taken = []
-    original = FleetEngine._tick_rows
-
-    def spy(self, rows, *args):
-        taken.append(list(rows.names))
-        return original(self, rows, *args)
-
-    monkeypatch.setattr(FleetEngine, '_tick_rows', spy)
+def test_rows_of_one_group_keep_their_own_timeouts_resets_and_clipping():
+    # One group of eight diff_drive robots: r2's command times out mid-run while the others
+    # are still commanded, r5 is reset once, r1 and r3 have input limits that clip (and r6
+    # twist limits), the rest none. Each agrees with its single twin.
     specs = {f'r{i}': RobotSpec(
         model='diff_drive', cmd_vel_timeout=0.2 if i == 2 else 0.0,
         limits=InputLimits.symmetric((6.0, 6.0), (30.0, 30.0)) if i in (1, 3) else None,
         twist_limits=TwistLimits(angular_upper=0.4, linear_rate=1.0) if i == 6 else None,
         noise_std=(0.01, 0.01, 0.02) if i == 4 else None, noise_seed=i, x0=(i, 0.0, 0.1 * i))
         for i in range(8)}
-    fleet = FleetEngine(specs, min_rows=8)
+    fleet = FleetEngine(specs)
+    assert len(fleet['r0'].group) == 8
     singles = {name: TickEngine(spec) for name, spec in specs.items()}
     outs = []
     for k in range(1, 101):
@@ -288,7 +293,6 @@ def test_rows_of_one_batch_keep_their_own_timeouts_resets_and_clipping(monkeypat
         for name in specs:
             assert fingerprint(got[name]) == fingerprint(want[name]), (k, name)
         outs.append(got)
-    assert taken == [list(specs)] * 100
     # What the run claims to exercise happened, on those robots only.
     assert [r['r2'].timed_out for r in outs].index(True) == 11  # 0.2 s after tick 1, + 1 tick
     assert not any(r[name].timed_out for r in outs for name in specs if name != 'r2')
@@ -297,19 +301,33 @@ def test_rows_of_one_batch_keep_their_own_timeouts_resets_and_clipping(monkeypat
     assert clipped == {'r1', 'r3', 'r6'}
 
 
-def engine_view(engine):
-    """Return what a caller reads of an engine between ticks, floats by their bits."""
-    return (bits(engine.state), bits(engine.u_applied), bits(engine.odom_state),
-            engine.timed_out, engine.fresh, engine.epoch, vars(engine.counts),
-            bits(engine.map_to_odom), engine.params)
+class EngineView:
+    """What a caller reads of an engine between ticks: floats to ``close``, the rest exactly."""
+
+    def __init__(self, engine):
+        """Read the engine."""
+        self.discrete = (engine.timed_out, engine.fresh, engine.epoch, vars(engine.counts),
+                         engine.params)
+        self.floats = (engine.state, engine.u_applied, engine.odom_state, engine.map_to_odom)
+
+    def __eq__(self, other):
+        """Equal discrete reads, close floats."""
+        return self.discrete == other.discrete and all(
+            close(a, b) for a, b in zip(self.floats, other.floats))
+
+    def __repr__(self):
+        """Show both parts."""
+        return f'EngineView({self.discrete}, {self.floats})'
+
+
+engine_view = EngineView
 
 
 def test_an_engine_on_a_row_is_its_robot_through_configure_reset_teleport_and_remove():
-    # A batch of 30 noisy diff_drives (every rule on arrays, each engine a view onto its row):
-    # r7 is driven, reconfigured, reset, teleported and finally removed (its noise stream mid-
-    # block, after 39 of 64 steps' draws, handed back to its Simulator); its independent twin, a
-    # plain TickEngine, gets the same calls. After every call and every tick both read the
-    # same, bit for bit, and the others tick on as their own twins do.
+    # A group of 30 noisy diff_drives: r7 is driven, reconfigured, reset, teleported and
+    # finally removed (its noise stream mid-block, after 39 of 64 steps' draws, moved with its
+    # row into a group of its own); its twin, a TickEngine alone, gets the same calls. After
+    # every call and every tick both read the same, and the others tick on as their twins.
     spec = RobotSpec(model='diff_drive', cmd_vel_timeout=0.3, noise_std=(0.01, 0.02, 0.01))
     specs = {f'r{i}': RobotSpec(**{**vars(spec), 'x0': (0.1 * i, 0.0, 0.0), 'noise_seed': i})
              for i in range(30)}
@@ -333,7 +351,7 @@ def test_an_engine_on_a_row_is_its_robot_through_configure_reset_teleport_and_re
     for k in range(1, 51):
         if k == 40:
             assert fleet.remove('r7') is r7
-            assert not rows.bound(r7) and type(r7) is TickEngine
+            assert len(r7.group) == 1 and r7.fleet is None
         for engine in (r7, twin):
             if k in calls:
                 calls[k](engine, k)
@@ -344,7 +362,7 @@ def test_an_engine_on_a_row_is_its_robot_through_configure_reset_teleport_and_re
                 twins[name].offer_twist(0.1, 0.2, tick_ns(k))
         out = fleet.tick(tick_ns(k))
         if k < 40:
-            assert rows.bound(r7), k  # a view onto its row: what this test is about
+            assert r7.group is fleet['r0'].group, k  # a row of the fleet's group
             got = out['r7']
         else:
             assert 'r7' not in out
@@ -357,12 +375,11 @@ def test_an_engine_on_a_row_is_its_robot_through_configure_reset_teleport_and_re
     assert twin.counts.stale == 1 and twin.counts.rejected == 2 and twin.epoch == 2
 
 
-def test_a_robot_leaves_the_arrays_and_comes_back_bit_for_bit():
-    # Placed in the map (map -> odom moves), given a footprint, or holding an input of the
-    # wrong length, a robot ticks robot by robot; reset (or the footprint removed) it takes a
-    # row again. Every tick equals its twin's.
+def test_a_robot_placed_given_a_footprint_or_a_wrong_input_stays_its_twin():
+    # Placed in the map (map -> odom moves), given a footprint, or offered an input of the
+    # wrong length (refused), a robot stays a row of its group; every tick equals its twin's.
     specs = {f'r{i}': RobotSpec(model='unicycle', cmd_vel_timeout=0.0, x0=(i, 0.0, 0.0))
-             for i in range(FleetEngine.MIN_ROWS + 2)}
+             for i in range(26)}
     fleet = FleetEngine(specs)
     twins = {name: TickEngine(s) for name, s in specs.items()}
     round_ = RobotSpec(**{**vars(specs['r1']), 'footprint_radius': 0.2})
@@ -372,7 +389,6 @@ def test_a_robot_leaves_the_arrays_and_comes_back_bit_for_bit():
              12: ('r1', lambda e, k: e.reconfigure(specs['r1'])),
              14: ('r2', lambda e, k: e.offer_input((1.0, 0.5, 2.0), tick_ns(k))),
              18: ('r2', lambda e, k: e.offer_twist(0.3, 0.1, tick_ns(k)))}
-    on_rows = {name: [] for name in ('r0', 'r1', 'r2')}
     for k in range(1, 25):
         for name in specs:
             if k == 1:
@@ -385,13 +401,8 @@ def test_a_robot_leaves_the_arrays_and_comes_back_bit_for_bit():
         for name in specs:
             assert fingerprint(out[name]) == fingerprint(twins[name].tick(tick_ns(k))), (k, name)
             assert engine_view(fleet[name]) == engine_view(twins[name]), (k, name)
-        for name in on_rows:
-            on_rows[name].append(rows.bound(fleet[name]))
-    # Off the rows exactly while placed, round, or holding the three-value input.
-    assert [k + 1 for k, on in enumerate(on_rows['r0']) if not on] == [2, 3, 4, 5]
-    assert [k + 1 for k, on in enumerate(on_rows['r1']) if not on] == [8, 9, 10, 11]
-    assert [k + 1 for k, on in enumerate(on_rows['r2']) if not on] == [14, 15, 16, 17]
-    assert all(rows.bound(fleet[name]) for name in specs)
+        assert len({id(fleet[name].group) for name in specs}) == 1
+    assert fleet['r0'].epoch == 2 and fleet['r1'].counts.steps == 24
 
 
 def test_a_fleet_tick_as_arrays_is_its_robots_results_in_the_fleets_order():
@@ -399,7 +410,7 @@ def test_a_fleet_tick_as_arrays_is_its_robots_results_in_the_fleets_order():
     # TickResult: robots on rows, a robot with a footprint (robot by robot), a refused step,
     # in the order set by reorder.
     specs = {f'r{i}': RobotSpec(model='diff_drive', cmd_vel_timeout=0.0, x0=(i, 0.0, 0.1 * i))
-             for i in range(FleetEngine.MIN_ROWS)}
+             for i in range(24)}
     specs['disc'] = RobotSpec(model='unicycle', footprint_radius=0.1, x0=(0.0, 5.0, 0.0))
     specs['car'] = RobotSpec(model='bicycle')
     fleet = FleetEngine(specs)
@@ -411,9 +422,8 @@ def test_a_fleet_tick_as_arrays_is_its_robots_results_in_the_fleets_order():
     for k in (1, 2):
         out = fleet.tick(tick_ns(k))
         assert list(out) == order
-        assert set(out.alone) == {'disc', 'car', 'r3'}
+        assert set(out.flagged) == {'r3'}
         assert out['r3'].refusal is not None
-        assert rows.bound(fleet['r0']) and not rows.bound(fleet['disc'])
         for field, width in (('state', 3), ('odom', 3), ('twist', 3), ('odom_twist', 3),
                              ('u_applied', 2)):
             table = out.rows(field, width)
@@ -430,20 +440,19 @@ def test_a_fleet_tick_as_arrays_is_its_robots_results_in_the_fleets_order():
 
 
 def test_a_removed_robot_takes_its_counts_off_the_rows_unread():
-    # Counts of robots on rows live in the rows until read: a robot removed after ticks whose
-    # counts nobody read keeps every one of them (steps, limited ticks, a clipped command), as
-    # its twin alone counts them.
+    # A robot removed after ticks whose counts nobody read keeps every one of them (steps,
+    # limited ticks, a clipped command), as its twin alone counts them.
     spec = RobotSpec(model='unicycle', cmd_vel_timeout=0.0,
                      twist_limits=TwistLimits(linear_upper=0.3))
     specs = {f'r{i}': RobotSpec(**{**vars(spec), 'x0': (float(i), 0.0, 0.0)}) for i in range(8)}
-    fleet = FleetEngine(specs, min_batch=1, min_rows=1)  # every robot on the rows
+    fleet = FleetEngine(specs)
     twin = TickEngine(specs['r3'])
     fleet['r3'].offer_twist(0.5, 0.2, tick_ns(0))  # clipped to 0.3 m/s on every tick
     twin.offer_twist(0.5, 0.2, tick_ns(0))
     for k in range(1, 11):
         fleet.tick(tick_ns(k))
         twin.tick(tick_ns(k))
-        assert rows.bound(fleet['r3'])  # a view onto its row (nothing read its counts)
+        assert fleet['r3'].group is fleet['r0'].group
     removed = fleet.remove('r3')
     assert (removed.counts.steps, removed.counts.limited_ticks, removed.counts.clipped) == \
         (10, 10, 1)

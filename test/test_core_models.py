@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 from robodyn_ros.core import (
-    body_velocity, body_velocity_scalar, CoreError, CountingRhs, get_model, integrator_names,
+    body_velocity, CoreError, CountingRhs, get_model, integrator_names,
     MODELS, resolve_params, rollout, step, wrap_angle)
 
 X0 = (0.4, -1.3, 2.9)  # [m, m, rad], close to the wrap so every long run crosses it
@@ -256,12 +256,13 @@ def test_body_velocity():
 
 
 @pytest.mark.parametrize('name', list(MODELS))
-def test_body_velocity_scalar_is_bit_identical(name):
-    # The node's plain-float path against the vectorised function, sign of zero included.
+def test_body_velocity_of_one_robot_is_its_row_of_a_batch(name):
+    # One state against the same state in a batch of 200, sign of zero included.
     model = MODELS[name]
     p = resolve_params(model, None)
     rng = np.random.default_rng(7)
     special = [0.0, -0.0, 1e-300, -2.5, 3.0]
+    xs, us = [], []
     for _ in range(200):
         x = rng.normal(size=model.n_states).tolist()
         u = rng.normal(size=model.n_inputs).tolist()
@@ -270,13 +271,14 @@ def test_body_velocity_scalar_is_bit_identical(name):
         if _ % 10 == 0:
             x = [special[(_ // 10 + i) % 5] for i in range(model.n_states)]
             u = [special[(_ // 10 + 2 + i) % 5] for i in range(model.n_inputs)]
-        expected = [float(c) for c in body_velocity(name, np.array(x), np.array(u), p)]
-        got = body_velocity_scalar(name, x, u, p)
-        assert [c.hex() for c in got] == [c.hex() for c in expected]
-        assert all(type(c) is float for c in got)
-        assert body_velocity_scalar(model, x, u, p) == got
+        xs.append(x)
+        us.append(u)
+    batch = np.column_stack(body_velocity(model, np.array(xs), np.array(us), p))
+    for x, u, row in zip(xs, us, batch):
+        got = [float(c) for c in body_velocity(name, np.array(x), np.array(u), p)]
+        assert [c.hex() for c in got] == [float(c).hex() for c in row]
     with pytest.raises(CoreError):
-        body_velocity_scalar('tank', [0.0] * 3, [0.0] * 2, p)
+        body_velocity('tank', [0.0] * 3, [0.0] * 2, p)
 
 
 def test_counting_rhs_counts_the_evaluations_of_each_method():

@@ -10,11 +10,11 @@ import math
 import numpy as np
 
 from .errors import CoreError
-from .models import body_velocity_scalar, get_model, MODELS
+from .models import bicycle_yaw_rate, body_velocity, get_model, MODELS
 
 __all__ = ['twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
            'STEERING_INPUTS', 'COMMAND_BOUND', 'wheel_speeds', 'yaw_rate_steering',
-           'speed_step_acceleration', 'twist_mapping_is_constant']
+           'map_twist', 'twist_mapping_is_constant']
 
 STEERING_INPUTS = ('yaw_rate', 'angle')
 """How a Twist's angular.z drives the bicycle: as a yaw rate, or directly as the angle phi."""
@@ -30,12 +30,12 @@ smallest wheel radius (1e-6 m) is 1e12 rad/s, over the shortest tick (1 ms) 1e9 
 _MAX_STEER = math.nextafter(0.5 * math.pi, 0.0)  # [rad], largest float below pi/2
 
 
-def wheel_speeds(v: float, omega: float, p: Mapping[str, float]) -> tuple[float, float]:
+def wheel_speeds(v, omega, p: Mapping):
     """
     Differential-drive inverse kinematics: (v [m/s], omega [rad/s]) -> (omega_l, omega_r).
 
     omega_l = (v - omega L/2) / r, omega_r = (v + omega L/2) / r [rad/s]; the one place these
-    are written (the forward map is ``models.wheel_twist``).
+    are written (the forward map is ``models.wheel_twist``). Floats or arrays.
     """
     r = p['wheel_radius']
     half_track = 0.5 * p['wheel_separation']
@@ -47,25 +47,13 @@ def yaw_rate_steering(linear_x, angular_z, wheelbase, phi_prev):
     Return the bicycle's steering angle for a yaw-rate twist: phi = atan(omega L / v) [rad].
 
     The steering_controllers_library rule: ``phi_prev`` is held when v == 0; atan of a huge
-    ratio rounds to pi/2, where tan(phi) is meaningless, so phi stays just inside it. Floats,
-    or arrays (elementwise through libm's atan, as for one robot: numpy's SIMD arctan may
-    differ in the last bit).
+    ratio rounds to pi/2, where tan(phi) is meaningless, so phi stays just inside it. Arrays
+    (elementwise) or floats.
     """
-    if isinstance(linear_x, np.ndarray):
-        shape = np.broadcast_shapes(*(np.shape(a) for a in (linear_x, angular_z, wheelbase,
-                                                            phi_prev)))
-        rows = zip(*(np.broadcast_to(a, shape).tolist() for a in (linear_x, angular_z,
-                                                                  wheelbase, phi_prev)))
-        return np.array([yaw_rate_steering(*row) for row in rows], dtype=float).reshape(shape)
-    if linear_x == 0.0:
-        return phi_prev
-    phi = math.atan(angular_z * wheelbase / linear_x)
-    return max(-_MAX_STEER, min(_MAX_STEER, phi))
-
-
-def speed_step_acceleration(linear_x, speed, dt):
-    """Return the acceleration [m/s^2] reaching ``linear_x`` from ``speed`` in one step dt."""
-    return (linear_x - speed) / dt
+    with np.errstate(divide='ignore', invalid='ignore'):
+        phi = np.clip(np.arctan(angular_z * wheelbase / np.where(linear_x == 0.0, 1.0, linear_x)),
+                      -_MAX_STEER, _MAX_STEER)
+    return np.where(linear_x == 0.0, phi_prev, phi)
 
 
 def twist_mapping_is_constant(model, steering_input='yaw_rate') -> bool:
@@ -73,67 +61,76 @@ def twist_mapping_is_constant(model, steering_input='yaw_rate') -> bool:
     Whether ``twist_to_input`` reads the command alone (not the state, the last input or dt).
 
     From the model's own declaration (``Model.twist_reads``, ``Model.angle_steering``): true
-    for the unicycle, diff_drive and the bicycle steered by angle; the bicycle's yaw-rate rule
-    holds the last steering angle at v = 0, the dynamic models reach a speed from the current
-    one. ``TickEngine.run`` maps such a held twist once, not at every step.
+    for the unicycle, diff_drive and the bicycle steered by angle.
     """
     model = get_model(model)
     return not model.twist_reads or (model.angle_steering and steering_input == 'angle')
 
 
+def map_twist(model, linear_x, angular_z, p, x, u_prev, angle, dt):
+    """
+    Model inputs (K, m) for twists (K,) of robots with states (K, n), last inputs (K, m).
+
+    The one mapping of a twist to a model input, on arrays:
+
+    - unicycle: (v, omega) = (linear_x, angular_z).
+    - diff_drive: inverse wheel kinematics (``wheel_speeds``), (omega_r, omega_l).
+    - bicycle: phi = atan(omega L / v) (``yaw_rate_steering``, holding the last phi at
+      v == 0), or angular_z as phi itself where ``angle`` (K,) is set.
+    - unicycle_dynamic: (omega, a) = (angular_z, (linear_x - v) / dt), the acceleration that
+      reaches the commanded speed in one step (limits are applied afterwards).
+    - double_integrator: the world-frame acceleration reaching the commanded body-frame
+      velocity (heading from the current velocity direction, +x at rest) in one step.
+
+    ``p`` maps each parameter to a float or a (K,) array; ``dt`` a float or (K,).
+    """
+    name = model.name
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        if name == 'unicycle':
+            return np.stack((linear_x, angular_z), axis=1)
+        if name == 'diff_drive':
+            omega_l, omega_r = wheel_speeds(linear_x, angular_z, p)
+            return np.stack(np.broadcast_arrays(omega_r, omega_l), axis=1)
+        if name == 'bicycle':
+            phi = np.where(angle, angular_z,
+                           yaw_rate_steering(linear_x, angular_z, p['wheelbase'], u_prev[:, 1]))
+            return np.stack((linear_x, phi), axis=1)
+        if name == 'unicycle_dynamic':
+            return np.stack((angular_z, (linear_x - x[:, 3]) / dt), axis=1)
+        vx, vy = x[:, 2], x[:, 3]
+        speed = np.hypot(vx, vy)
+        moving = speed > 0.0
+        safe = np.where(moving, speed, 1.0)
+        c, s = np.where(moving, vx / safe, 1.0), np.where(moving, vy / safe, 0.0)
+        return np.stack(((linear_x * c - vx) / dt, (linear_x * s - vy) / dt), axis=1)
+
+
 def twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, steering_input='yaw_rate',
                    dt=None):
     """
-    Model input for a body-frame twist command (linear.x [m/s], angular.z [rad/s]).
-
-    - unicycle: (v, omega) = (linear_x, angular_z).
-    - diff_drive: inverse wheel kinematics omega_r = (v + omega L/2) / r,
-      omega_l = (v - omega L/2) / r.
-    - bicycle: phi = atan(omega L / v) (the steering_controllers_library rule), holding
-      u_prev's phi when v == 0 (or the ratio is not finite); with steering_input='angle',
-      angular_z is phi itself.
-    - unicycle_dynamic: (omega, a) = (angular_z, (linear_x - v) / dt), the acceleration that
-      reaches the commanded speed in one step (limits are applied afterwards).
-    - double_integrator: world-frame acceleration reaching the commanded body-frame velocity
-      (heading taken from the current velocity direction, 0 at rest) in one step.
-
-    :returns: The input, a float64 array of shape (m,).
+    Model input (m,) for one body-frame twist command (``map_twist`` on one row).
 
     :raises CoreError: non-finite command, unknown steering_input, missing dt where needed.
     """
     model = get_model(model)
-    linear_x = float(linear_x)
-    angular_z = float(angular_z)
+    linear_x, angular_z = float(linear_x), float(angular_z)
     if not (math.isfinite(linear_x) and math.isfinite(angular_z)):
         raise CoreError(f'twist command is not finite: linear.x={linear_x}, '
                         f'angular.z={angular_z}')
-    name = model.name
-    if name == 'unicycle':
-        return np.array([linear_x, angular_z])
-    if name == 'diff_drive':
-        omega_l, omega_r = wheel_speeds(linear_x, angular_z, p)
-        return np.array([omega_r, omega_l])
-    if name == 'bicycle':
-        if steering_input == 'angle':
-            phi = angular_z
-        elif steering_input == 'yaw_rate':
-            phi = yaw_rate_steering(linear_x, angular_z, p['wheelbase'],
-                                    float(u_prev[1]) if u_prev is not None else 0.0)
-        else:
-            raise CoreError(f'unknown steering_input {steering_input!r}; expected one of '
-                            f'{", ".join(STEERING_INPUTS)}')
-        return np.array([linear_x, phi])
-    if dt is None or not (math.isfinite(float(dt)) and float(dt) > 0.0):
-        raise CoreError(f'model {name!r} needs dt > 0 [s] to turn a velocity command into an '
-                        f'acceleration, got {dt!r}')
-    dt = float(dt)
-    if name == 'unicycle_dynamic':
-        return np.array([angular_z, speed_step_acceleration(linear_x, float(state[3]), dt)])
-    # double_integrator: body-frame forward velocity command along the current velocity.
-    vx, vy = float(state[2]), float(state[3])
-    speed = math.hypot(vx, vy)
-    c, s = (vx / speed, vy / speed) if speed > 0.0 else (1.0, 0.0)
-    return np.array([(linear_x * c - vx) / dt, (linear_x * s - vy) / dt])
+    if steering_input not in STEERING_INPUTS:
+        raise CoreError(f'unknown steering_input {steering_input!r}; expected one of '
+                        f'{", ".join(STEERING_INPUTS)}')
+    if 'dt' in model.twist_reads and model.name != 'bicycle' and (
+            dt is None or not (math.isfinite(float(dt)) and float(dt) > 0.0)):
+        raise CoreError(f'model {model.name!r} needs dt > 0 [s] to turn a velocity command into '
+                        f'an acceleration, got {dt!r}')
+    x = np.zeros((1, model.n_states)) if state is None else \
+        np.asarray(state, dtype=float).reshape(1, -1)
+    u = np.zeros((1, model.n_inputs)) if u_prev is None else \
+        np.asarray(u_prev, dtype=float).reshape(1, -1)
+    return map_twist(model, np.array([linear_x]), np.array([angular_z]), p, x, u,
+                     np.array([steering_input == 'angle']),
+                     1.0 if dt is None else float(dt))[0]
 
 
 def limited_twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, twist_limits=None,
@@ -141,23 +138,21 @@ def limited_twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, twis
     """
     Apply a twist's limits, then map it with ``twist_to_input``: what one tick does.
 
-    The node's tick and the offline replay both call this, so a replay of raw cmd_vel limits
-    exactly as the node did. The acceleration bounds of ``twist_limits`` act relative to the
-    previously applied body twist, read from ``u_prev`` by the model's forward kinematics
-    (``models.body_velocity_scalar``; for diff_drive ``models.wheel_twist`` of the applied
-    wheel speeds, so wheel limits that cut the last step are accounted for).
+    The acceleration bounds of ``twist_limits`` act relative to the previously applied body
+    twist, read from ``u_prev`` by the model's forward kinematics (``models.body_velocity``).
 
     :param twist_limits: a ``limits.TwistLimits`` (None: no twist limits).
-    :returns: (u, twist_clipped): the input (before the input limits, which
-        ``Simulator.step`` applies) and whether the twist limits changed the command.
+    :returns: (u, twist_clipped): the input (before the input limits) and whether the twist
+        limits changed the command.
     :raises CoreError: as ``twist_to_input``.
     """
     clipped = False
+    model = get_model(model)
     if twist_limits is not None:
         prev = None
         if u_prev is not None and twist_limits.has_rate:
-            v_prev, _, omega_prev = body_velocity_scalar(
-                get_model(model), state, [float(c) for c in u_prev], p)
+            v_prev, _, omega_prev = body_velocity(model, np.asarray(state, dtype=float),
+                                                  np.asarray(u_prev, dtype=float), p)
             prev = (float(v_prev), float(omega_prev))
         linear_x, angular_z, clipped = twist_limits.apply(float(linear_x), float(angular_z),
                                                           prev, dt)
@@ -199,7 +194,7 @@ def wheel_rates(model, x, u, p):
         v, omega = float(u[0]), float(u[1])
     elif name == 'bicycle':
         v = float(u[0])
-        omega = v * math.tan(float(u[1])) / p['wheelbase']
+        omega = float(bicycle_yaw_rate(np.asarray(u, dtype=float), p))
     elif name == 'unicycle_dynamic':
         v, omega = float(x[3]), float(u[0])
     else:

@@ -278,15 +278,11 @@ def step(model, x, u, dt, p=None, method=None, *, t=0.0, rtol=None, atol=None):
     dt = check_dt(dt)
     t = check_time(t)
     try:
-        if method == 'exact' and x.ndim == 1 and model.exact_scalar is not None \
-                and not model.time_varying:
-            x_next = np.array(model.exact_scalar(x.tolist(), u.tolist(), dt, p))
-        else:
-            with np.errstate(over='ignore', invalid='ignore'):
-                x_next = _advance(model, method, x, u, dt, p, t, tolerances)
+        with np.errstate(over='ignore', invalid='ignore'):
+            x_next = _advance(model, method, x, u, dt, p, t, tolerances)
     except CoreError:
         raise
-    except (ValueError, OverflowError):  # math.sin(inf) for an overflowing omega dt
+    except (ValueError, OverflowError):  # a user model's math.sin(inf)
         x_next = np.array(math.nan)
     if not np.isfinite(x_next).all():
         raise CoreError(f'integration with {method!r} over dt={dt} s produced a non-finite '

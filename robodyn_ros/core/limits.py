@@ -14,7 +14,7 @@ import numpy as np
 from .errors import CoreError
 from .models import get_model
 
-__all__ = ['InputLimits', 'TwistLimits', 'apply_limits', 'apply_limits_scalar',
+__all__ = ['InputLimits', 'TwistLimits', 'apply_limits',
            'validate_limits', 'clip', 'limit_input', 'limit_twist']
 
 _NAN = float('nan')
@@ -158,23 +158,10 @@ def limit_input(value, prev, lower, upper, rate, dt):
     Apply one input component's limits: the rate limit relative to ``prev``, then the bounds.
 
     A NaN rate or bound is off (NaN limits of the rate give NaN bounds: no clip). Floats or
-    arrays (elementwise), the rule of both ``apply_limits_scalar`` and the fleet's batch.
+    arrays (elementwise), the rule of ``simulator.Stepper``.
     """
     value = clip(value, prev - rate * dt, prev + rate * dt)
     return clip(value, lower, upper)
-
-
-def apply_limits_scalar(limits, u_cmd, u_prev, dt):
-    """Apply validated limits like apply_limits, on lists of floats (the single-robot hot path)."""
-    u = list(u_cmd)
-    clipped = False
-    for j, value in enumerate(u):
-        value = limit_input(value, u_prev[j], limits.lower[j], limits.upper[j], limits.rate[j],
-                            dt)
-        if value != u[j]:
-            clipped = True
-            u[j] = value
-    return u, clipped
 
 
 def limit_twist(linear_x, angular_z, prev_linear, prev_angular, dt, bounds):

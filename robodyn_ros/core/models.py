@@ -39,9 +39,9 @@ import numpy as np
 from .errors import CoreError
 
 __all__ = [
-    'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'body_velocity_scalar',
+    'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity',
     'resolve_params',
-    'validate_params', 'arc_displacement', 'arc_step_scalar', 'diff_drive_twist',
+    'validate_params', 'arc_displacement', 'diff_drive_twist',
     'bicycle_yaw_rate', 'cos_sin', 'sinc_g', 'Constraint', 'CountingRhs',
 ]
 
@@ -88,8 +88,6 @@ class Model:
     :ivar input_domain: open interval (lower, upper) of physically meaningful values per input
         (e.g. a steering angle below pi/2); inputs outside it are rejected.
     :ivar description: one line for documentation and help texts.
-    :ivar exact_scalar: the same closed form on plain lists of floats for one robot,
-        ``exact_scalar(x_list, u_list, dt, p) -> list`` (the per-tick hot path), or None.
     :ivar constraints: every Pfaffian constraint of the model (``Constraint`` tuples), the
         no-slip one (``constraint``) first; the bicycle adds its steered front wheel.
     :ivar time_varying: True for a system x' = f(t, x, u, p) whose right-hand side depends
@@ -117,7 +115,6 @@ class Model:
     constraint: Optional[ConstraintFunction] = None
     input_domain: tuple = field(default=())
     description: str = ''
-    exact_scalar: Optional[Callable] = None
     time_varying: bool = False
     constraints: tuple = ()
     twist_reads: tuple = ('state', 'last_input', 'dt')
@@ -232,34 +229,23 @@ def arc_displacement(theta, v, omega, dt):
     """
     a = omega * dt
     small = np.abs(a) < _SERIES_THRESHOLD
-    a2 = a * a
-    s_series = dt * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0))
-    c_series = dt * a * (0.5 - a2 / 24.0 * (1.0 - a2 / 30.0))
-    omega_safe = np.where(small, 1.0, omega)
-    s_arc = np.sin(a) / omega_safe
+    series = np.any(small)
+    if series:
+        a2 = a * a
+        s_series = dt * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0))
+        c_series = dt * a * (0.5 - a2 / 24.0 * (1.0 - a2 / 30.0))
+        omega_safe = np.where(small, 1.0, omega)
+    else:
+        omega_safe = omega
+    s = np.sin(a) / omega_safe
     half = np.sin(0.5 * a)
-    c_arc = 2.0 * half * half / omega_safe
-    s = np.where(small, s_series, s_arc)
-    c = np.where(small, c_series, c_arc)
+    c = 2.0 * half * half / omega_safe
+    if series:
+        s = np.where(small, s_series, s)
+        c = np.where(small, c_series, c)
     cos_t = np.cos(theta)
     sin_t = np.sin(theta)
     return v * (s * cos_t - c * sin_t), v * (s * sin_t + c * cos_t), a
-
-
-def arc_step_scalar(x: float, y: float, theta: float, v: float, omega: float, dt: float):
-    """Exact arc step on plain floats (the single-robot hot path); same formulas as above."""
-    a = omega * dt
-    if -_SERIES_THRESHOLD < a < _SERIES_THRESHOLD:
-        a2 = a * a
-        s = dt * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0))
-        c = dt * a * (0.5 - a2 / 24.0 * (1.0 - a2 / 30.0))
-    else:
-        s = math.sin(a) / omega
-        half = math.sin(0.5 * a)
-        c = 2.0 * half * half / omega
-    cos_t = math.cos(theta)
-    sin_t = math.sin(theta)
-    return x + v * (s * cos_t - c * sin_t), y + v * (s * sin_t + c * cos_t), theta + a
 
 
 def _no_slip(x, x_dot, p):
@@ -382,19 +368,6 @@ def sinc_g(h):
     return sinc, g
 
 
-def _sinc_g_scalar(h):
-    """``sinc_g`` on one float (the single-robot hot path), the same formulas."""
-    h2 = h * h
-    sin_h = math.sin(h)
-    sinc = 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0) if -_SINC_SERIES < h < _SINC_SERIES \
-        else sin_h / h
-    if -_G_SERIES < h < _G_SERIES:
-        g = 0.5 * h * _horner(_G_COEFFS, h2)
-    else:
-        g = (sin_h - h * math.cos(h)) / (2.0 * h2)
-    return sinc, g
-
-
 def _unicycle_dynamic_exact(x, u, dt, p):
     theta, v = x[..., 2], x[..., 3]
     omega, a = u[..., 0], u[..., 1]
@@ -406,19 +379,6 @@ def _unicycle_dynamic_exact(x, u, dt, p):
     c, s = np.cos(mid), np.sin(mid)
     return _pack(x, x[..., 0] + (along * c - across * s), x[..., 1] + (along * s + across * c),
                  theta + omega * dt, v + a * dt)
-
-
-def _unicycle_dynamic_exact_scalar(x, u, dt, p):
-    theta, v = x[2], x[3]
-    omega, a = u[0], u[1]
-    h = (0.5 * dt) * omega
-    sinc, g = _sinc_g_scalar(h)
-    along = dt * (v + (0.5 * dt) * a) * sinc
-    across = (dt * dt) * a * g
-    mid = theta + h
-    c, s = math.cos(mid), math.sin(mid)
-    return [x[0] + (along * c - across * s), x[1] + (along * s + across * c),
-            theta + omega * dt, v + a * dt]
 
 
 # --- planar double integrator: x = (x, y, v_x, v_y), u = (a_x, a_y) -------------------------
@@ -434,30 +394,6 @@ def _double_integrator_exact(x, u, dt, p):
                  x[..., 2] + dt * u[..., 0], x[..., 3] + dt * u[..., 1])
 
 
-def _double_integrator_exact_scalar(x, u, dt, p):
-    half = 0.5 * dt
-    return [x[0] + dt * (x[2] + half * u[0]), x[1] + dt * (x[3] + half * u[1]),
-            x[2] + dt * u[0], x[3] + dt * u[1]]
-
-
-# Plain-float exact steps for the single-robot hot path (Simulator, step):
-# (state list, input list, dt, p) -> new state list; same formulas as the array versions.
-
-
-def _unicycle_exact_scalar(x, u, dt, p):
-    return list(arc_step_scalar(x[0], x[1], x[2], u[0], u[1], dt))
-
-
-def _diff_drive_exact_scalar(x, u, dt, p):
-    v, omega = wheel_twist(u[0], u[1], p)
-    return list(arc_step_scalar(x[0], x[1], x[2], v, omega, dt))
-
-
-def _bicycle_exact_scalar(x, u, dt, p):
-    omega = u[0] * math.tan(u[1]) / p['wheelbase']
-    return list(arc_step_scalar(x[0], x[1], x[2], u[0], omega, dt))
-
-
 _HALF_PI = 0.5 * math.pi
 _FREE = (-math.inf, math.inf)
 
@@ -469,7 +405,6 @@ MODELS = {
         param_defaults={},
         f=_unicycle_f, exact=_unicycle_exact, heading_index=2, constraint=_no_slip,
         constraints=_NO_SLIP,
-        exact_scalar=_unicycle_exact_scalar,
         input_domain=(_FREE, _FREE), twist_reads=(),
         description='kinematic unicycle: forward speed and yaw rate'),
     'diff_drive': Model(
@@ -480,7 +415,6 @@ MODELS = {
         param_defaults={'wheel_radius': 0.033, 'wheel_separation': 0.160},
         f=_diff_drive_f, exact=_diff_drive_exact, heading_index=2, constraint=_no_slip,
         constraints=_NO_SLIP,
-        exact_scalar=_diff_drive_exact_scalar,
         input_domain=(_FREE, _FREE), twist_reads=(),
         description='differential drive: right and left wheel speeds'),
     'bicycle': Model(
@@ -492,7 +426,6 @@ MODELS = {
         f=_bicycle_f, exact=_bicycle_exact, heading_index=2, constraint=_no_slip,
         constraints=(Constraint('rear_wheel', _no_slip_constraint),
                      Constraint('front_wheel', bicycle_front_wheel, needs_input=True)),
-        exact_scalar=_bicycle_exact_scalar,
         input_domain=(_FREE, (-_HALF_PI, _HALF_PI)),
         # The yaw-rate rule holds the last steering angle at v = 0.
         twist_reads=('last_input',), angle_steering=True,
@@ -503,7 +436,7 @@ MODELS = {
         input_names=('omega', 'a'), input_units=('rad/s', 'm/s^2'),
         param_defaults={},
         f=_unicycle_dynamic_f, exact=_unicycle_dynamic_exact, heading_index=2,
-        constraint=_no_slip, exact_scalar=_unicycle_dynamic_exact_scalar, constraints=_NO_SLIP,
+        constraint=_no_slip, constraints=_NO_SLIP,
         input_domain=(_FREE, _FREE),
         description='dynamically extended unicycle: yaw rate and acceleration'),
     'double_integrator': Model(
@@ -512,7 +445,7 @@ MODELS = {
         input_names=('a_x', 'a_y'), input_units=('m/s^2', 'm/s^2'),
         param_defaults={},
         f=_double_integrator_f, exact=_double_integrator_exact, heading_index=None,
-        constraint=None, exact_scalar=_double_integrator_exact_scalar,
+        constraint=None,
         input_domain=(_FREE, _FREE),
         description='planar double integrator: world-frame accelerations'),
 }
@@ -602,29 +535,3 @@ def body_velocity(model, x, u, p):
     if name == 'unicycle_dynamic':
         return zero + x[..., 3], zero, zero + u[..., 0]
     return zero + x[..., 2], zero + x[..., 3], zero
-
-
-def body_velocity_scalar(model, x, u, p):
-    """
-    ``body_velocity`` for one robot on plain floats (the per-tick hot path of the node).
-
-    ``x`` and ``u`` are sequences of floats, ``p`` the model's complete parameter dict (as
-    ``resolve_params`` returns it). The same floating-point operations in the same order as
-    the array version, so the result is bit-identical to ``float(c) for c in
-    body_velocity(model, x, u, p)``, including the sign of zero (``0.0 + v`` stands for the
-    array version's ``zeros + v``, which turns -0.0 into 0.0).
-    """
-    name = model.name if isinstance(model, Model) else model
-    if name == 'unicycle':
-        return 0.0 + u[0], 0.0, 0.0 + u[1]
-    if name == 'diff_drive':
-        v, omega = wheel_twist(u[0], u[1], p)
-        return 0.0 + v, 0.0, 0.0 + omega
-    if name == 'bicycle':
-        # np.tan, not math.tan: the array version's libm (or SIMD) tan, for the same bits.
-        return 0.0 + u[0], 0.0, 0.0 + float(u[0] * np.tan(u[1]) / p['wheelbase'])
-    if name == 'unicycle_dynamic':
-        return 0.0 + x[3], 0.0, 0.0 + u[0]
-    if name == 'double_integrator':
-        return 0.0 + x[2], 0.0 + x[3], 0.0
-    raise CoreError(f'unknown model {name!r}; expected one of {", ".join(MODELS)}')

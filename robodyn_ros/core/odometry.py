@@ -26,11 +26,10 @@ from typing import Optional
 import numpy as np
 
 from .errors import CoreError
-from .frames import compose_pose, invert_pose
+from .integrators import wrap_angle
 from .models import get_model
-from .simulator import Simulator
 
-__all__ = ['EncoderNoise', 'validate_encoder_noise', 'WheelOdometry']
+__all__ = ['EncoderNoise', 'validate_encoder_noise', 'measure_rows', 'in_odom_rows']
 
 
 @dataclass(frozen=True)
@@ -57,17 +56,22 @@ class EncoderNoise:
         return np.random.default_rng(self.seed)
 
     def measure(self, u, dt: float, rng: np.random.Generator) -> list:
-        """
-        Return the measured input of a tick of dt [s] over which u was applied.
+        """Return one tick's measured input (``measure_rows`` on one row)."""
+        std = np.array([self.std])
+        draw = rng.standard_normal((1, len(self.std))) if (std > 0.0).any() else 0.0
+        return measure_rows(np.array([u], dtype=float), np.array([dt]), std,
+                            np.array([self.scale]), draw)[0].tolist()
 
-        Draws from rng only if some std is positive (one draw of shape (m,)).
-        """
-        out = [(1.0 + e) * float(v) for v, e in zip(u, self.scale)]
-        if any(s > 0.0 for s in self.std):
-            draw = rng.standard_normal(len(out)).tolist()
-            k = 1.0 / math.sqrt(dt)
-            out = [v + s * k * d for v, s, d in zip(out, self.std, draw)]
-        return out
+
+def measure_rows(u, dt, std, scale, draw):
+    """
+    Return the measured inputs of rows (K, m) applied over steps dt (K,) [s].
+
+    ``u_measured = (1 + scale) u + std / sqrt(dt) * draw``, std and scale (K, m), draw the
+    rows' standard normal draws (K, m) (0 where no std is on): the one measurement formula.
+    """
+    out = (1.0 + scale) * u
+    return out + std / np.sqrt(np.reshape(dt, (-1, 1))) * draw
 
 
 def validate_encoder_noise(model, std=None, scale=None, seed=None) -> EncoderNoise:
@@ -104,90 +108,16 @@ def validate_encoder_noise(model, std=None, scale=None, seed=None) -> EncoderNoi
     return EncoderNoise(out[0], out[1], seed)
 
 
-class WheelOdometry:
+def in_odom_rows(x, map_to_odom):
     """
-    A robot's wheel odometry beside its true state: the odom-frame pose and map -> odom.
+    Return map-frame states (K, n) in the odom frame: ``map_to_odom^-1 ⊕ x`` on the pose.
 
-    The true state (``Simulator`` of the tick engine) is in the map frame. The odometry is
-    ``map_to_odom^-1 ⊕ truth`` while the encoder errors are off (so with map -> odom the
-    identity it is the true state, bit for bit), else its own integration of the measured
-    inputs with the same model and method, starting where the truth was. Only the pose (x, y,
-    yaw) is transformed; further state components (a speed) are copied.
-
-    :param model: registry name; :param method: integrator; :param params: model parameters.
-    :param noise: the EncoderNoise (``validate_encoder_noise``).
+    Components after the pose (a speed) are copied.
     """
-
-    def __init__(self, model, method, params, noise: EncoderNoise):
-        self.noise = noise
-        self._rng = noise.generator()
-        self._sim = Simulator(model, method, params) if noise.active else None
-        self.map_to_odom = (0.0, 0.0, 0.0)
-
-    @property
-    def drifts(self) -> bool:
-        """Whether the odometry integrates measured inputs (encoder errors on)."""
-        return self._sim is not None
-
-    def set_params(self, params) -> None:
-        """Take new model parameters (the nominal geometry the odometry integrates with)."""
-        if self._sim is not None:
-            self._sim.set_params(params)
-
-    def in_odom(self, x_map) -> list:
-        """Return a map-frame state in the odom frame."""
-        x = list(x_map)
-        if self.map_to_odom == (0.0, 0.0, 0.0):
-            return x
-        return list(compose_pose(invert_pose(self.map_to_odom), x[:3])) + x[3:]
-
-    def in_map(self, x_odom) -> list:
-        """Return an odom-frame state in the map frame."""
-        x = list(x_odom)
-        if self.map_to_odom == (0.0, 0.0, 0.0):
-            return x
-        return list(compose_pose(self.map_to_odom, x[:3])) + x[3:]
-
-    def start(self, x_map, *, keep_map_to_odom: bool = False) -> list:
-        """
-        Start the odometry where the robot truly is (at rest); return the odom-frame state.
-
-        map -> odom becomes the identity unless kept (a teleport in the odom frame keeps it).
-        """
-        if not keep_map_to_odom:
-            self.map_to_odom = (0.0, 0.0, 0.0)
-        x = self.in_odom(x_map)
-        if self._sim is not None:
-            self._sim.reset(x)
-        return x
-
-    def place(self, x_map, x_map_before) -> None:
-        """
-        Move map -> odom only: the robot is (now) at ``x_map``, was at ``x_map_before``.
-
-        What a localizer's correction (or initialpose in the map frame) does: the odom-frame
-        pose stays what it was (REP-105: odom is continuous), map -> odom = truth ⊕ odom^-1.
-        """
-        odom = self.state(x_map_before)
-        self.map_to_odom = compose_pose(list(x_map)[:3], invert_pose(odom[:3]))
-
-    def update(self, x_map, u_applied, dt: float, moved: bool = True):
-        """
-        Advance one tick: return (odom-frame state, measured input).
-
-        ``moved`` False (a step the world refused): the wheels did not turn, the odometry
-        stays; the measurement noise is drawn all the same, so the stream does not depend on
-        collisions.
-        """
-        if self._sim is None:
-            if self.map_to_odom == (0.0, 0.0, 0.0):  # in_odom, without the call (per tick)
-                return list(x_map), list(u_applied)
-            return self.in_odom(x_map), list(u_applied)
-        u = self.noise.measure(u_applied, dt, self._rng)
-        if moved:
-            self._sim.step_or_hold(u, dt)
-        return self._sim.state.tolist(), u
-
-    def state(self, x_map) -> list:
-        """Return the odom-frame state for the current true state."""
-        return self.in_odom(x_map) if self._sim is None else self._sim.state.tolist()
+    c, s = np.cos(map_to_odom[:, 2]), np.sin(map_to_odom[:, 2])
+    dx, dy = x[:, 0] - map_to_odom[:, 0], x[:, 1] - map_to_odom[:, 1]
+    out = x.copy()
+    out[:, 0] = c * dx + s * dy
+    out[:, 1] = -s * dx + c * dy
+    out[:, 2] = wrap_angle(x[:, 2] - map_to_odom[:, 2])
+    return out

@@ -1,11 +1,15 @@
 """
-The per-tick stepper the node's timer and the offline replay both call, and the command hold.
+The step and the command hold on arrays: one row per robot.
 
-``Simulator.step`` runs: limits (rate relative to the previously applied input, then bounds)
--> integrate with the chosen method -> add process noise (one draw per step) -> wrap heading.
-It is deterministic: the same seed and the same (command, dt) sequence give bit-identical
-states. For a single robot the exact discretisations run on plain floats (no array
-allocation), the other methods through the generic numpy integrators.
+``Stepper`` holds N robots of one model and method: state ``x`` (N, n), applied input ``u``
+(N, m), tick counts and times (N,), parameters as (N,) arrays, input limits as (N, m) arrays
+(NaN = off), process-noise std (N, n) and one seeded generator per row. ``Stepper.step`` is the
+one step rule: limits (rate relative to the applied input, then bounds) -> the model's input
+domain -> integrate -> refuse a non-finite result -> noise (one draw per row stepped) -> heading
+wrap -> commit. With ``fallback`` a refused row steps under its last applied input instead,
+and holds its state if that is refused too. ``Holds`` is the zero-order hold with a timeout on
+the same rows. ``Simulator`` and ``CommandHold`` are one-row views of them, for a notebook, a
+test or a replay of one robot.
 """
 
 import math
@@ -14,52 +18,40 @@ import numpy as np
 
 from .errors import CoreError
 from .integrators import _advance, check_dt, resolve_method, wrap_angle
-from .limits import apply_limits_scalar, validate_limits
+from .limits import limit_input, validate_limits
 from .models import get_model, resolve_params
 from .noise import validate_noise_std
 
-__all__ = ['Simulator', 'StepResult', 'CommandHold', 'NS_PER_S', 'tick_period_ns', 'hold_expiry',
-           'noise_increment']
+__all__ = ['Stepper', 'Holds', 'Simulator', 'StepResult', 'CommandHold', 'NS_PER_S',
+           'tick_period_ns', 'float_list']
 
 NS_PER_S = 1_000_000_000
 
 NOISE_BLOCK = 64
-"""Steps of noise a Simulator draws from its generator at once (``Simulator.noise_draw``)."""
+"""Steps of noise a row draws from its generator at once (the same values as step by step)."""
 
-# Values float() would take but that are not numbers here (the string '0.5', True).
 _NOT_NUMBERS = (str, bytes, bool, np.bool_)
 
 
-def _float_list(values, n, what, model, names) -> list:
+def float_list(values, n, what, model, names) -> list:
     """
     Return values as a list of n floats (``names`` label them in the message, for ``model``).
 
     :raises CoreError: not a sequence of n numbers (a string, booleans, the wrong length).
     """
-    out = None
-    if type(values) is tuple or type(values) is list:  # the per-tick case: floats already
-        out = list(values)
-        for v in out:
-            if type(v) is not float:
-                out = None
-                break
     try:
-        if out is not None:
-            pass
-        elif isinstance(values, np.ndarray):  # one dtype check, not one per element
+        if isinstance(values, np.ndarray):
             if values.dtype.kind not in 'iuf' or values.ndim != 1:
                 raise TypeError
-            out = values.astype(float, copy=False).tolist()
+            out = values.astype(float).tolist()
         else:
             if isinstance(values, _NOT_NUMBERS):
                 raise TypeError
             out = []
             for v in values:
-                if type(v) is not float:
-                    if isinstance(v, _NOT_NUMBERS):
-                        raise TypeError
-                    v = float(v)
-                out.append(v)
+                if isinstance(v, _NOT_NUMBERS):
+                    raise TypeError
+                out.append(float(v))
     except (TypeError, ValueError):
         raise CoreError(f'{what} must be a sequence of {n} numbers, got {values!r}') from None
     if len(out) != n:
@@ -72,9 +64,6 @@ def tick_period_ns(publish_rate: float) -> int:
     """
     Return the tick period dt [ns] for a tick rate [Hz], rounded to a whole ns.
 
-    The node's drivers (wall clock and simulated time) and the offline replay all stamp
-    ticks on this grid.
-
     :raises ValueError: the rate is not a finite positive number.
     """
     rate = float(publish_rate)
@@ -83,79 +72,332 @@ def tick_period_ns(publish_rate: float) -> int:
     return max(1, round(NS_PER_S / rate))
 
 
-def hold_expiry(age, timeout, expired_after):
+def _seed(seed):
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                             or seed < 0):
+        raise CoreError(f'noise seed must be a non-negative integer or None, got {seed!r}')
+    return seed
+
+
+class Stepper:
     """
-    Apply the hold's timeout rule to a held command of ``age`` [s] (``CommandHold.current``).
+    N robots of one model and method: state, applied input, limits and noise as rows.
 
-    :param timeout: [s] (<= 0: disabled).
-    :param expired_after: the age fixed by the first tick past the timeout, NaN while none.
-    :returns: (expired_after, timed_out): a timeout is fixed by the first age beyond it and
-        then final (a later change of ``timeout`` does not restart the robot). Floats for one
-        command, arrays (elementwise) for a batch (``core.fleet``).
+    Rows are added with ``add`` and moved between steppers with ``take``; each setter checks
+    its value before it changes anything (CoreError with the reason).
     """
-    fix = (expired_after != expired_after) & (timeout > 0.0) & (age > timeout)
-    if isinstance(fix, np.ndarray):
-        expired_after = np.where(fix, timeout, expired_after)
-    elif fix:
-        expired_after = timeout
-    return expired_after, (expired_after == expired_after) & (age > expired_after)
 
+    def __init__(self, model, method=None) -> None:
+        self.model = get_model(model)
+        self.method = resolve_method(self.model, method)
+        n, m = self.model.n_states, self.model.n_inputs
+        self.x = np.zeros((0, n))
+        self.u = np.zeros((0, m))
+        self.ticks = np.zeros(0, dtype=np.int64)
+        self.time = np.zeros(0)
+        self.params = {key: np.zeros(0) for key in self.model.param_defaults}
+        self.lower = np.zeros((0, m))
+        self.upper = np.zeros((0, m))
+        self.rate = np.zeros((0, m))
+        self.noise_std = np.zeros((0, n))
+        self.limits: list = []  # the InputLimits of each row, as given
+        self.seeds: list = []
+        self.rngs: list = []
+        self.draws: list = []  # each row's block of noise draws (NOISE_BLOCK, n)
+        self.cursor = np.zeros(0, dtype=np.int64)
+        self._domain = [(j, lo, hi) for j, (lo, hi) in enumerate(self.model.input_domain)
+                        if lo != -math.inf or hi != math.inf]
+        self._flags()
 
-def noise_increment(x, std, scale, draw):
-    """Return a state component (or array) plus its noise: ``x + std * sqrt(dt) * draw``."""
-    return x + std * scale * draw
+    def __len__(self) -> int:
+        """Return the number of rows."""
+        return len(self.x)
+
+    def _flags(self) -> None:
+        self.limited = bool(np.isfinite(self.lower).any() or np.isfinite(self.upper).any()
+                            or np.isfinite(self.rate).any())
+        self.noisy_mask = (self.noise_std > 0.0).any(axis=1)
+        self.noisy = np.flatnonzero(self.noisy_mask)
+        self.uniform = {key: v[0] if len(v) and (v == v[0]).all() else v
+                        for key, v in self.params.items()}
+        if len(self.x) == 0:
+            self.uniform = {key: 0.0 for key in self.params}
+
+    # --- rows ------------------------------------------------------------------------------
+
+    def add(self, params=None, limits=None, noise_std=None, seed=None, x0=None) -> int:
+        """Append a row at ``x0`` (zeros if None) at rest; return its index."""
+        model = self.model
+        p = resolve_params(model, params)
+        limits = validate_limits(model, limits)
+        std = validate_noise_std(model, noise_std)
+        seed = _seed(seed)
+        x = self.check_state(x0, 'x0')
+        self.x = np.vstack((self.x, [x]))
+        self.u = np.vstack((self.u, np.zeros((1, model.n_inputs))))
+        self.ticks = np.append(self.ticks, 0)
+        self.time = np.append(self.time, 0.0)
+        self.params = {key: np.append(v, p[key]) for key, v in self.params.items()}
+        self.lower = np.vstack((self.lower, [limits.lower]))
+        self.upper = np.vstack((self.upper, [limits.upper]))
+        self.rate = np.vstack((self.rate, [limits.rate]))
+        self.noise_std = np.vstack((self.noise_std, [std]))
+        self.limits.append(limits)
+        self.seeds.append(seed)
+        self.rngs.append(np.random.default_rng(seed))
+        self.draws.append(None)
+        self.cursor = np.append(self.cursor, NOISE_BLOCK)
+        self._flags()
+        return len(self.x) - 1
+
+    _ROWS = ('x', 'u', 'ticks', 'time', 'lower', 'upper', 'rate', 'noise_std', 'cursor')
+    _LISTS = ('limits', 'seeds', 'rngs', 'draws')
+
+    def take(self, other: 'Stepper', k: int) -> int:
+        """Move row k of ``other`` (same model and method) here, as it is; return its index."""
+        for name in self._ROWS:
+            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name)[k:k + 1])))
+        for name in self._LISTS:
+            getattr(self, name).append(getattr(other, name)[k])
+        self.params = {key: np.append(v, other.params[key][k]) for key, v in self.params.items()}
+        other.remove(k)
+        self._flags()
+        return len(self.x) - 1
+
+    def remove(self, k: int) -> None:
+        """Delete row k (the rows after it move up by one)."""
+        for name in self._ROWS:
+            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
+        for name in self._LISTS:
+            del getattr(self, name)[k]
+        self.params = {key: np.delete(v, k) for key, v in self.params.items()}
+        self._flags()
+
+    def check_state(self, x, what='x') -> list:
+        """Return a state as floats, heading wrapped; zeros for None (CoreError if invalid)."""
+        model = self.model
+        if x is None:
+            return [0.0] * model.n_states
+        values = float_list(x, model.n_states, what, model, model.state_names)
+        if not all(math.isfinite(v) for v in values):
+            raise CoreError(f'{what} is not finite: {values}')
+        if model.heading_index is not None:
+            values[model.heading_index] = wrap_angle(values[model.heading_index])
+        return values
+
+    def check_input(self, u, what='u') -> list:
+        """Return an input as finite floats (CoreError if not)."""
+        model = self.model
+        values = float_list(u, model.n_inputs, what, model, model.input_names)
+        if not all(math.isfinite(v) for v in values):
+            raise CoreError(f'{what} is not finite: {values}')
+        return values
+
+    def row_params(self, k: int) -> dict:
+        """Return row k's model parameters."""
+        return {key: float(v[k]) for key, v in self.params.items()}
+
+    def reset(self, k: int, x0=None) -> None:
+        """Put row k at ``x0`` (zeros if None), input zero, tick count and time 0; noise goes on."""
+        self.x[k] = self.check_state(x0, 'x0')
+        self.u[k] = 0.0
+        self.ticks[k] = 0
+        self.time[k] = 0.0
+
+    def set_state(self, k: int, x) -> None:
+        """Set row k's state, keeping input, tick count, time and noise stream."""
+        model = self.model
+        values = float_list(x, model.n_states, 'x', model, model.state_names)
+        if not all(math.isfinite(v) for v in values):
+            raise CoreError(f'x is not finite: {values}')
+        self.x[k] = values
+
+    def set_u_applied(self, k: int, u) -> None:
+        """Set the input row k's next rate limits start from."""
+        self.u[k] = self.check_input(u)
+
+    def set_params(self, k: int, params) -> None:
+        """Update some or all of row k's model parameters."""
+        p = resolve_params(self.model, {**self.row_params(k), **(params or {})})
+        for key, v in self.params.items():
+            v[k] = p[key]
+        self._flags()
+
+    def set_limits(self, k: int, limits) -> None:
+        """Replace row k's input limits (None: none)."""
+        limits = validate_limits(self.model, limits)
+        self.limits[k] = limits
+        self.lower[k], self.upper[k], self.rate[k] = limits.lower, limits.upper, limits.rate
+        self._flags()
+
+    def set_noise_std(self, k: int, std) -> None:
+        """Replace row k's noise std (None: none); its generator's stream goes on."""
+        self.noise_std[k] = validate_noise_std(self.model, std)
+        self._flags()
+
+    def reseed(self, k: int, seed) -> None:
+        """Restart row k's noise generator from a seed."""
+        self.seeds[k] = _seed(seed)
+        self.rngs[k] = np.random.default_rng(seed)
+        self.draws[k] = None
+        self.cursor[k] = NOISE_BLOCK
+
+    def noise(self, rows: np.ndarray) -> np.ndarray:
+        """Return the next step's standard normal draw of each row in ``rows``, (K, n)."""
+        cursor = self.cursor[rows]
+        for i in np.flatnonzero(cursor == NOISE_BLOCK).tolist():
+            k = int(rows[i])
+            self.draws[k] = self.rngs[k].standard_normal((NOISE_BLOCK, self.model.n_states))
+            cursor[i] = 0
+        self.cursor[rows] = cursor + 1
+        return np.array([self.draws[k][c] for k, c in zip(rows.tolist(), cursor.tolist())])
+
+    # --- the step --------------------------------------------------------------------------
+
+    def integrate(self, x, u, dt, params, t=0.0) -> np.ndarray:
+        """Return states (K, n) one step of dt (a float or (K,)) under inputs (K, m) takes."""
+        if isinstance(dt, np.ndarray) and self.method != 'exact':
+            dt = dt[:, None]
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+            return _advance(self.model, self.method, x, u, dt, params, t)
+
+    def step(self, u_cmd: np.ndarray, dt, rows=None, fallback=False, reasons=None) -> tuple:
+        """
+        Step rows (all, or the index array ``rows``) by dt under commands (K, m).
+
+        :param dt: [s] a float, or (K,) per row.
+        :param fallback: a refused row steps under its last applied input, else holds.
+        :param reasons: a dict that takes, for each refused row i of the K, its CoreError.
+        :returns: (clipped (K,), refused (K,)): whether the limits changed the command
+            applied, whether the command was refused (then the row did what ``fallback``
+            says, or nothing).
+        """
+        every = rows is None
+        x = self.x if every else self.x[rows]
+        u_prev = self.u if every else self.u[rows]
+        k_rows = np.arange(len(x)) if every else rows
+        if every:
+            params = self.uniform
+        else:
+            params = {key: v if not isinstance(v, np.ndarray) else v[rows]
+                      for key, v in self.uniform.items()}
+        x_new, u, clipped, ok = self._try(x, u_prev, u_cmd, dt, params, k_rows, rows)
+        refused = ~ok
+        all_moved = not refused.any()
+        if all_moved:
+            moved = ok
+        else:
+            if reasons is not None:
+                for i in np.flatnonzero(refused).tolist():
+                    reasons[i] = self.refusal(int(k_rows[i]), u_cmd[i],
+                                              dt[i] if isinstance(dt, np.ndarray) else dt)
+            moved = ok.copy()
+            r = np.flatnonzero(refused)
+            if fallback:
+                sub = {key: v[r] if isinstance(v, np.ndarray) else v for key, v in params.items()}
+                x_b, u_b, clipped_b, ok_b = self._try(
+                    x[r], u_prev[r], u_prev[r], dt[r] if isinstance(dt, np.ndarray) else dt, sub,
+                    k_rows[r], r if every else rows[r])
+                x_new[r] = np.where(ok_b[:, None], x_b, x[r])
+                u[r] = np.where(ok_b[:, None], u_b, u_prev[r])
+                clipped[r] = clipped_b & ok_b
+                moved[r] = ok_b
+            else:
+                x_new[r] = x[r]
+                u[r] = u_prev[r]
+                clipped[r] = False
+            all_moved = bool(moved.all())
+        step_time = dt if all_moved else np.where(moved, dt, 0.0)
+        if every:
+            self.x, self.u = x_new, u
+            self.ticks += 1 if all_moved else moved
+            self.time += step_time
+        else:
+            self.x[rows], self.u[rows] = x_new, u
+            self.ticks[rows] += 1 if all_moved else moved
+            self.time[rows] += step_time
+        return clipped, refused
+
+    def _try(self, x, u_prev, u_cmd, dt, params, k_rows, rows) -> tuple:
+        """One step's rules without committing: (x_new, u, clipped, ok)."""
+        ok = np.isfinite(u_cmd).all(axis=1)
+        u = u_cmd
+        if self.limited:
+            lower = self.lower if rows is None else self.lower[rows]
+            upper = self.upper if rows is None else self.upper[rows]
+            rate = self.rate if rows is None else self.rate[rows]
+            u = limit_input(u_cmd, u_prev, lower, upper, rate,
+                            dt[:, None] if isinstance(dt, np.ndarray) else dt)
+            clipped = (u != u_cmd).any(axis=1)
+        else:
+            clipped = np.zeros(len(u), dtype=bool)
+        for j, lo, hi in self._domain:
+            ok &= (lo < u[:, j]) & (u[:, j] < hi)
+        t = self.time[k_rows] if self.model.time_varying else 0.0
+        if self.model.time_varying and len(t) == 1:
+            t = float(t[0])
+        x_new = self.integrate(x, u, dt, params, t)
+        finite = np.isfinite(x_new).all(axis=1)
+        ok &= finite
+        if len(self.noisy):
+            at = np.flatnonzero(ok & self.noisy_mask[k_rows])
+            noisy = k_rows[at]
+            if len(noisy):
+                scale = np.sqrt(dt[at] if isinstance(dt, np.ndarray) else dt)
+                x_new[at] += self.noise_std[noisy] * np.reshape(scale, (-1, 1)) * \
+                    self.noise(noisy)
+                ok &= np.isfinite(x_new).all(axis=1)
+        hi = self.model.heading_index
+        if hi is not None:
+            theta = x_new[:, hi]
+            if ((theta > math.pi) | (theta <= -math.pi)).any():
+                with np.errstate(invalid='ignore'):
+                    x_new[:, hi] = wrap_angle(theta)
+        return x_new, u if u is not u_cmd else u.copy(), clipped, ok
+
+    def refusal(self, k: int, u_cmd, dt) -> CoreError:
+        """Return why row k's command was refused (the message of ``Simulator.step``)."""
+        model = self.model
+        u = list(map(float, u_cmd))
+        if not all(math.isfinite(v) for v in u):
+            return CoreError(f'command is not finite: {u}')
+        lim = limit_input(np.array(u), self.u[k], self.lower[k], self.upper[k], self.rate[k],
+                          float(dt)).tolist()
+        for j, lo, hi in self._domain:
+            if not lo < lim[j] < hi:
+                return CoreError(f'input {model.input_names[j]!r} = {lim[j]} outside the open '
+                                 f'interval ({lo:.6g}, {hi:.6g}) {model.input_units[j]}')
+        return CoreError(f'step with {self.method!r} over dt={float(dt)} s produced a '
+                         f'non-finite state from {self.x[k].tolist()} under input {lim}')
 
 
 class StepResult:
-    """
-    Outcome of one Simulator.step: ``state``, ``u_applied`` (arrays) and ``clipped``.
+    """Outcome of one Simulator.step: ``state``, ``u_applied`` (arrays) and ``clipped``."""
 
-    Unpacks and indexes like the tuple ``(state, u_applied, clipped)``. The two arrays are
-    built when first read: building them costs a third of a step, and the per-tick callers
-    (the tick engine, hence the node and the replay) read the plain floats
-    (``state_list``, ``u_applied_list``) instead.
-    """
-
-    __slots__ = ('_x', '_u', 'clipped', '_state', '_u_applied')
+    __slots__ = ('state', 'u_applied', 'clipped')
 
     def __init__(self, state, u_applied, clipped: bool) -> None:
-        """Keep the state and input (sequences of floats, not changed afterwards)."""
-        self._x = state
-        self._u = u_applied
-        self.clipped = clipped  # whether the limits changed the command
-        self._state = None
-        self._u_applied = None
-
-    @property
-    def state(self) -> np.ndarray:
-        """State after the step, heading in (-pi, pi]."""
-        if self._state is None:
-            self._state = np.array(self._x, dtype=float)
-        return self._state
-
-    @property
-    def u_applied(self) -> np.ndarray:
-        """Input actually applied over the step (after limits)."""
-        if self._u_applied is None:
-            self._u_applied = np.array(self._u, dtype=float)
-        return self._u_applied
+        """Keep copies of the state and input."""
+        self.state = np.array(state, dtype=float)
+        self.u_applied = np.array(u_applied, dtype=float)
+        self.clipped = bool(clipped)
 
     @property
     def state_list(self) -> list:
-        """Return the state as a new list of floats (no array built)."""
-        return [float(v) for v in self._x] if isinstance(self._x, np.ndarray) else list(self._x)
+        """Return the state as a list of floats."""
+        return self.state.tolist()
 
     @property
     def u_applied_list(self) -> list:
-        """Return the applied input as a new list of floats (no array built)."""
-        return [float(v) for v in self._u] if isinstance(self._u, np.ndarray) else list(self._u)
+        """Return the applied input as a list of floats."""
+        return self.u_applied.tolist()
 
     def __iter__(self):
-        """Yield state, u_applied and clipped, as the tuple did."""
+        """Yield state, u_applied and clipped."""
         return iter((self.state, self.u_applied, self.clipped))
 
     def __len__(self) -> int:
-        """Return 3, the tuple's length."""
+        """Return 3."""
         return 3
 
     def __getitem__(self, index):
@@ -170,7 +412,7 @@ class StepResult:
 
 class Simulator:
     """
-    One simulated robot: model, integrator, limits, seeded noise and its current state.
+    One robot: a ``Stepper`` of one row (model, integrator, limits, seeded noise, state).
 
     :param model_name: registry name of the model.
     :param method: integrator name; None -> the model's default ('exact' where it exists).
@@ -179,150 +421,85 @@ class Simulator:
     :param noise_std: per-state process-noise std [state unit / sqrt(s)], or None (no noise).
     :param noise_seed: seed of the noise generator.
     :param x0: initial state (zeros if None).
-
     :raises CoreError: any invalid argument, with the reason.
     """
 
     def __init__(self, model_name, method=None, params=None, limits=None, noise_std=None,
                  noise_seed=None, x0=None):
-        self.model = get_model(model_name)
-        self._n = self.model.n_states
-        self._m = self.model.n_inputs
-        self._domain = [(j, lo, hi) for j, (lo, hi) in enumerate(self.model.input_domain)
-                        if lo != -math.inf or hi != math.inf]
-        self._params = resolve_params(self.model, params)
-        self.set_method(method)
-        self.set_limits(limits)
-        self.set_noise_std(noise_std)
-        self.reseed(noise_seed)
-        self.reset(x0)
+        self._rows = Stepper(model_name, method)
+        self._rows.add(params, limits, noise_std, noise_seed, x0)
+        self.model = self._rows.model
 
-    # --- live configuration (each validates first, so a refusal leaves everything as is) ---
+    method = property(lambda self: self._rows.method, doc='The integration method.')
+    limits = property(lambda self: self._rows.limits[0], doc='The InputLimits in use.')
+    noise_std = property(lambda self: tuple(self._rows.noise_std[0].tolist()),
+                         doc='Per-state noise std.')
+    noise_seed = property(lambda self: self._rows.seeds[0], doc='The noise seed.')
+    ticks = property(lambda self: int(self._rows.ticks[0]), doc='Steps since reset.')
+    time = property(lambda self: float(self._rows.time[0]),
+                    doc='[s] the sum of the steps since reset.')
 
     def set_method(self, method) -> None:
         """Change the integration method (None -> the model's default)."""
-        self.method = resolve_method(self.model, method)
-        self._exact_scalar = self.model.exact_scalar \
-            if self.method == 'exact' and not self.model.time_varying else None
+        self._rows.method = resolve_method(self.model, method)
 
     def set_params(self, params) -> None:
         """Update some or all model parameters (the others keep their values)."""
-        resolved = resolve_params(self.model, {**self._params, **(params or {})})
-        self._params = resolved
+        self._rows.set_params(0, params)
 
     def set_limits(self, limits) -> None:
         """Replace the input limits (None -> no limits)."""
-        limits = validate_limits(self.model, limits)
-        self.limits = limits
-        self._limits_on = limits.active
+        self._rows.set_limits(0, limits)
 
     def set_noise_std(self, std) -> None:
         """Replace the per-state noise std (None -> no noise); the generator stream goes on."""
-        std = validate_noise_std(self.model, std)
-        self.noise_std = std
-        self._noise_on = any(s > 0.0 for s in std)
+        self._rows.set_noise_std(0, std)
 
     def reseed(self, seed) -> None:
         """Restart the noise generator from a seed."""
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
-                                 or seed < 0):
-            raise CoreError(f'noise seed must be a non-negative integer or None, got {seed!r}')
-        self.noise_seed = seed
-        self._rng = np.random.default_rng(seed)
-        self._draws: list = []  # the stream's next draws, last first (noise_draw)
-
-    def noise_draw(self) -> list:
-        """
-        Return the next step's noise draw: n standard normals from the robot's generator.
-
-        Drawn in blocks of ``NOISE_BLOCK`` steps (one generator call, the same values in the
-        same order as one call per step: a normal takes the generator's next numbers, nothing
-        is cached between calls), served one step at a time.
-        """
-        draws = self._draws
-        if not draws:
-            draws = self._draws = self.noise_block().tolist()
-            draws.reverse()
-        return draws.pop()
-
-    def noise_block(self) -> np.ndarray:
-        """Draw the next ``NOISE_BLOCK`` steps' noise, (NOISE_BLOCK, n), from the generator."""
-        return self._rng.standard_normal((NOISE_BLOCK, self._n))
+        self._rows.reseed(0, seed)
 
     @property
     def params(self) -> dict:
         """Return a copy of the model parameters in use."""
-        return dict(self._params)
-
-    # --- state ---
+        return self._rows.row_params(0)
 
     def reset(self, x0=None) -> None:
-        """
-        Set the state (zeros if None), applied input to zero, the tick count and time to 0.
-
-        The noise generator is not restarted (call reseed for that).
-        """
-        if x0 is None:
-            x = [0.0] * self._n
-        else:
-            x = _float_list(x0, self._n, 'x0', self.model, self.model.state_names)
-            if not all(math.isfinite(v) for v in x):
-                raise CoreError(f'x0 is not finite: {x}')
-            hi = self.model.heading_index
-            if hi is not None:
-                x[hi] = wrap_angle(x[hi])
-        self._x = x
-        self._u = [0.0] * self._m
-        self.ticks = 0
-        self.time = 0.0  # [s] simulated time since reset: the sum of the steps' dt
+        """Set the state (zeros if None), input zero, tick count and time 0; noise goes on."""
+        self._rows.reset(0, x0)
 
     def set_u_applied(self, u) -> None:
-        """
-        Set the input the next step's rate limits start from (as if it had just been applied).
-
-        Used by the offline replay of a recording that starts mid-run, where the node's last
-        applied input is known from the bag.
-
-        :raises CoreError: u has the wrong length or is not finite (nothing changes).
-        """
-        values = _float_list(u, self._m, 'u', self.model, self.model.input_names)
-        if not all(math.isfinite(v) for v in values):
-            raise CoreError(f'u is not finite: {values}')
-        self._u = values
+        """Set the input the next step's rate limits start from."""
+        self._rows.set_u_applied(0, u)
 
     def set_state(self, x) -> None:
-        """
-        Put the state back to x, keeping the applied input, tick count, time and noise stream.
-
-        For a step the world refused (a collision): the robot stays where it was while its
-        command and rate limits go on.
-
-        :raises CoreError: x has the wrong length or is not finite (nothing changes).
-        """
-        values = _float_list(x, self._n, 'x', self.model, self.model.state_names)
-        if not all(math.isfinite(v) for v in values):
-            raise CoreError(f'x is not finite: {values}')
-        self._x = values
+        """Put the state back to x, keeping input, tick count, time and noise stream."""
+        self._rows.set_state(0, x)
 
     @property
     def state(self) -> np.ndarray:
         """Return a copy of the current state vector."""
-        return np.array(self._x)
+        return self._rows.x[0].copy()
 
     @property
     def state_list(self) -> list:
-        """Return a copy of the current state as a list of floats (no array built)."""
-        return list(self._x)
+        """Return the current state as a list of floats."""
+        return self._rows.x[0].tolist()
 
     @property
     def u_applied(self) -> np.ndarray:
         """Return the input applied over the last step (a copy); zeros before the first."""
-        return np.array(self._u)
+        return self._rows.u[0].copy()
 
     @property
     def u_applied_list(self) -> list:
-        """Return a copy of the last applied input as a list of floats (no array built)."""
-        return list(self._u)
+        """Return the last applied input as a list of floats."""
+        return self._rows.u[0].tolist()
+
+    def _command(self, u_cmd, dt):
+        model = self.model
+        u = float_list(u_cmd, model.n_inputs, 'command', model, model.input_names)
+        return np.array([u]), check_dt(dt)
 
     def step(self, u_cmd, dt) -> StepResult:
         """
@@ -331,143 +508,140 @@ class Simulator:
         :raises CoreError: wrong length or non-finite command, dt <= 0, a command outside the
             model's domain, or a non-finite result; the state is then left unchanged.
         """
-        u, clipped, dt = self.prepare_step(u_cmd, dt)
-        return self.finish_step(self.integrate(u, dt), u, clipped, dt)
-
-    # A step in three parts, so that a batch of robots (core.fleet) can integrate many
-    # robots' prepared inputs in one call and still give each robot exactly this step, and
-    # a run of steps under one command (TickEngine.run) can prepare it once:
-    # prepare_step (command checks, limits, domain) -> integrate -> finish_step (finiteness,
-    # noise, heading wrap, commit).
-
-    def prepare_step(self, u_cmd, dt) -> tuple:
-        """
-        Check a command and dt and apply the limits: the part of ``step`` before integrating.
-
-        :returns: (u, clipped, dt): the input to integrate (a list), whether the limits changed
-            the command, and dt as a float.
-        :raises CoreError: as ``step`` (nothing changes).
-        """
-        u = _float_list(u_cmd, self._m, 'command', self.model,
-                        self.model.input_names)
-        for value in u:
-            if not math.isfinite(value):
-                raise CoreError(f'command is not finite: {u}')
-        if type(dt) is not float or not 0.0 < dt < math.inf:
-            dt = check_dt(dt)  # converts another numeric type, or raises with the reason
-        if self._limits_on:
-            u, clipped = apply_limits_scalar(self.limits, u, self._u, dt)
-        else:
-            clipped = False
-        for j, lo, hi in self._domain:
-            if not lo < u[j] < hi:
-                raise CoreError(
-                    f'input {self.model.input_names[j]!r} = {u[j]} outside the open interval '
-                    f'({lo:.6g}, {hi:.6g}) {self.model.input_units[j]}')
-        return u, clipped, dt
-
-    def integrate(self, u, dt) -> list:
-        """
-        Return the state one step of dt [s] under the prepared input u (a list) takes it to.
-
-        The part of ``step`` between ``prepare_step`` and ``finish_step``; nothing changes. A
-        non-finite result is left for ``finish_step`` to refuse.
-        """
-        if self._exact_scalar is not None:
-            try:
-                return self._exact_scalar(self._x, u, dt, self._params)
-            except (ValueError, OverflowError):  # math.sin(inf) for an overflowing omega dt
-                return [math.nan]
-        with np.errstate(over='ignore', invalid='ignore'):
-            return _advance(self.model, self.method, np.array(self._x), np.array(u), dt,
-                            self._params, self.time).tolist()
-
-    def finish_step(self, x, u, clipped, dt) -> StepResult:
-        """
-        Take the integrated state ``x`` (a list) of a prepared step: the part after integrating.
-
-        Checks it is finite, adds the noise draw, wraps the heading and commits state, input,
-        tick count and time.
-
-        :raises CoreError: a non-finite result (nothing changes; a noise draw is consumed only
-            if the integrated state was finite, as in ``step``).
-        """
-        # Checked before the noise draw: a refused step must not consume a sample, or the
-        # node's noise stream would drift from a replay of its applied inputs.
-        self._check_finite(x, dt, u)
-        if self._noise_on:
-            scale = math.sqrt(dt)
-            x = [noise_increment(xi, si, scale, di)
-                 for xi, si, di in zip(x, self.noise_std, self.noise_draw())]
-            self._check_finite(x, dt, u)
-        hi = self.model.heading_index
-        if hi is not None:
-            theta = x[hi]
-            if not -math.pi < theta <= math.pi:
-                x[hi] = wrap_angle(theta)
-        self._x = x
-        self._u = u
-        self.ticks += 1
-        self.time += dt
-        return StepResult(x, u, clipped)
+        u, dt = self._command(u_cmd, dt)
+        reasons: dict = {}
+        clipped, _ = self._rows.step(u, dt, reasons=reasons)
+        if reasons:
+            raise reasons[0]
+        return StepResult(self._rows.x[0], self._rows.u[0], clipped[0])
 
     def step_or_hold(self, u_cmd, dt) -> tuple:
         """
-        Advance one tick as the node does with a command the core may refuse.
-
-        Steps under u_cmd; if that is refused (e.g. a command outside the model's domain or
-        one that overflows the state), under the last applied input; if that is refused too,
-        the state is held. The node's tick and the offline replay both call this, so they
-        treat a refused command the same way.
+        Step under u_cmd; if refused under the last applied input; if refused too, hold.
 
         :returns: (StepResult, the CoreError that refused u_cmd, or None if it was applied).
         """
-        try:
-            return self.step(u_cmd, dt), None
-        except CoreError as exc:
-            return self.hold_after_refusal(exc, dt)
+        u, dt = self._command(u_cmd, dt)
+        reasons: dict = {}
+        clipped, _ = self._rows.step(u, dt, fallback=True, reasons=reasons)
+        return StepResult(self._rows.x[0], self._rows.u[0], clipped[0]), reasons.get(0)
 
-    def hold_after_refusal(self, refusal, dt) -> tuple:
+
+class Holds:
+    """
+    Zero-order holds of commands with a timeout, one row per robot, in the caller's clock.
+
+    A timeout is final: the first ``current`` past it fixes the expiry, and the row stays at
+    zero (timed out) until a new command, whatever its timeout is changed to afterwards.
+    Zero and not timed out before any command; a timeout <= 0 disables it. ``values`` are
+    zero on a row without a command.
+    """
+
+    def __init__(self, m: int) -> None:
+        self.values = np.zeros((0, m))
+        self.t = np.zeros(0)
+        self.expired = np.zeros(0)  # [s] the age fixed by the first tick past the timeout
+        self.timeout = np.zeros(0)
+        self.has = np.zeros(0, dtype=bool)
+        self._arm()
+
+    _ROWS = ('values', 't', 'expired', 'timeout', 'has')
+
+    def _arm(self) -> None:
+        """The age past which each row's timeout fires (inf: none held, off, or fired)."""
+        self.armed = np.where(self.has & (self.timeout > 0.0) & (self.expired != self.expired),
+                              self.timeout, math.inf)
+
+    def add(self, timeout: float) -> int:
+        """Append an empty hold with this timeout [s]; return its index."""
+        timeout = float(timeout)
+        if not math.isfinite(timeout):
+            raise CoreError(f'command timeout must be finite [s], got {timeout}')
+        self.values = np.vstack((self.values, np.zeros((1, self.values.shape[1]))))
+        self.t = np.append(self.t, 0.0)
+        self.expired = np.append(self.expired, math.nan)
+        self.timeout = np.append(self.timeout, timeout)
+        self.has = np.append(self.has, False)
+        self._arm()
+        return len(self.t) - 1
+
+    def take(self, other: 'Holds', k: int) -> int:
+        """Move row k of ``other`` here; return its index."""
+        for name in self._ROWS:
+            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name)[k:k + 1])))
+        other.remove(k)
+        self._arm()
+        return len(self.t) - 1
+
+    def remove(self, k: int) -> None:
+        """Delete row k."""
+        for name in self._ROWS:
+            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
+        self._arm()
+
+    def hold(self, k: int, u, t: float) -> None:
+        """Hold the finite values ``u`` on row k from time t [s]."""
+        self.values[k] = 0.0
+        self.values[k, :len(u)] = u
+        self.t[k] = t
+        self.expired[k] = math.nan
+        self.has[k] = True
+        self.armed[k] = self.timeout[k] if self.timeout[k] > 0.0 else math.inf
+
+    def set_timeout(self, k: int, timeout: float) -> None:
+        """Change row k's timeout (a fired timeout stays fired)."""
+        self.timeout[k] = timeout
+        self._arm()
+
+    def clear(self, k: int) -> None:
+        """Forget row k's command."""
+        self.has[k] = False
+        self.expired[k] = math.nan
+        self.values[k] = 0.0
+        self.armed[k] = math.inf
+
+    def current(self, t, rows=None) -> tuple:
         """
-        Do what ``step_or_hold`` does once the command was refused: last input, else hold.
+        Return (values (K, m), timed_out (K,)) at time t [s] (a float or (K,)).
 
-        :returns: (StepResult, refusal).
+        The held values, or zeros before any command and once timed out.
         """
-        try:
-            return self.step(self._u, dt), refusal
-        except CoreError:
-            return StepResult(self.state, self.u_applied, False), refusal
-
-    def _check_finite(self, x, dt, u) -> None:
-        for value in x:
-            if not math.isfinite(value):
-                raise CoreError(f'step with {self.method!r} over dt={dt} s produced a '
-                                f'non-finite state from {self._x} under input {u}')
+        every = rows is None
+        age = t - (self.t if every else self.t[rows])
+        fire = age > (self.armed if every else self.armed[rows])
+        if fire.any():
+            fired = np.flatnonzero(fire) if every else rows[fire]
+            self.expired[fired] = self.timeout[fired]
+            self.armed[fired] = math.inf
+        timed_out = age > (self.expired if every else self.expired[rows])
+        values = self.values if every else self.values[rows]
+        if timed_out.any():
+            values = np.where(timed_out[:, None], 0.0, values)
+        return values, timed_out
 
 
 class CommandHold:
     """
-    Zero-order hold of the last command with a timeout, in the caller's clock.
-
-    A timeout is final: the first ``current(t)`` past it fixes the expiry time, and from then
-    on the hold stays at zero (timed out) until a new command arrives, even if ``timeout`` is
-    raised or disabled afterwards (a live ``cmd_vel_timeout`` change cannot restart a robot
-    that stopped).
+    One command held with a timeout (a ``Holds`` of one row), in the caller's clock.
 
     :param timeout: seconds without a command after which the input drops to zero; 0 (or a
         negative value) disables the timeout.
-    :param m: input length, for the zero input returned before any command.
+    :param m: input length.
     """
 
     def __init__(self, timeout: float, m: int = 2):
-        timeout = float(timeout)
-        if not math.isfinite(timeout):
-            raise CoreError(f'command timeout must be finite [s], got {timeout}')
-        self.timeout = timeout
-        self._zero = (0.0,) * m
-        self._u = None  # the held command, a tuple of floats
-        self._t = None
-        self._expired_after = math.nan  # [s] the age past which the held command stays expired
+        self._holds = Holds(m)
+        self._holds.add(timeout)
+        self._len = m
+
+    @property
+    def timeout(self) -> float:
+        """Return the timeout [s]."""
+        return float(self._holds.timeout[0])
+
+    @timeout.setter
+    def timeout(self, value: float) -> None:
+        self._holds.set_timeout(0, float(value))
 
     def accept(self, u, t: float) -> None:
         """
@@ -475,61 +649,27 @@ class CommandHold:
 
         :raises CoreError: u or t is not finite (the held command is then unchanged).
         """
-        u = tuple(np.asarray(u, dtype=float).ravel().tolist()) if isinstance(u, np.ndarray) \
-            else tuple(map(float, u))
+        u = [float(v) for v in np.asarray(u, dtype=float).ravel()]
         t = float(t)
         if not (all(map(math.isfinite, u)) and math.isfinite(t)):
-            raise CoreError(f'command {list(u)} at t = {t} is not finite; not accepted')
-        self.take(u, t)
-
-    def take(self, u: tuple, t: float) -> None:
-        """Hold ``u``, a tuple of finite floats, from time t [s] (``accept`` without checks)."""
-        self._u = u
-        self._t = t
-        self._expired_after = math.nan
-
-    def held(self, t: float) -> tuple:
-        """
-        Return the command to apply at time t [s] as (values, timed_out), values a tuple.
-
-        The rule of ``current`` (which returns arrays); the tick engine reads this. The same
-        tuple object while the same command is held (``TickEngine.run`` relies on it).
-        """
-        u = self._u
-        if u is None:
-            return self._zero, False
-        self._expired_after, timed_out = hold_expiry(t - self._t, self.timeout,
-                                                     self._expired_after)
-        if timed_out:
-            return (self._zero if len(u) == len(self._zero) else (0.0,) * len(u)), True
-        return u, False
+            raise CoreError(f'command {u} at t = {t} is not finite; not accepted')
+        self._len = len(u)
+        if len(u) > self._holds.values.shape[1]:
+            self._holds.values = np.zeros((1, len(u)))
+        self._holds.hold(0, u, t)
 
     def current(self, t: float):
-        """
-        Return the command to apply at time t [s] as (u, timed_out), u a new array.
-
-        Zero before any command (timed_out False) and once more than ``timeout`` seconds have
-        passed since the last one (timed_out True); otherwise the last command. The first call
-        past the timeout fixes that timeout for the held command: the hold stays timed out
-        past it until the next ``accept``, whatever ``timeout`` is set to later.
-        """
-        values, timed_out = self.held(float(t))
-        return np.array(values, dtype=float), timed_out
+        """Return (u, timed_out) at time t [s], u a new array (zero before any command)."""
+        values, timed_out = self._holds.current(float(t))
+        return values[0, :self._len].copy(), bool(timed_out[0])
 
     def shift(self, dt: float) -> None:
-        """
-        Move the held command's time by dt [s], keeping its age (for a clock that jumped).
-
-        :raises CoreError: dt is not finite.
-        """
+        """Move the held command's time by dt [s], keeping its age (for a clock that jumped)."""
         dt = float(dt)
         if not math.isfinite(dt):
             raise CoreError(f'clock shift must be finite [s], got {dt}')
-        if self._t is not None:
-            self._t += dt
+        self._holds.t[0] += dt
 
     def clear(self) -> None:
         """Forget the held command (as before the first one)."""
-        self._u = None
-        self._t = None
-        self._expired_after = math.nan
+        self._holds.clear(0)

@@ -1,0 +1,393 @@
+"""
+The tick on arrays: robots of one model and method, one row each.
+
+A ``Group`` holds, per row: the truth (``simulator.Stepper``: state, applied input, limits,
+noise), the held command (``simulator.Holds``), its kind (twist or model input), whether it is
+fresh, the timeout flag, the reset epoch, the counts (``COUNTS`` columns), the step dt, the
+twist limits (NaN = off), the steering input, the footprint radius and map, and the wheel
+odometry (map -> odom, encoder errors, the odometry's own ``Stepper``). Each rule of a tick is
+one array expression over the rows ticked:
+
+hold and timeout -> twist limits -> twist mapping (``commands.map_twist``) -> the step (input
+limits, domain, integration, refusal with fallback, noise, wrap: ``Stepper.step``) -> the
+footprint gate (``world.gate_steps``) -> counts -> odometry (``odometry.measure_rows``) -> body
+twists. ``tick`` is ``step`` then ``finish``; a fleet gates its robots against each other in
+between. Rows are added, moved between groups and removed; the robot handles
+(``engine.TickEngine``) follow their row.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .commands import map_twist, STEERING_INPUTS
+from .errors import CoreError
+from .limits import limit_twist, validate_limits
+from .models import body_velocity, resolve_params
+from .noise import validate_noise_std
+from .odometry import in_odom_rows, measure_rows
+from .simulator import Holds, Stepper
+from .world import gate_steps
+
+__all__ = ['Group', 'GroupTick', 'COUNTS', 'TWIST', 'INPUT']
+
+TWIST, INPUT = 1, 2
+"""Kinds of held command (0: none)."""
+
+COUNTS = ('accepted', 'rejected', 'stale', 'clipped', 'limited_ticks', 'timeouts', 'steps',
+          'collisions')
+"""The count columns, in ``Group.counts`` order (``engine.EngineCounts`` names them)."""
+
+_C = {name: j for j, name in enumerate(COUNTS)}
+
+
+class GroupTick(NamedTuple):
+    """One tick of some rows of a group: arrays with one row per robot ticked."""
+
+    rows: np.ndarray
+    """(K,) the group rows ticked."""
+    state: np.ndarray
+    u: np.ndarray
+    twist: np.ndarray
+    """(K, 3) body twist (v_x, v_y, omega_z)."""
+    odom: np.ndarray
+    odom_twist: np.ndarray
+    clipped: np.ndarray
+    timed_out: np.ndarray
+    fresh: np.ndarray
+    epoch: np.ndarray
+    blocked: np.ndarray
+    map_to_odom: np.ndarray
+    refused: np.ndarray
+    reasons: dict
+    """Row i of the K -> the CoreError that refused its command."""
+
+
+class _Step(NamedTuple):
+    rows: np.ndarray
+    index: np.ndarray | None
+    dt: object
+    before: np.ndarray | None
+    clipped: np.ndarray
+    timed_out: np.ndarray
+    refused: np.ndarray
+    reasons: dict
+
+
+def _per_row(values, index):
+    return values if index is None else values[index]
+
+
+class Group:
+    """Robots of one model and method on arrays (see the module docstring)."""
+
+    _ARRAYS = ('kind', 'fresh', 'timed_out', 'epoch', 'counts', 'dt', 'angle', 'bounds',
+               'radius', 'map_to_odom', 'drift', 'enc_std', 'enc_scale')
+    _LISTS = ('specs', 'grids', 'enc_rngs', 'handles')
+
+    def __init__(self, model, method=None) -> None:
+        self.stepper = Stepper(model, method)
+        self.model = self.stepper.model
+        self.method = self.stepper.method
+        self.odometer = Stepper(model, self.method)
+        self.holds = Holds(max(2, self.model.n_inputs))
+        m = self.model.n_inputs
+        self.kind = np.zeros(0, dtype=np.int8)
+        self.fresh = np.zeros(0, dtype=bool)
+        self.timed_out = np.zeros(0, dtype=bool)
+        self.epoch = np.zeros(0, dtype=np.int64)
+        self.counts = np.zeros((0, len(COUNTS)), dtype=np.int64)
+        self.dt = np.zeros(0)
+        self.angle = np.zeros(0, dtype=bool)
+        self.bounds = np.zeros((0, 6))
+        self.radius = np.zeros(0)
+        self.map_to_odom = np.zeros((0, 3))
+        self.drift = np.zeros(0, dtype=bool)
+        self.enc_std = np.zeros((0, m))
+        self.enc_scale = np.zeros((0, m))
+        self.specs: list = []
+        self.grids: list = []
+        self.enc_rngs: list = []
+        self.handles: list = []
+        self._flags()
+
+    def __len__(self) -> int:
+        """Return the number of rows."""
+        return len(self.dt)
+
+    def _flags(self) -> None:
+        """Recompute what the tick may skip: rules no row has on."""
+        self.twist_limited = bool(np.isfinite(self.bounds).any())
+        self.twist_rate = np.isfinite(self.bounds[:, 4:]).any(axis=1)
+        self.footprints = bool((self.radius > 0.0).any())
+        self.drifting = bool(self.drift.any())
+        self.shifted = (self.map_to_odom != 0.0).any(axis=1)
+        self.any_timed_out = bool(self.timed_out.any())
+        self.any_fresh = bool(self.fresh.any())
+        self.inputs = bool((self.kind == INPUT).any())
+        self.uniform_dt = float(self.dt[0]) if len(self.dt) and (self.dt == self.dt[0]).all() \
+            else None
+
+    # --- rows --------------------------------------------------------------------------------
+
+    def add(self, spec, x0, handle) -> int:
+        """Append a row for ``spec`` at ``x0`` (``spec.x0`` if None), at rest; return it."""
+        model = self.model
+        params = resolve_params(model, dict(spec.params))
+        noise = spec.encoder_noise()
+        radius = check_radius(spec.footprint_radius)
+        check_steering(spec.steering_input)
+        self.holds.add(spec.cmd_vel_timeout)
+        try:
+            self.stepper.add(params, spec.limits, spec.noise_std, spec.noise_seed,
+                             spec.x0 if x0 is None else x0)
+        except Exception:
+            self.holds.remove(len(self.holds.t) - 1)
+            raise
+        self.odometer.add(params, None, None, None, self.stepper.x[-1])
+        self.kind = np.append(self.kind, 0).astype(np.int8)
+        self.fresh = np.append(self.fresh, False)
+        self.timed_out = np.append(self.timed_out, False)
+        self.epoch = np.append(self.epoch, 0)
+        self.counts = np.vstack((self.counts, np.zeros((1, len(COUNTS)), dtype=np.int64)))
+        self.dt = np.append(self.dt, spec.dt)
+        self.angle = np.append(self.angle, spec.steering_input == 'angle')
+        self.bounds = np.vstack((self.bounds, [twist_bounds(spec.twist_limits)]))
+        self.radius = np.append(self.radius, radius)
+        self.map_to_odom = np.vstack((self.map_to_odom, np.zeros((1, 3))))
+        self.drift = np.append(self.drift, noise.active)
+        self.enc_std = np.vstack((self.enc_std, [noise.std]))
+        self.enc_scale = np.vstack((self.enc_scale, [noise.scale]))
+        self.specs.append(spec)
+        self.grids.append(None)
+        self.enc_rngs.append(noise.generator())
+        self.handles.append(handle)
+        self._flags()
+        return len(self.dt) - 1
+
+    def take(self, other: Group, k: int, handle) -> int:
+        """Move row k of ``other`` (same model and method) here, as it is; return its index."""
+        self.stepper.take(other.stepper, k)
+        self.odometer.take(other.odometer, k)
+        self.holds.take(other.holds, k)
+        for name in self._ARRAYS:
+            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name)[k:k + 1])))
+        for name in self._LISTS:
+            getattr(self, name).append(getattr(other, name)[k])
+        self.handles[-1] = handle
+        other._delete(k)
+        self._flags()
+        return len(self.dt) - 1
+
+    def remove(self, k: int) -> None:
+        """Delete row k; the handles of the rows after it follow."""
+        self.stepper.remove(k)
+        self.odometer.remove(k)
+        self.holds.remove(k)
+        self._delete(k)
+
+    def _delete(self, k: int) -> None:
+        for name in self._ARRAYS:
+            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
+        for name in self._LISTS:
+            del getattr(self, name)[k]
+        for i, handle in enumerate(self.handles[k:], start=k):
+            handle._k = i
+        self._flags()
+
+    def configure(self, k: int, spec) -> None:
+        """Take row k's live values from ``spec``: all checked before anything changes."""
+        stepper = self.stepper
+        resolve_params(self.model, {**stepper.row_params(k), **dict(spec.params)})
+        validate_limits(self.model, spec.limits)
+        validate_noise_std(self.model, spec.noise_std)
+        radius = check_radius(spec.footprint_radius)
+        check_steering(spec.steering_input)
+        bounds = twist_bounds(spec.twist_limits)
+        timeout = float(spec.cmd_vel_timeout)
+        if not math.isfinite(timeout):
+            raise CoreError(f'command timeout must be finite [s], got {timeout}')
+        stepper.set_params(k, dict(spec.params))
+        self.odometer.set_params(k, dict(spec.params))
+        stepper.set_limits(k, spec.limits)
+        stepper.set_noise_std(k, spec.noise_std)
+        self.holds.set_timeout(k, timeout)
+        self.bounds[k] = bounds
+        self.radius[k] = radius
+        self.angle[k] = spec.steering_input == 'angle'
+        self.specs[k] = spec
+        self._flags()
+
+    def set_map_to_odom(self, k: int, pose) -> None:
+        """Set row k's map -> odom transform (x, y, yaw)."""
+        self.map_to_odom[k] = pose
+        self._flags()
+
+    # --- the tick ----------------------------------------------------------------------------
+
+    def tick(self, t_ns, dt=None, rows=None, blocked_by_others=None) -> GroupTick:
+        """
+        Tick rows (all, or the index array ``rows``) at ``t_ns`` [ns] (an int or (K,)).
+
+        :param dt: [s] the step (a float or (K,)); None: each row's 1 / publish_rate.
+        """
+        return self.finish(self.step(t_ns, dt, rows), blocked_by_others)
+
+    def step(self, t_ns, dt=None, rows=None) -> _Step:
+        """Decide every row's input and step it: the tick up to the footprint gate."""
+        index = rows
+        k_rows = np.arange(len(self)) if index is None else index
+        if dt is None:
+            dt = self.uniform_dt if self.uniform_dt is not None else _per_row(self.dt, index)
+        t = t_ns * 1e-9 if not isinstance(t_ns, np.ndarray) else t_ns.astype(float) * 1e-9
+        values, timed_out = self.holds.current(t, index)
+        if self.any_timed_out or timed_out.any():
+            new_timeouts = timed_out & ~_per_row(self.timed_out, index)
+            if new_timeouts.any():
+                self.counts[k_rows[new_timeouts], _C['timeouts']] += 1
+            if index is None:
+                self.timed_out = timed_out.copy()
+            else:
+                self.timed_out[index] = timed_out
+            self.any_timed_out = bool(self.timed_out.any())
+        stepper = self.stepper
+        m = self.model.n_inputs
+        as_input = (_per_row(self.kind, index) == INPUT) & ~timed_out if self.inputs else None
+        twist_clipped = False
+        if as_input is not None and as_input.all():
+            u_cmd = values[:, :m]
+        else:
+            x = _per_row(stepper.x, index)
+            u_prev = _per_row(stepper.u, index)
+            p = stepper.uniform if index is None else \
+                {key: v[index] if isinstance(v, np.ndarray) else v
+                 for key, v in stepper.uniform.items()}
+            lin, ang = values[:, 0], values[:, 1]
+            if self.twist_limited:
+                bounds = _per_row(self.bounds, index).T
+                prev_lin = prev_ang = None
+                rate = _per_row(self.twist_rate, index)
+                if rate.any():
+                    v_prev, _, w_prev = body_velocity(self.model, x, u_prev, p)
+                    prev_lin = np.where(rate, v_prev, math.nan)
+                    prev_ang = np.where(rate, w_prev, math.nan)
+                lin, ang, twist_clipped = limit_twist(lin, ang, prev_lin, prev_ang, dt, bounds)
+                if as_input is not None:
+                    twist_clipped = twist_clipped & ~as_input
+            mapped = map_twist(self.model, lin, ang, p, x, u_prev, _per_row(self.angle, index),
+                               dt)
+            u_cmd = mapped if as_input is None or not as_input.any() else \
+                np.where(as_input[:, None], values[:, :m], mapped)
+        before = _per_row(stepper.x, index).copy() if self.footprints else None
+        reasons: dict = {}
+        clipped, refused = stepper.step(u_cmd, dt, index, fallback=True, reasons=reasons)
+        return _Step(k_rows, index, dt, before, clipped | twist_clipped, timed_out, refused,
+                     reasons)
+
+    def footprint(self, st: _Step) -> tuple:
+        """Return (position before, after, radius) of the rows of ``st`` with a footprint."""
+        radius = _per_row(self.radius, st.index)
+        has = radius > 0.0
+        after = _per_row(self.stepper.x, st.index)[:, :2]
+        return has, st.before[:, :2], after, radius
+
+    def finish(self, st: _Step, blocked_by_others=None) -> GroupTick:
+        """Gate, count and measure a stepped tick; return its arrays."""
+        index, k_rows = st.index, st.rows
+        stepper = self.stepper
+        x = _per_row(stepper.x, index)
+        blocked = np.zeros(len(k_rows), dtype=bool)
+        if st.before is not None:
+            has, before_xy, after_xy, radius = self.footprint(st)
+            grids = [self.grids[k] for k in k_rows.tolist()]
+            for grid in {id(g): g for g, h in zip(grids, has.tolist()) if h and g is not None}.values():
+                sel = np.array([h and g is grid for g, h in zip(grids, has.tolist())])
+                blocked[sel] = ~gate_steps(grid, before_xy[sel], after_xy[sel], radius[sel])
+            if blocked_by_others is not None:
+                blocked |= blocked_by_others
+            if blocked.any():
+                x = x.copy()
+                x[blocked] = st.before[blocked]
+                stepper.x[k_rows[blocked]] = st.before[blocked]
+                self.counts[k_rows[blocked], _C['collisions']] += 1
+        fresh = _per_row(self.fresh, index).copy()
+        clip = st.clipped
+        counts = self.counts
+        if clip.any():
+            counts[k_rows, _C['limited_ticks']] += clip
+            counts[k_rows, _C['clipped']] += clip & fresh
+        if index is None:
+            counts[:, _C['steps']] += 1
+            if self.any_fresh:
+                self.fresh[:] = False
+                self.any_fresh = False
+        else:
+            counts[index, _C['steps']] += 1
+            self.fresh[index] = False
+        u = _per_row(stepper.u, index)
+        dt = st.dt
+        p = stepper.uniform if index is None else \
+            {key: v[index] if isinstance(v, np.ndarray) else v
+             for key, v in stepper.uniform.items()}
+        twist = np.column_stack(body_velocity(self.model, x, u, p))
+        odom, odom_twist = x, twist
+        if self.drifting or self.shifted.any():
+            odom, odom_twist = self._odometry(k_rows, index, x, u, dt, blocked, twist, p)
+        if blocked.any():
+            twist = np.where(blocked[:, None], 0.0, twist)
+            odom_twist = np.where(blocked[:, None], 0.0, odom_twist)
+        return GroupTick(k_rows, x, u, twist, odom, odom_twist, clip, st.timed_out, fresh,
+                         _per_row(self.epoch, index), blocked,
+                         _per_row(self.map_to_odom, index), st.refused, st.reasons)
+
+    def _odometry(self, k_rows, index, x, u, dt, blocked, twist, p) -> tuple:
+        """The odometry's state and twist of the rows ticked (encoder errors, map -> odom)."""
+        odom = x.copy()
+        odom_twist = twist
+        drift = _per_row(self.drift, index)
+        shifted = _per_row(self.shifted, index) & ~drift
+        if shifted.any():
+            odom[shifted] = in_odom_rows(x[shifted], _per_row(self.map_to_odom, index)[shifted])
+        if drift.any():
+            at = np.flatnonzero(drift)
+            rows = k_rows[at]
+            m = self.model.n_inputs
+            std = self.enc_std[rows]
+            draw = np.zeros((len(rows), m))
+            for i, k in enumerate(rows.tolist()):
+                if (std[i] > 0.0).any():
+                    draw[i] = self.enc_rngs[k].standard_normal(m)
+            dts = np.broadcast_to(dt, (len(k_rows),))[at] if isinstance(dt, np.ndarray) \
+                else np.full(len(rows), dt)
+            measured = measure_rows(u[at], dts, std, self.enc_scale[rows], draw)
+            moved = ~blocked[at]
+            if moved.any():
+                self.odometer.step(measured[moved], dts[moved], rows[moved], fallback=True)
+            odom[at] = self.odometer.x[rows]
+            sub = {key: v[at] if isinstance(v, np.ndarray) else v for key, v in p.items()}
+            odom_twist = twist.copy()
+            odom_twist[at] = np.column_stack(body_velocity(self.model, odom[at], measured, sub))
+        return odom, odom_twist
+
+
+def twist_bounds(limits) -> tuple:
+    """Return a TwistLimits' six bounds (NaN = off); all NaN for None."""
+    return (math.nan,) * 6 if limits is None else tuple(float(v) for v in limits.bounds)
+
+
+def check_radius(radius) -> float:
+    """Return a footprint radius [m] (ValueError unless finite and >= 0)."""
+    radius = float(radius)
+    if not (math.isfinite(radius) and radius >= 0.0):
+        raise CoreError(f'footprint radius must be finite and >= 0 [m], got {radius}')
+    return radius
+
+
+def check_steering(steering_input: str) -> None:
+    """Refuse an unknown steering input (CoreError naming the allowed ones)."""
+    if steering_input not in STEERING_INPUTS:
+        raise CoreError(f'unknown steering_input {steering_input!r}; expected one of '
+                        f'{", ".join(STEERING_INPUTS)}')
