@@ -25,7 +25,7 @@ from .engine import EngineCounts, EngineRun, Refusal, RobotSpec, RunError, stamp
     TickEngine, TickResult
 from .errors import CoreError, MissingDependency
 from .fleet import FleetEngine, FleetTick
-from .group import Group, GroupTick
+from .group import Group, GroupRun, GroupTick
 from .frames import compose_pose, invert_pose, quaternion_to_yaw, yaw_to_quaternion
 from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
@@ -61,7 +61,7 @@ __all__ = [
     'Simulator', 'StepResult', 'CommandHold', 'Stepper', 'Holds', 'tick_period_ns',
     'RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'stamp_is_stale',
     'EngineRun', 'RunError',
-    'FleetEngine', 'FleetTick', 'Group', 'GroupTick',
+    'FleetEngine', 'FleetTick', 'Group', 'GroupTick', 'GroupRun',
     'OccupancyGrid', 'LaserSpec', 'NO_RETURN_MODES', 'cast_rays', 'scan',
     'grid_penetration', 'disc_penetration', 'gate_steps',
 ]

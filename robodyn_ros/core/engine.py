@@ -38,7 +38,7 @@ import numpy as np
 from .commands import COMMAND_BOUND, map_twist, wheel_speeds_to_input
 from .errors import CoreError
 from .frames import compose_pose, invert_pose
-from .group import COUNTS, Group, INPUT, TWIST
+from .group import COUNTS, Group, INPUT, NEVER, RunError, TWIST
 from .limits import InputLimits, TwistLimits
 from .odometry import validate_encoder_noise
 from .simulator import Simulator, tick_period_ns
@@ -47,8 +47,6 @@ from .world import OccupancyGrid
 __all__ = ['RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', 'EngineRun',
            'RunError', 'stamp_is_stale', 'NEVER']
 
-NEVER = 2 ** 63 - 1
-"""[ns] ``TickEngine.run``'s next receive time once no command is left to offer."""
 
 
 @dataclass(frozen=True)
@@ -186,15 +184,6 @@ class EngineRun(NamedTuple):
     """(k, 3) the body twist the odometry reports after each step."""
     timed_out: np.ndarray
     """(k,) bool: whether the held command had timed out at that step."""
-
-
-class RunError(CoreError):
-    """A step of ``TickEngine.run`` failed; ``t_ns`` is its time [ns]."""
-
-    def __init__(self, message: str, t_ns: int) -> None:
-        """Keep the core's message and the time of the step."""
-        super().__init__(message)
-        self.t_ns = t_ns
 
 
 def stamp_is_stale(stamp_ns: int, now_ns: int, timeout: float) -> bool:
@@ -474,23 +463,10 @@ class TickEngine:
 
         :raises RunError: a command could not be offered or a state set (its ``t_ns``).
         """
-        n, m = self.model.n_states, self.model.n_inputs
-        count = len(times_ns)
-        odom, state = np.empty((count, n)), np.empty((count, n))
-        u, twist = np.empty((count, m)), np.empty((count, 3))
-        timed = np.empty(count, dtype=bool)
-        t_ns = 0
-        try:
-            for i, (t_ns, dt) in enumerate(zip(times_ns, dts)):
-                if next_ns <= t_ns:
-                    next_ns = feed(t_ns)
-                r = self._tick(t_ns, dt)
-                odom[i], state[i], u[i], twist[i] = r.odom[0], r.state[0], r.u[0], \
-                    r.odom_twist[0]
-                timed[i] = r.timed_out[0]
-        except CoreError as err:
-            raise RunError(str(err), t_ns) from None
-        return EngineRun(odom, state, u, twist, timed)
+        times = np.asarray(times_ns, dtype=np.int64).reshape(1, -1)
+        steps = np.asarray(dts, dtype=float).reshape(1, -1)
+        r = self._group.run(times, steps, feeds=[feed], next_ns=[next_ns], rows=[self._k])
+        return EngineRun(r.odom[0], r.state[0], r.u[0], r.odom_twist[0], r.timed_out[0])
 
     # --- state -------------------------------------------------------------------------------
 

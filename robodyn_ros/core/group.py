@@ -32,7 +32,7 @@ from .odometry import in_odom_rows, measure_rows
 from .simulator import Holds, Stepper
 from .world import gate_steps
 
-__all__ = ['Group', 'GroupTick', 'COUNTS', 'TWIST', 'INPUT']
+__all__ = ['Group', 'GroupTick', 'GroupRun', 'RunError', 'COUNTS', 'TWIST', 'INPUT', 'NEVER']
 
 TWIST, INPUT = 1, 2
 """Kinds of held command (0: none)."""
@@ -42,6 +42,9 @@ COUNTS = ('accepted', 'rejected', 'stale', 'clipped', 'limited_ticks', 'timeouts
 """The count columns, in ``Group.counts`` order (``engine.EngineCounts`` names them)."""
 
 _C = {name: j for j, name in enumerate(COUNTS)}
+
+NEVER = 2 ** 63 - 1
+"""[ns] a feed's next receive time once no command is left to offer (``Group.run``)."""
 
 
 class GroupTick(NamedTuple):
@@ -64,6 +67,27 @@ class GroupTick(NamedTuple):
     refused: np.ndarray
     reasons: dict
     """Row i of the K -> the CoreError that refused its command."""
+
+
+class GroupRun(NamedTuple):
+    """What ``Group.run`` kept of each step: (K, T, ...) per row and step (NaN past an end)."""
+
+    odom: np.ndarray
+    state: np.ndarray
+    u: np.ndarray
+    odom_twist: np.ndarray
+    timed_out: np.ndarray
+    """(K, T) bool (False past an end)."""
+
+
+class RunError(CoreError):
+    """A step of ``Group.run`` failed: ``t_ns`` its time [ns], ``row`` its row of the K."""
+
+    def __init__(self, message: str, t_ns: int, row: int = 0) -> None:
+        """Keep the core's message, the time of the step and the row."""
+        super().__init__(message)
+        self.t_ns = t_ns
+        self.row = row
 
 
 class _Step(NamedTuple):
@@ -286,6 +310,52 @@ class Group:
         clipped, refused = stepper.step(u_cmd, dt, index, fallback=True, reasons=reasons)
         return _Step(k_rows, index, dt, before, clipped | twist_clipped, timed_out, refused,
                      reasons)
+
+    def run(self, times_ns, dts, lengths=None, feeds=None, next_ns=None, rows=None) -> GroupRun:
+        """
+        Tick K rows through their own recordings: row i steps at ``times_ns[i, j]`` by
+        ``dts[i, j]`` for j < ``lengths[i]``, then is left out (masked) while the others go on.
+
+        Before row i's step at t, when ``next_ns[i] <= t``, ``feeds[i](t)`` offers the
+        commands that row received up to t (through its handle's ``offer_*``, ``reset``,
+        ``teleport``) and returns its next receive time (``NEVER``: none left).
+
+        :param times_ns: (K, T) int [ns]; :param dts: (K, T) [s].
+        :param lengths: (K,) steps per row (default T each).
+        :param rows: (K,) the group rows (default all, K = len(self)).
+        :raises RunError: a feed's offer failed (its ``t_ns`` and ``row``).
+        """
+        times_ns = np.asarray(times_ns, dtype=np.int64)
+        dts = np.asarray(dts, dtype=float)
+        k_count, t_count = times_ns.shape
+        rows = np.arange(len(self)) if rows is None else np.asarray(rows, dtype=np.int64)
+        lengths = np.full(k_count, t_count) if lengths is None else np.asarray(lengths)
+        next_ns = np.full(k_count, NEVER, dtype=np.int64) if next_ns is None else \
+            np.array(next_ns, dtype=np.int64)
+        n, m = self.model.n_states, self.model.n_inputs
+        out = GroupRun(np.full((k_count, t_count, n), math.nan),
+                       np.full((k_count, t_count, n), math.nan),
+                       np.full((k_count, t_count, m), math.nan),
+                       np.full((k_count, t_count, 3), math.nan),
+                       np.zeros((k_count, t_count), dtype=bool))
+        every = k_count == len(self) and (rows == np.arange(len(self))).all()
+        for j in range(int(lengths.max()) if k_count else 0):
+            active = np.flatnonzero(j < lengths)
+            t = times_ns[active, j]
+            due = np.flatnonzero(next_ns[active] <= t)
+            for i in active[due].tolist():
+                try:
+                    next_ns[i] = feeds[i](int(times_ns[i, j]))
+                except CoreError as err:
+                    raise RunError(str(err), int(times_ns[i, j]), i) from None
+            whole = every and len(active) == k_count
+            dt = dts[active, j]
+            r = self.tick(t, dt if (dt != dt[0]).any() else float(dt[0]),
+                          None if whole else rows[active])
+            out.odom[active, j], out.state[active, j] = r.odom, r.state
+            out.u[active, j], out.odom_twist[active, j] = r.u, r.odom_twist
+            out.timed_out[active, j] = r.timed_out
+        return out
 
     def footprint(self, st: _Step) -> tuple:
         """Return (position before, after, radius) of the rows of ``st`` with a footprint."""

@@ -150,7 +150,7 @@ def robot_snapshot(engine: Any, extra: dict[str, Any] | None = None) -> tuple:
     values['collisions'] = engine.counts.collisions
     values['frames'] = f'{spec.odom_frame_id} -> {spec.base_frame_id}'
     values.update(extra or {})
-    return f'{spec.model} ({engine.simulator.method})', engine.timed_out, values
+    return f'{spec.model} ({engine.method})', engine.timed_out, values
 
 
 def status_message(node_name: str, robot: str, snapshot: tuple,

@@ -414,7 +414,7 @@ class NodeFleet:
             tf_batch = self._tf_batch
             batch = self._batch
         t1 = time.perf_counter_ns()
-        for name, result in results.alone.items():  # only these can be refused or blocked
+        for name, result in results.flagged.items():
             if result.refusal is not None or result.blocked:
                 warn_step(node, result, self.engine[name].counts.collisions, name)
         if node.middleware_call(self._publish, stamp_ns, stepped, results, wheels, tf_batch,

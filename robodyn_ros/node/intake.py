@@ -162,7 +162,7 @@ class CommandIntake:
     def _reject(self, kind: str, text: str) -> None:
         """Count a message refused here (the engine counts its own refusals) and warn."""
         with self._node.lock:
-            self._engine.counts.rejected += 1
+            self._engine.count('rejected')
         self._refused(kind, text)
 
     def _refused(self, kind: str, text: str) -> None:

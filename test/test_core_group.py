@@ -1,0 +1,109 @@
+"""
+The array engine's batch API in-process: K robots as K rows of one Group.
+
+Each row has its own time line, step sizes and end (a row that ended is left out of ``rows``);
+the reference for each row is the same robot alone (a ``TickEngine`` of its own) ticked at that
+row's stamps with its steps, against which every row agrees to 1e-12 per unit, and the arc
+closed form for a held twist.
+"""
+
+import math
+
+from closed_forms import arc
+import numpy as np
+import pytest
+from robodyn_ros.core import Group, RobotSpec, TickEngine
+from robodyn_ros.core.group import NEVER
+
+
+def test_rows_with_their_own_time_lines_steps_and_ends_tick_as_each_robot_alone():
+    k_rows = 5
+    specs = [RobotSpec(model='unicycle', cmd_vel_timeout=0.3, x0=(0.0, float(k), 0.1 * k),
+                       noise_std=(0.01, 0.0, 0.01) if k % 2 else None, noise_seed=k)
+             for k in range(k_rows)]
+    group = Group('unicycle', 'exact')
+    handles = [TickEngine(spec) for spec in specs]
+    for handle in handles:
+        handle.move_to(group)
+    alone = [TickEngine(spec) for spec in specs]
+    rng = np.random.default_rng(3)
+    dts = np.array([0.02, 0.01, 0.05, 0.02, 0.001])
+    ends = np.array([300, 120, 200, 10, 250])  # the number of steps of each row
+    t0 = np.array([0, 10 ** 9, 5 * 10 ** 8, 0, 123]) * 1  # [ns] each row's own clock
+    t = t0.copy()
+    for step in range(int(ends.max())):
+        active = np.flatnonzero(step < ends)
+        for k in active.tolist():
+            if step % 40 == 0:  # commands at each row's own time, a silence between (timeouts)
+                lin, ang = rng.uniform(-1, 1), rng.uniform(-2, 2)
+                for engine in (handles[k], alone[k]):
+                    engine.offer_twist(lin, ang, int(t[k]))
+        t[active] += np.round(dts[active] * 1e9).astype(np.int64)
+        got = group.tick(t[active], dts[active], active)
+        for i, k in enumerate(active.tolist()):
+            want = alone[k].tick(int(t[k]), float(dts[k]))
+            assert np.allclose(got.state[i], want.state, rtol=0, atol=1e-12 * (1 + step))
+            assert got.u[i].tolist() == want.u_applied
+            assert bool(got.timed_out[i]) == want.timed_out
+            assert bool(got.fresh[i]) == want.fresh
+    for handle, engine, end in zip(handles, alone, ends.tolist()):
+        assert handle.counts == engine.counts and handle.counts.steps == end
+        assert handle.counts.timeouts == engine.counts.timeouts
+    assert sum(h.counts.timeouts for h in handles) > 3
+
+
+def test_a_held_twist_on_rows_of_different_steps_follows_the_arc():
+    group = Group('diff_drive', 'exact')
+    engines = [TickEngine(RobotSpec(model='diff_drive', cmd_vel_timeout=0.0)) for _ in range(3)]
+    for engine in engines:
+        engine.move_to(group)
+        engine.offer_twist(0.4, 0.7, 0)
+    dts = np.array([0.02, 0.005, 0.1])
+    for step in range(1, 101):
+        out = group.tick(np.round(step * dts * 1e9).astype(np.int64), dts)
+    for k in range(3):
+        assert out.state[k].tolist() == pytest.approx(arc((0.0, 0.0, 0.0), 0.4, 0.7,
+                                                          100 * dts[k]), abs=1e-12)
+    assert out.twist[:, 0].tolist() == pytest.approx([0.4] * 3, abs=1e-15)
+    assert math.isclose(out.twist[0, 2], 0.7, abs_tol=1e-15)
+
+
+def test_a_run_of_rows_with_their_own_feeds_and_ends_is_each_robots_run_alone():
+    # Group.run: K recordings of different lengths, steps and command times as K rows of one
+    # batch; each row (NaN past its end) agrees with the same robot's TickEngine.run alone.
+    specs = [RobotSpec(model='bicycle', cmd_vel_timeout=0.2, x0=(float(k), 0.0, 0.0),
+                       noise_std=(0.01, 0.01, 0.0), noise_seed=k) for k in range(4)]
+    lengths = np.array([50, 80, 20, 80])
+    dts = np.array([[0.02], [0.01], [0.05], [0.02]]) * np.ones((1, 80))
+    times = np.cumsum(np.round(dts * 1e9).astype(np.int64), axis=1) + \
+        np.array([[0], [7], [10 ** 9], [3]])
+    commands = [[(times[k, j], 0.3 + 0.1 * k, 0.2 * (j % 3 - 1)) for j in range(0, 80, 15)]
+                for k in range(4)]
+
+    def feed_of(engine, k):
+        queue = list(commands[k])
+
+        def feed(t_ns):
+            while queue and queue[0][0] <= t_ns:
+                stamp, v, phi = queue.pop(0)
+                engine.offer_twist(v, phi, int(t_ns), int(stamp))
+            return int(queue[0][0]) if queue else NEVER
+        return feed
+
+    group = Group('bicycle', 'exact')
+    handles = [TickEngine(spec) for spec in specs]
+    for handle in handles:
+        handle.move_to(group)
+    out = group.run(times, dts, lengths, [feed_of(h, k) for k, h in enumerate(handles)],
+                    [c[0][0] for c in commands])
+    for k, spec in enumerate(specs):
+        alone = TickEngine(spec)
+        want = alone.run(times[k, :lengths[k]], dts[k, :lengths[k]], feed_of(alone, k),
+                         commands[k][0][0])
+        n = lengths[k]
+        np.testing.assert_allclose(out.state[k, :n], want.state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out.odom_twist[k, :n], want.odom_twist, rtol=0, atol=1e-12)
+        assert out.timed_out[k, :n].tolist() == want.timed_out.tolist()
+        assert np.isnan(out.state[k, n:]).all() and not out.timed_out[k, n:].any()
+        assert handles[k].counts == alone.counts and alone.counts.steps == n
+    assert out.timed_out.any()
