@@ -4,9 +4,10 @@ The fleet in-process: N robots ticked as rows of shared groups equal N single Ti
 The reference is each robot's twin, a ``TickEngine`` in a group of its own, fed the same
 commands at the same stamps. Every discrete field of every tick (clipped, timed out, refusal,
 fresh, epoch, blocked) is equal and every float within 1e-12 of the twin's per unit of its
-magnitude (``agree``: metres and radians), over a mixed fleet that exercises what each robot keeps to itself: model parameters,
-input and twist limits, timeouts, stale stamps, steering input, seeded noise, refusals of
-commands outside the model's domain or overflowing the state, resets and teleports.
+magnitude (``close``: metres and radians), over a mixed fleet that exercises what each robot
+keeps to itself: model parameters, input and twist limits, timeouts, stale stamps, steering
+input, seeded noise, refusals of commands outside the model's domain or overflowing the state,
+resets and teleports.
 """
 
 import math

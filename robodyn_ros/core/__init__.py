@@ -3,10 +3,10 @@ robodyn_ros.core: the pure-numpy modeling core (no ROS, no bags; usable in a not
 
 Models ``x' = f(x, u, p)`` (or time-varying ``f(t, x, u, p)``) with the batch axis first,
 integrators (fixed-step, exact, and scipy's adaptive solvers on demand), input limits, seeded
-process noise, rollouts, the command mapping, the engine the node and the offline replay share (robots
-as rows of arrays, one group per model and method: ``Group``, the robot handle ``TickEngine``,
-the named fleet ``FleetEngine``; ``Simulator`` one robot's step), and the world geometry (occupancy grid,
-ray-cast scans, footprint collisions). See
+process noise, rollouts, the command mapping, the engine the node and the offline replay share
+(robots as rows of arrays, one group per model and method: ``Group``, the robot handle
+``TickEngine``, the named fleet ``FleetEngine``; ``Simulator`` one robot's step), and the world
+geometry (occupancy grid, ray-cast scans, footprint collisions). See
 doc/ARCHITECTURE.md ("Core API").
 
 For example::
@@ -25,8 +25,9 @@ from .engine import EngineCounts, EngineRun, Refusal, RobotSpec, RunError, stamp
     TickEngine, TickResult
 from .errors import CoreError, MissingDependency
 from .fleet import FleetEngine, FleetTick
-from .group import Group, GroupRun, GroupTick
 from .frames import compose_pose, invert_pose, quaternion_to_yaw, yaw_to_quaternion
+from .group import Group, GroupRun, GroupTick
+from .hold import CommandHold, Holds
 from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
     step, wrap_angle)
@@ -39,7 +40,7 @@ from .odometry import EncoderNoise, validate_encoder_noise
 from .pfaffian import (
     constant_twist, constraint_names, detect_slip, SlipReport, trajectory_residuals)
 from .rollout import rollout
-from .simulator import CommandHold, Holds, Simulator, Stepper, StepResult, tick_period_ns
+from .simulator import Simulator, Stepper, StepResult, tick_period_ns
 from .world import (
     cast_rays, disc_penetration, gate_steps, grid_penetration, LaserSpec, NO_RETURN_MODES,
     OccupancyGrid, scan)

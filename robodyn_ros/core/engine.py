@@ -48,7 +48,6 @@ __all__ = ['RobotSpec', 'TickEngine', 'TickResult', 'EngineCounts', 'Refusal', '
            'RunError', 'stamp_is_stale', 'NEVER']
 
 
-
 @dataclass(frozen=True)
 class RobotSpec:
     """
@@ -374,7 +373,7 @@ class TickEngine:
         values = tuple(map(float, u))
         m = self.model.n_inputs
         if len(values) != m:
-            return self._refuse('non_finite', f'{len(values)} values for the model\'s {m} '
+            return self._refuse('non_finite', f"{len(values)} values for the model's {m} "
                                 f'inputs: {list(values)}')
         return self._offer(INPUT, values, now_ns, stamp_ns)
 

@@ -25,11 +25,12 @@ import numpy as np
 
 from .commands import map_twist, STEERING_INPUTS
 from .errors import CoreError
+from .hold import Holds
 from .limits import limit_twist, validate_limits
 from .models import body_velocity, resolve_params
 from .noise import validate_noise_std
 from .odometry import in_odom_rows, measure_rows
-from .simulator import Holds, Stepper
+from .simulator import Stepper
 from .world import gate_steps
 
 __all__ = ['Group', 'GroupTick', 'GroupRun', 'RunError', 'COUNTS', 'TWIST', 'INPUT', 'NEVER']
@@ -198,7 +199,8 @@ class Group:
         self.odometer.take(other.odometer, k)
         self.holds.take(other.holds, k)
         for name in self._ARRAYS:
-            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name)[k:k + 1])))
+            setattr(self, name, np.concatenate((getattr(self, name),
+                                                getattr(other, name)[k:k + 1])))
         for name in self._LISTS:
             getattr(self, name).append(getattr(other, name)[k])
         self.handles[-1] = handle
@@ -313,8 +315,10 @@ class Group:
 
     def run(self, times_ns, dts, lengths=None, feeds=None, next_ns=None, rows=None) -> GroupRun:
         """
-        Tick K rows through their own recordings: row i steps at ``times_ns[i, j]`` by
-        ``dts[i, j]`` for j < ``lengths[i]``, then is left out (masked) while the others go on.
+        Tick K rows through their own recordings, each masked once it ends.
+
+        Row i steps at ``times_ns[i, j]`` by ``dts[i, j]`` for j < ``lengths[i]``, then is left
+        out while the others go on.
 
         Before row i's step at t, when ``next_ns[i] <= t``, ``feeds[i](t)`` offers the
         commands that row received up to t (through its handle's ``offer_*``, ``reset``,
@@ -373,7 +377,8 @@ class Group:
         if st.before is not None:
             has, before_xy, after_xy, radius = self.footprint(st)
             grids = [self.grids[k] for k in k_rows.tolist()]
-            for grid in {id(g): g for g, h in zip(grids, has.tolist()) if h and g is not None}.values():
+            used = {id(g): g for g, h in zip(grids, has.tolist()) if h and g is not None}
+            for grid in used.values():
                 sel = np.array([h and g is grid for g, h in zip(grids, has.tolist())])
                 blocked[sel] = ~gate_steps(grid, before_xy[sel], after_xy[sel], radius[sel])
             if blocked_by_others is not None:
@@ -414,7 +419,7 @@ class Group:
                          _per_row(self.map_to_odom, index), st.refused, st.reasons)
 
     def _odometry(self, k_rows, index, x, u, dt, blocked, twist, p) -> tuple:
-        """The odometry's state and twist of the rows ticked (encoder errors, map -> odom)."""
+        """Return the odometry's state and twist of the rows ticked (encoder errors, m2o)."""
         odom = x.copy()
         odom_twist = twist
         drift = _per_row(self.drift, index)

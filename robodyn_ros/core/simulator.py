@@ -7,12 +7,12 @@ The step and the command hold on arrays: one row per robot.
 one step rule: limits (rate relative to the applied input, then bounds) -> the model's input
 domain -> integrate -> refuse a non-finite result -> noise (one draw per row stepped) -> heading
 wrap -> commit. With ``fallback`` a refused row steps under its last applied input instead,
-and holds its state if that is refused too. ``Holds`` is the zero-order hold with a timeout on
-the same rows. ``Simulator`` and ``CommandHold`` are one-row views of them, for a notebook, a
-test or a replay of one robot.
+and holds its state if that is refused too. ``Simulator`` is a one-row view of it, for a
+notebook, a test or a script stepping one robot.
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from .limits import limit_input, validate_limits
 from .models import get_model, resolve_params
 from .noise import validate_noise_std
 
-__all__ = ['Stepper', 'Holds', 'Simulator', 'StepResult', 'CommandHold', 'NS_PER_S',
+__all__ = ['Stepper', 'Simulator', 'StepResult', 'NS_PER_S',
            'tick_period_ns', 'float_list']
 
 NS_PER_S = 1_000_000_000
@@ -121,7 +121,7 @@ class Stepper:
         self.uniform = {key: v[0] if len(v) and (v == v[0]).all() else v
                         for key, v in self.params.items()}
         if len(self.x) == 0:
-            self.uniform = {key: 0.0 for key in self.params}
+            self.uniform = dict.fromkeys(self.params, 0.0)
 
     # --- rows ------------------------------------------------------------------------------
 
@@ -156,7 +156,8 @@ class Stepper:
     def take(self, other: 'Stepper', k: int) -> int:
         """Move row k of ``other`` (same model and method) here, as it is; return its index."""
         for name in self._ROWS:
-            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name)[k:k + 1])))
+            setattr(self, name, np.concatenate((getattr(self, name),
+                                                getattr(other, name)[k:k + 1])))
         for name in self._LISTS:
             getattr(self, name).append(getattr(other, name)[k])
         self.params = {key: np.append(v, other.params[key][k]) for key, v in self.params.items()}
@@ -198,7 +199,7 @@ class Stepper:
         return {key: float(v[k]) for key, v in self.params.items()}
 
     def reset(self, k: int, x0=None) -> None:
-        """Put row k at ``x0`` (zeros if None), input zero, tick count and time 0; noise goes on."""
+        """Put row k at ``x0`` (zeros if None), input zero, ticks and time 0; noise goes on."""
         self.x[k] = self.check_state(x0, 'x0')
         self.u[k] = 0.0
         self.ticks[k] = 0
@@ -371,43 +372,19 @@ class Stepper:
                          f'non-finite state from {self.x[k].tolist()} under input {lim}')
 
 
-class StepResult:
-    """Outcome of one Simulator.step: ``state``, ``u_applied`` (arrays) and ``clipped``."""
+class StepResult(NamedTuple):
+    """Outcome of one Simulator.step."""
 
-    __slots__ = ('state', 'u_applied', 'clipped')
+    state: np.ndarray
+    """State after the step, heading in (-pi, pi]."""
+    u_applied: np.ndarray
+    """Input applied over the step (after limits)."""
+    clipped: bool
+    """Whether the limits changed the command."""
 
-    def __init__(self, state, u_applied, clipped: bool) -> None:
-        """Keep copies of the state and input."""
-        self.state = np.array(state, dtype=float)
-        self.u_applied = np.array(u_applied, dtype=float)
-        self.clipped = bool(clipped)
 
-    @property
-    def state_list(self) -> list:
-        """Return the state as a list of floats."""
-        return self.state.tolist()
-
-    @property
-    def u_applied_list(self) -> list:
-        """Return the applied input as a list of floats."""
-        return self.u_applied.tolist()
-
-    def __iter__(self):
-        """Yield state, u_applied and clipped."""
-        return iter((self.state, self.u_applied, self.clipped))
-
-    def __len__(self) -> int:
-        """Return 3."""
-        return 3
-
-    def __getitem__(self, index):
-        """Return ``(state, u_applied, clipped)[index]``."""
-        return (self.state, self.u_applied, self.clipped)[index]
-
-    def __repr__(self) -> str:
-        """Return the tuple's representation."""
-        return (f'StepResult(state={self.state!r}, u_applied={self.u_applied!r}, '
-                f'clipped={self.clipped!r})')
+def _result(rows: 'Stepper', clipped) -> StepResult:
+    return StepResult(rows.x[0].copy(), rows.u[0].copy(), bool(clipped[0]))
 
 
 class Simulator:
@@ -513,7 +490,7 @@ class Simulator:
         clipped, _ = self._rows.step(u, dt, reasons=reasons)
         if reasons:
             raise reasons[0]
-        return StepResult(self._rows.x[0], self._rows.u[0], clipped[0])
+        return _result(self._rows, clipped)
 
     def step_or_hold(self, u_cmd, dt) -> tuple:
         """
@@ -524,152 +501,4 @@ class Simulator:
         u, dt = self._command(u_cmd, dt)
         reasons: dict = {}
         clipped, _ = self._rows.step(u, dt, fallback=True, reasons=reasons)
-        return StepResult(self._rows.x[0], self._rows.u[0], clipped[0]), reasons.get(0)
-
-
-class Holds:
-    """
-    Zero-order holds of commands with a timeout, one row per robot, in the caller's clock.
-
-    A timeout is final: the first ``current`` past it fixes the expiry, and the row stays at
-    zero (timed out) until a new command, whatever its timeout is changed to afterwards.
-    Zero and not timed out before any command; a timeout <= 0 disables it. ``values`` are
-    zero on a row without a command.
-    """
-
-    def __init__(self, m: int) -> None:
-        self.values = np.zeros((0, m))
-        self.t = np.zeros(0)
-        self.expired = np.zeros(0)  # [s] the age fixed by the first tick past the timeout
-        self.timeout = np.zeros(0)
-        self.has = np.zeros(0, dtype=bool)
-        self._arm()
-
-    _ROWS = ('values', 't', 'expired', 'timeout', 'has')
-
-    def _arm(self) -> None:
-        """The age past which each row's timeout fires (inf: none held, off, or fired)."""
-        self.armed = np.where(self.has & (self.timeout > 0.0) & (self.expired != self.expired),
-                              self.timeout, math.inf)
-
-    def add(self, timeout: float) -> int:
-        """Append an empty hold with this timeout [s]; return its index."""
-        timeout = float(timeout)
-        if not math.isfinite(timeout):
-            raise CoreError(f'command timeout must be finite [s], got {timeout}')
-        self.values = np.vstack((self.values, np.zeros((1, self.values.shape[1]))))
-        self.t = np.append(self.t, 0.0)
-        self.expired = np.append(self.expired, math.nan)
-        self.timeout = np.append(self.timeout, timeout)
-        self.has = np.append(self.has, False)
-        self._arm()
-        return len(self.t) - 1
-
-    def take(self, other: 'Holds', k: int) -> int:
-        """Move row k of ``other`` here; return its index."""
-        for name in self._ROWS:
-            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name)[k:k + 1])))
-        other.remove(k)
-        self._arm()
-        return len(self.t) - 1
-
-    def remove(self, k: int) -> None:
-        """Delete row k."""
-        for name in self._ROWS:
-            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
-        self._arm()
-
-    def hold(self, k: int, u, t: float) -> None:
-        """Hold the finite values ``u`` on row k from time t [s]."""
-        self.values[k] = 0.0
-        self.values[k, :len(u)] = u
-        self.t[k] = t
-        self.expired[k] = math.nan
-        self.has[k] = True
-        self.armed[k] = self.timeout[k] if self.timeout[k] > 0.0 else math.inf
-
-    def set_timeout(self, k: int, timeout: float) -> None:
-        """Change row k's timeout (a fired timeout stays fired)."""
-        self.timeout[k] = timeout
-        self._arm()
-
-    def clear(self, k: int) -> None:
-        """Forget row k's command."""
-        self.has[k] = False
-        self.expired[k] = math.nan
-        self.values[k] = 0.0
-        self.armed[k] = math.inf
-
-    def current(self, t, rows=None) -> tuple:
-        """
-        Return (values (K, m), timed_out (K,)) at time t [s] (a float or (K,)).
-
-        The held values, or zeros before any command and once timed out.
-        """
-        every = rows is None
-        age = t - (self.t if every else self.t[rows])
-        fire = age > (self.armed if every else self.armed[rows])
-        if fire.any():
-            fired = np.flatnonzero(fire) if every else rows[fire]
-            self.expired[fired] = self.timeout[fired]
-            self.armed[fired] = math.inf
-        timed_out = age > (self.expired if every else self.expired[rows])
-        values = self.values if every else self.values[rows]
-        if timed_out.any():
-            values = np.where(timed_out[:, None], 0.0, values)
-        return values, timed_out
-
-
-class CommandHold:
-    """
-    One command held with a timeout (a ``Holds`` of one row), in the caller's clock.
-
-    :param timeout: seconds without a command after which the input drops to zero; 0 (or a
-        negative value) disables the timeout.
-    :param m: input length.
-    """
-
-    def __init__(self, timeout: float, m: int = 2):
-        self._holds = Holds(m)
-        self._holds.add(timeout)
-        self._len = m
-
-    @property
-    def timeout(self) -> float:
-        """Return the timeout [s]."""
-        return float(self._holds.timeout[0])
-
-    @timeout.setter
-    def timeout(self, value: float) -> None:
-        self._holds.set_timeout(0, float(value))
-
-    def accept(self, u, t: float) -> None:
-        """
-        Take a new command u at time t [s].
-
-        :raises CoreError: u or t is not finite (the held command is then unchanged).
-        """
-        u = [float(v) for v in np.asarray(u, dtype=float).ravel()]
-        t = float(t)
-        if not (all(map(math.isfinite, u)) and math.isfinite(t)):
-            raise CoreError(f'command {u} at t = {t} is not finite; not accepted')
-        self._len = len(u)
-        if len(u) > self._holds.values.shape[1]:
-            self._holds.values = np.zeros((1, len(u)))
-        self._holds.hold(0, u, t)
-
-    def current(self, t: float):
-        """Return (u, timed_out) at time t [s], u a new array (zero before any command)."""
-        values, timed_out = self._holds.current(float(t))
-        return values[0, :self._len].copy(), bool(timed_out[0])
-
-    def shift(self, dt: float) -> None:
-        """Move the held command's time by dt [s], keeping its age (for a clock that jumped)."""
-        dt = float(dt)
-        if not math.isfinite(dt):
-            raise CoreError(f'clock shift must be finite [s], got {dt}')
-        self._holds.t[0] += dt
-
-    def clear(self) -> None:
-        """Forget the held command (as before the first one)."""
-        self._holds.clear(0)
+        return _result(self._rows, clipped), reasons.get(0)

@@ -1,0 +1,164 @@
+"""
+The zero-order hold of commands with a timeout, on rows (``Holds``), and one of them alone.
+
+``Holds`` keeps, per row, the held values, the time they were accepted and the timeout, in
+the caller's clock; ``core.group.Group`` holds its robots' commands in one. ``CommandHold``
+is one row of it.
+"""
+
+import math
+
+import numpy as np
+
+from .errors import CoreError
+
+__all__ = ['Holds', 'CommandHold']
+
+
+class Holds:
+    """
+    Zero-order holds of commands with a timeout, one row per robot, in the caller's clock.
+
+    A timeout is final: the first ``current`` past it fixes the expiry, and the row stays at
+    zero (timed out) until a new command, whatever its timeout is changed to afterwards.
+    Zero and not timed out before any command; a timeout <= 0 disables it. ``values`` are
+    zero on a row without a command.
+    """
+
+    def __init__(self, m: int) -> None:
+        self.values = np.zeros((0, m))
+        self.t = np.zeros(0)
+        self.expired = np.zeros(0)  # [s] the age fixed by the first tick past the timeout
+        self.timeout = np.zeros(0)
+        self.has = np.zeros(0, dtype=bool)
+        self._arm()
+
+    _ROWS = ('values', 't', 'expired', 'timeout', 'has')
+
+    def _arm(self) -> None:
+        """Set the age past which each row's timeout fires (inf: none held, off, fired)."""
+        self.armed = np.where(self.has & (self.timeout > 0.0) & (self.expired != self.expired),
+                              self.timeout, math.inf)
+
+    def add(self, timeout: float) -> int:
+        """Append an empty hold with this timeout [s]; return its index."""
+        timeout = float(timeout)
+        if not math.isfinite(timeout):
+            raise CoreError(f'command timeout must be finite [s], got {timeout}')
+        self.values = np.vstack((self.values, np.zeros((1, self.values.shape[1]))))
+        self.t = np.append(self.t, 0.0)
+        self.expired = np.append(self.expired, math.nan)
+        self.timeout = np.append(self.timeout, timeout)
+        self.has = np.append(self.has, False)
+        self._arm()
+        return len(self.t) - 1
+
+    def take(self, other: 'Holds', k: int) -> int:
+        """Move row k of ``other`` here; return its index."""
+        for name in self._ROWS:
+            setattr(self, name, np.concatenate((getattr(self, name),
+                                                getattr(other, name)[k:k + 1])))
+        other.remove(k)
+        self._arm()
+        return len(self.t) - 1
+
+    def remove(self, k: int) -> None:
+        """Delete row k."""
+        for name in self._ROWS:
+            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
+        self._arm()
+
+    def hold(self, k: int, u, t: float) -> None:
+        """Hold the finite values ``u`` on row k from time t [s]."""
+        self.values[k] = 0.0
+        self.values[k, :len(u)] = u
+        self.t[k] = t
+        self.expired[k] = math.nan
+        self.has[k] = True
+        self.armed[k] = self.timeout[k] if self.timeout[k] > 0.0 else math.inf
+
+    def set_timeout(self, k: int, timeout: float) -> None:
+        """Change row k's timeout (a fired timeout stays fired)."""
+        self.timeout[k] = timeout
+        self._arm()
+
+    def clear(self, k: int) -> None:
+        """Forget row k's command."""
+        self.has[k] = False
+        self.expired[k] = math.nan
+        self.values[k] = 0.0
+        self.armed[k] = math.inf
+
+    def current(self, t, rows=None) -> tuple:
+        """
+        Return (values (K, m), timed_out (K,)) at time t [s] (a float or (K,)).
+
+        The held values, or zeros before any command and once timed out.
+        """
+        every = rows is None
+        age = t - (self.t if every else self.t[rows])
+        fire = age > (self.armed if every else self.armed[rows])
+        if fire.any():
+            fired = np.flatnonzero(fire) if every else rows[fire]
+            self.expired[fired] = self.timeout[fired]
+            self.armed[fired] = math.inf
+        timed_out = age > (self.expired if every else self.expired[rows])
+        values = self.values if every else self.values[rows]
+        if timed_out.any():
+            values = np.where(timed_out[:, None], 0.0, values)
+        return values, timed_out
+
+
+class CommandHold:
+    """
+    One command held with a timeout (a ``Holds`` of one row), in the caller's clock.
+
+    :param timeout: seconds without a command after which the input drops to zero; 0 (or a
+        negative value) disables the timeout.
+    :param m: input length.
+    """
+
+    def __init__(self, timeout: float, m: int = 2):
+        self._holds = Holds(m)
+        self._holds.add(timeout)
+        self._len = m
+
+    @property
+    def timeout(self) -> float:
+        """Return the timeout [s]."""
+        return float(self._holds.timeout[0])
+
+    @timeout.setter
+    def timeout(self, value: float) -> None:
+        self._holds.set_timeout(0, float(value))
+
+    def accept(self, u, t: float) -> None:
+        """
+        Take a new command u at time t [s].
+
+        :raises CoreError: u or t is not finite (the held command is then unchanged).
+        """
+        u = [float(v) for v in np.asarray(u, dtype=float).ravel()]
+        t = float(t)
+        if not (all(map(math.isfinite, u)) and math.isfinite(t)):
+            raise CoreError(f'command {u} at t = {t} is not finite; not accepted')
+        self._len = len(u)
+        if len(u) > self._holds.values.shape[1]:
+            self._holds.values = np.zeros((1, len(u)))
+        self._holds.hold(0, u, t)
+
+    def current(self, t: float):
+        """Return (u, timed_out) at time t [s], u a new array (zero before any command)."""
+        values, timed_out = self._holds.current(float(t))
+        return values[0, :self._len].copy(), bool(timed_out[0])
+
+    def shift(self, dt: float) -> None:
+        """Move the held command's time by dt [s], keeping its age (for a clock that jumped)."""
+        dt = float(dt)
+        if not math.isfinite(dt):
+            raise CoreError(f'clock shift must be finite [s], got {dt}')
+        self._holds.t[0] += dt
+
+    def clear(self) -> None:
+        """Forget the held command (as before the first one)."""
+        self._holds.clear(0)
