@@ -6,8 +6,8 @@ build the package with colcon into a temporary workspace, source its `install/se
 find the package prefix through `ament_index_python` and start
 `<prefix>/lib/robodyn_ros/sim_node`, which must then publish odometry on DDS and end cleanly
 on Ctrl-C. Both colcon installs (``setup.py install``; ``--symlink-install``: ``setup.py
-develop``) write sim_node, drive and record as launchers that block the stop signals before
-the interpreter starts (robodyn_ros/cli/launchers.py), with the interpreter setuptools chose.
+develop``) write every executable as setuptools' console script, and the installed node stops
+cleanly on a signal in main()'s imports.
 """
 
 import ast
@@ -252,22 +252,22 @@ def test_colcon_test_runs_the_package_tests(workspace):
 
 
 @pytest.mark.parametrize('ws_fixture', ['workspace', 'symlink_workspace'])
-def test_colcon_installs_the_signal_launchers(ws_fixture, request):
-    """sim_node, drive, record: ``env --block-signal`` and setuptools' interpreter; not others."""
+def test_colcon_installs_plain_console_scripts(ws_fixture, request):
+    """Every executable: ``#!`` and the interpreter itself (no ``env`` options), its entry."""
     lib = request.getfixturevalue(ws_fixture) / 'install' / 'robodyn_ros' / 'lib' / 'robodyn_ros'
-    first_lines = {exe: (lib / exe).read_text().split('\n', 1)[0] for exe in EXECUTABLES}
-    interpreter = first_lines['replay'][len('#!'):]  # setuptools' own console script
-    assert pathlib.Path(interpreter).is_file(), first_lines
-    for exe in ('sim_node', 'drive', 'record'):
-        assert first_lines[exe] == f'#!/usr/bin/env -S --block-signal=INT,TERM,HUP {interpreter}'
-    for exe in ('regress', 'plot'):
-        assert first_lines[exe] == first_lines['replay']
+    texts = {exe: (lib / exe).read_text() for exe in EXECUTABLES}
+    interpreters = {text.split('\n', 1)[0] for text in texts.values()}
+    assert len(interpreters) == 1, interpreters
+    interpreter = interpreters.pop()[len('#!'):]
+    assert os.access(interpreter, os.X_OK), interpreter
+    for exe, text in texts.items():
+        assert f"'console_scripts', '{exe}'" in text, text
 
 
 @pytest.mark.parametrize('ws_fixture', ['workspace', 'symlink_workspace'])
 def test_colcon_installed_node_stops_cleanly_on_signals_in_its_start_up(ws_fixture, request,
                                                                         tmp_path):
-    """Signals in the interpreter's start-up (``site``) are the colcon-installed node's stop."""
+    """Signals as main() imports rclpy are the colcon-installed node's clean stop."""
     ws = request.getfixturevalue(ws_fixture)
     int_, term, hup = SIGNALS
     with allocate_domain() as lease:

@@ -1,16 +1,15 @@
 """
-Stop signals at any moment end sim_node, drive and record with exit 0 and no traceback.
+Stop signals end sim_node, drive and record with exit 0 and no traceback, from main() on.
 
-Pairs of SIGINT / SIGTERM / SIGHUP (every ordered pair in turn) at gaps from 0 to 300 ms once
-the process runs and from its start, and single signals from 0 to 1 s after its start: the
-moment it blocks the stop signals, which the installed launchers do before the interpreter
-starts (robodyn_ros/cli/launchers.py), so the first delays fall in Python's start-up. Signals
-the interpreter sends itself in its ``site`` start-up (``startup_signals``) are the earliest a
-Python process can be hit at, deterministically; the only earlier moment is ``env``'s own
-start-up before its block (microseconds; benchmarks/bench_signals.py's ``exec`` cases count
-it). record's bag must open afterwards. ``./robodyn run`` takes them from its start too, and
-what it starts otherwise gets the signals unblocked. A few trials per case here;
-bench_signals runs many and prints the counts.
+The installed executables are plain console scripts; their entry function (main()) blocks the
+stop signals first and takes them itself. Pairs of SIGINT / SIGTERM / SIGHUP (every ordered
+pair in turn) at gaps from 0 to 300 ms once the process runs and from main()'s first statement,
+single signals from 0 to 1 s after it, and signals the process sends itself as main()'s first
+heavy import (rclpy) begins (``startup_signals``): exit 0, no traceback, record's bag opens.
+A signal from the process start on, before main() too, ends the process with no traceback
+from robodyn code (Python's default in its start-up is accepted, as for any rclpy node).
+``./robodyn run`` execs the executable, so the same holds through it. A few trials per case
+here; benchmarks/bench_signals.py runs many and prints the counts.
 """
 
 import os
@@ -18,9 +17,10 @@ import pathlib
 import signal
 
 import pytest
-from rosproc import allocate_domain, exe_path, package_prefix
-from signal_trials import (mask_blocks_stop_signals, run_trial, signal_pairs, SIGNALS,
-                           signals_blocked, startup_masks, startup_signals)
+from rosproc import allocate_domain, package_prefix
+from signal_trials import (mask_blocks_stop_signals, robodyn_traceback, run_trial,
+                           signal_pairs, SIGNALS, signals_blocked, startup_masks,
+                           startup_signals)
 
 pytestmark = pytest.mark.dds
 
@@ -29,6 +29,7 @@ PAIR_GAPS = {'sim_node': (0.0, 0.02, 0.1, 0.3), 'drive': (0.0, 0.1), 'record': (
 STARTUP_PAIR_GAPS = {'sim_node': (0.0, 0.05, 0.3), 'drive': (0.02,), 'record': (0.02,)}
 SINGLE_DELAYS = {'sim_node': (0.0, 0.02, 0.05, 0.2, 0.5, 1.0), 'drive': (0.0, 0.3),
                  'record': (0.0, 0.3)}
+EXEC_DELAYS = {'sim_node': (0.0, 0.03, 0.1, 0.3), 'drive': (0.05,), 'record': (0.05,)}
 INT, TERM, HUP = SIGNALS
 STARTUP_SIGNALS = {'sim_node': ((INT,), (TERM,), (HUP,), (INT, TERM, HUP), (TERM, TERM)),
                    'drive': ((TERM,), (INT, HUP)), 'record': ((HUP,), (TERM, INT))}
@@ -68,13 +69,8 @@ def test_single_signals_from_the_start_exit_cleanly(domain, exe):
 
 
 @pytest.mark.parametrize('exe', ['sim_node', 'drive', 'record'])
-def test_signals_in_the_interpreter_start_up_exit_cleanly(domain, exe, tmp_path):
-    """
-    Signals sent in ``site`` (before the executable's script runs) end it cleanly.
-
-    With a plain console script (``#!python`` and an entry-point lookup) SIGINT is a
-    KeyboardInterrupt traceback here and SIGTERM / SIGHUP kill the process.
-    """
+def test_signals_during_the_imports_of_main_exit_cleanly(domain, exe, tmp_path):
+    """Signals sent as main() imports rclpy (the stop signals blocked by then) end it cleanly."""
     outcomes = []
     for index, signals in enumerate(STARTUP_SIGNALS[exe]):
         folder = tmp_path / str(index)
@@ -87,14 +83,31 @@ def test_signals_in_the_interpreter_start_up_exit_cleanly(domain, exe, tmp_path)
     _assert_clean(outcomes)
 
 
-def test_installed_launchers_block_the_stop_signals_only():
-    """sim_node, drive and record start under ``env --block-signal``; the others as usual."""
-    for exe in ('sim_node', 'drive', 'record'):
-        first = pathlib.Path(exe_path(exe)).read_text().split('\n', 1)[0]
-        assert first.startswith('#!/usr/bin/env -S --block-signal=INT,TERM,HUP '), first
-    for exe in ('replay', 'regress', 'plot', 'recover'):
-        first = pathlib.Path(exe_path(exe)).read_text().split('\n', 1)[0]
-        assert '--block-signal' not in first and first.startswith('#!'), first
+@pytest.mark.parametrize('exe', ['sim_node', 'drive', 'record'])
+def test_signals_from_the_process_start_end_it_without_a_robodyn_traceback(domain, exe):
+    """
+    A signal at any moment from the start ends the process; exit 0 once main() blocked them.
+
+    Before main() it meets Python's defaults: killed, or a KeyboardInterrupt traceback in
+    module-level start-up code (no frame of a robodyn_ros function).
+    """
+    _assert_clean([run_trial(exe, domain, (SIGNALS[i % len(SIGNALS)],), origin='exec',
+                             delay=delay)
+                   for i, delay in enumerate(EXEC_DELAYS[exe])])
+
+
+def test_robodyn_traceback_tells_python_start_up_from_robodyn_code():
+    start_up = ('Traceback (most recent call last):\n'
+                '  File "/v/lib/robodyn_ros/sim_node", line 33, in <module>\n'
+                '  File "<frozen importlib._bootstrap>", line 1176, in _find_and_load\n'
+                '  File "/src/robodyn_ros/cli/entry.py", line 11, in <module>\n'
+                'KeyboardInterrupt\n')
+    in_main = start_up.replace('KeyboardInterrupt', '  File "/src/robodyn_ros/cli/entry.py"'
+                               ', line 16, in sim_node\nKeyboardInterrupt')
+    assert not robodyn_traceback('') and not robodyn_traceback(start_up)
+    assert robodyn_traceback(in_main)
+    assert robodyn_traceback(start_up.replace('cli/entry.py', 'node/sim_node.py'))
+    assert robodyn_traceback(start_up.replace('KeyboardInterrupt', 'ImportError: x'))
 
 
 def _robodyn_route() -> pathlib.Path:
@@ -106,33 +119,24 @@ def _robodyn_route() -> pathlib.Path:
     return REPO / 'robodyn'
 
 
-def test_robodyn_run_exits_cleanly_on_signals_from_its_start(domain):
-    """A signal in ./robodyn's set-up check stays pending and is sim_node's clean stop."""
+def test_robodyn_run_exits_cleanly_on_signals(domain):
+    """
+    Through ./robodyn run: exit 0 from main() on; a signal in its set-up check ends it.
+
+    ./robodyn execs the executable, which blocks the signals in main() as when started alone.
+    """
     robodyn = _robodyn_route()
     pairs = signal_pairs()
+    sim = [str(robodyn), 'run', 'sim_node']
     outcomes = [run_trial('sim_node', domain, (SIGNALS[i % len(SIGNALS)],), origin='blocked',
-                          delay=delay, command=[str(robodyn), 'run', 'sim_node'])
-                for i, delay in enumerate((0.0, 0.05, 0.15, 0.4))]
+                          delay=delay, command=sim)
+                for i, delay in enumerate((0.0, 0.05, 0.4))]
     outcomes += [run_trial('record', domain, next(pairs), origin='blocked', gap=0.05,
                            command=[str(robodyn), 'run', 'record'])]
+    outcomes += [run_trial('sim_node', domain, (sig,), origin='exec', delay=0.0, command=sim)
+                 for sig in SIGNALS]
     _assert_clean(outcomes)
-
-
-def test_robodyn_starts_everything_else_with_the_signals_unblocked(domain, tmp_path):
-    """What ./robodyn starts that does not take the stop signals itself gets them unblocked."""
-    robodyn = _robodyn_route()
-    masks = {}
-    for exe, command in (('replay', ['run', 'replay', '--help']),
-                         ('sim_node', ['run', 'sim_node'])):
-        folder = tmp_path / exe
-        folder.mkdir()
-        outcome = run_trial(exe, domain, (), origin='exec', command=[str(robodyn), *command],
-                            env=startup_signals(folder, exe, (TERM,) if exe == 'sim_node' else ()))
-        assert outcome.returncode == 0, outcome.output
-        masks[exe] = startup_masks(folder)
-    stop_mask = sum(1 << (sig - 1) for sig in SIGNALS)
-    assert len(masks['replay']) == 1 and not masks['replay'][0] & stop_mask, masks
-    assert len(masks['sim_node']) == 1 and mask_blocks_stop_signals(masks['sim_node'][0]), masks
+    assert not any(o.in_main for o in outcomes[-3:]), 'the set-up check was not hit'
 
 
 def test_signals_blocked_reads_the_mask_of_a_process():

@@ -1,9 +1,11 @@
 """
 The console-script entry points of the long-running executables (sim_node, drive, record).
 
+Tiny (standard library only below it), so the console script reaches its function quickly.
 Each makes SIGINT, SIGTERM and SIGHUP stop requests first (``node.cmdline.run_main``), then
-imports its module: a signal at any moment from the process start to its exit, during the
-imports too, ends the run with exit 0 and no traceback.
+imports its module: a signal from that moment to the exit, during the heavy imports too, ends
+the run with exit 0 and no traceback. One before it meets Python's defaults, as in any rclpy
+executable (KeyboardInterrupt, or killed by SIGTERM / SIGHUP).
 """
 
 from robodyn_ros.node.cmdline import run_main
