@@ -17,8 +17,9 @@ from launch_ros.substitutions import FindPackageShare
 def generate_launch_description() -> LaunchDescription:
     """Describe the launch: arguments config, params_file, namespace, use_sim_time."""
     config = LaunchConfiguration('config')
-    default_params = PathJoinSubstitution(
-        [FindPackageShare('robodyn_ros'), 'config', [config, '.yaml']])
+    # A flat list in every substitution: Jazzy's launch 3.4.0 takes no list nested in one.
+    default_params = [
+        PathJoinSubstitution([FindPackageShare('robodyn_ros'), 'config', config]), '.yaml']
     return LaunchDescription([
         DeclareLaunchArgument(
             'config', default_value='diff_drive',

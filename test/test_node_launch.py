@@ -2,7 +2,10 @@
 launch/sim.launch.py and the shipped config files.
 
 The launch file is run for real where ``launch`` and ``launch_ros`` are importable (a full
-Jazzy install); here, without them, that test is skipped and says so. The config files are
+Jazzy install); here, without them, that test is skipped and says so. Its syntax tree is
+checked everywhere against what Jazzy's launch 3.4.0 takes: a substitution's list holds text
+and substitutions, never a nested list, and the default parameters file it performs to is
+the shipped config named by ``config``. The config files are
 checked everywhere: each is a valid ``robodyn_sim`` parameter set for the table, and the
 unicycle one is the textbook robot.
 """
@@ -11,6 +14,7 @@ import ast
 import importlib
 import importlib.util
 import math
+import os
 import pathlib
 
 import pytest
@@ -68,6 +72,66 @@ def test_launch_file_declares_its_arguments():
                  for kw in node.keywords if kw.arg == 'default_value' and
                  isinstance(kw.value, ast.Constant)}
     assert 'diff_drive' in defaults_ and (REPO / 'config' / 'diff_drive.yaml').exists()
+
+
+def _launch_names(tree):
+    """Return the names generate_launch_description assigns, each to its expression."""
+    func = next(n for n in tree.body if isinstance(n, ast.FunctionDef))
+    return {t.id: n.value for n in ast.walk(func) if isinstance(n, ast.Assign)
+            for t in n.targets}
+
+
+def _item(node, names, context):
+    """Perform one item of a substitution list: text or a substitution (launch 3.4.0)."""
+    node = names.get(getattr(node, 'id', None), node)
+    assert not isinstance(node, (ast.List, ast.Tuple)), \
+        f'a list nested in a substitution list: {ast.unparse(node)}'
+    return _perform(node, names, context)
+
+
+def _perform(node, names, context):
+    """Perform a launch-file expression: a list concatenates, the substitutions as launch."""
+    node = names.get(getattr(node, 'id', None), node)
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return node.value
+    if isinstance(node, ast.List):
+        return ''.join(_item(e, names, context) for e in node.elts)
+    func, args = node.func.id, node.args
+    if func == 'LaunchConfiguration':
+        return context[args[0].value]
+    if func == 'FindPackageShare':
+        return f'/share/{args[0].value}'
+    assert func == 'PathJoinSubstitution', ast.unparse(node)
+    return os.path.join(*(_item(e, names, context) for e in args[0].elts))
+
+
+def test_launch_substitutions_take_what_launch_3_4_0_takes():
+    tree = ast.parse(LAUNCH.read_text())
+    names = _launch_names(tree)
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and
+             getattr(n.func, 'id', '').endswith(('Substitution', 'Configuration', 'Share'))]
+    assert {'PathJoinSubstitution', 'LaunchConfiguration', 'FindPackageShare'} <= \
+        {c.func.id for c in calls}
+    for call in calls:
+        for arg in call.args:
+            arg = names.get(getattr(arg, 'id', None), arg)
+            for element in getattr(arg, 'elts', ()):
+                element = names.get(getattr(element, 'id', None), element)
+                assert not isinstance(element, (ast.List, ast.Tuple)), ast.unparse(call)
+    default = next(kw.value for n in ast.walk(tree) if isinstance(n, ast.Call) and
+                   getattr(n.func, 'id', '') == 'DeclareLaunchArgument' and
+                   n.args[0].value == 'params_file' for kw in n.keywords
+                   if kw.arg == 'default_value')
+    path = _perform(default, names, {'config': 'unicycle'})
+    assert path == '/share/robodyn_ros/config/unicycle.yaml'
+    assert (REPO / 'config' / 'unicycle.yaml').exists()
+
+
+def test_a_nested_substitution_list_is_refused_by_the_check():
+    nested = ast.parse("PathJoinSubstitution([FindPackageShare('robodyn_ros'), 'config', "
+                       "[LaunchConfiguration('config'), '.yaml']])", mode='eval').body
+    with pytest.raises(AssertionError, match='nested'):
+        _perform(nested, {}, {'config': 'unicycle'})
 
 
 @pytest.mark.dds
