@@ -8,6 +8,7 @@ var = r^2 sigma^2 T / 2 for a wheel-speed noise sigma [rad / sqrt(s)]; the bicyc
 along-track var = sigma_v^2 T and heading var = (v / L)^2 sigma_phi^2 T (phi = 0, linearised).
 """
 
+from dataclasses import replace
 import math
 
 from closed_forms import arc
@@ -23,7 +24,7 @@ def dead_reckoning(model, u, steps, noise, runs, params=None):
     """Integrate ``runs`` seeded odometries of a constant applied input; final states (B, n)."""
     measured = np.empty((runs, steps, len(u)))
     for b in range(runs):
-        enc = EncoderNoise(noise.std, noise.scale, seed=1000 + b)
+        enc = replace(noise, seed=1000 + b)
         rng = enc.generator()
         measured[b] = [enc.measure(u, DT, rng) for _ in range(steps)]
     n = Simulator(model).model.n_states
@@ -35,7 +36,7 @@ def test_errors_off_measure_the_applied_input_and_draw_nothing():
     assert not enc.active
     rng = np.random.default_rng(0)
     state = rng.bit_generator.state
-    assert enc.measure([3.0, -2.5], DT, rng) == [3.0, -2.5]
+    assert enc.measure([3.0, -2.5], DT, rng).tolist() == [3.0, -2.5]
     assert rng.bit_generator.state == state
 
 
@@ -79,8 +80,8 @@ def test_noise_is_seeded_and_validated():
     a = EncoderNoise((0.1, 0.1), (0.0, 0.0), seed=5)
     b = EncoderNoise((0.1, 0.1), (0.0, 0.0), seed=5)
     ra, rb = a.generator(), b.generator()
-    assert [a.measure([1.0, 2.0], DT, ra) for _ in range(5)] == \
-        [b.measure([1.0, 2.0], DT, rb) for _ in range(5)]
+    assert np.array_equal([a.measure([1.0, 2.0], DT, ra) for _ in range(5)],
+                          [b.measure([1.0, 2.0], DT, rb) for _ in range(5)])
     with pytest.raises(CoreError, match='2 entries'):
         validate_encoder_noise('diff_drive', std=(0.1,))
     with pytest.raises(CoreError, match='>= 0'):

@@ -103,6 +103,10 @@ class RobotSpec:
     """Odometry scale error per input (a fraction); None: 0."""
     encoder_seed: int | None = None
     """Seed of the odometry measurement noise."""
+    encoder_motion_std: Sequence[float] | None = None
+    """Odometry noise per unit of motion [sqrt(input unit * s)] (core.odometry); None: 0."""
+    encoder_count: Sequence[float] | None = None
+    """Odometry quantisation step per input [input unit * s]; None: none."""
 
     @property
     def dt(self) -> float:
@@ -121,7 +125,8 @@ class RobotSpec:
         :raises CoreError: invalid encoder errors for the model.
         """
         return validate_encoder_noise(self.model, self.encoder_std, self.encoder_scale,
-                                      self.encoder_seed)
+                                      self.encoder_seed, motion_std=self.encoder_motion_std,
+                                      count=self.encoder_count)
 
     def simulator(self, x0: Sequence[float] | None = None) -> Simulator:
         """
@@ -319,7 +324,7 @@ class TickEngine:
         """
         old = self.spec
         for name in ('model', 'method', 'publish_rate', 'noise_seed', 'encoder_std',
-                     'encoder_scale', 'encoder_seed'):
+                     'encoder_scale', 'encoder_seed', 'encoder_motion_std', 'encoder_count'):
             if getattr(spec, name) != getattr(old, name):
                 raise CoreError(f'{name} cannot change on a running robot '
                                 f'({getattr(old, name)!r} -> {getattr(spec, name)!r})')

@@ -2,18 +2,27 @@
 Wheel-odometry errors: what the robot's own encoders report against the inputs truly applied.
 
 A real wheel odometry integrates measured wheel speeds (or speed and steering angle) with the
-nominal kinematics, so it drifts from the true pose. ``EncoderNoise`` turns the applied input
-u of a tick into the measured one::
+nominal kinematics, so it drifts from the true pose. ``EncoderNoise.measure`` turns the input u
+applied over a tick of dt into the measured one, per input component j::
 
-    u_measured[j] = (1 + scale[j]) * u[j] + std[j] / sqrt(dt) * N(0, 1)
+    d[j] = (1 + scale[j]) * u[j] * dt + sqrt((motion_std[j]^2 * |u[j]| + std[j]^2) * dt) * z[j]
+    u_measured[j] = d[j] / dt                        (z[j] ~ N(0, 1))
 
-per input component j: a constant scale error (a wheel radius that is not the nominal one)
-and white measurement noise whose std is given per sqrt(second), as ``ProcessNoise``'s, so the
-integrated error after a time T does not depend on the tick rate (the measured wheel angle
-random-walks with variance std^2 T). One draw of shape (m,) per tick from
-``numpy.random.default_rng(seed)``, only while the noise is on. The odometry integrates
-u_measured with the same model and integrator as the true state; with the errors off it is
-the true state.
+- ``scale``: a constant scale error (a wheel radius that is not the nominal one, as
+  diff_drive_controller's radius multipliers).
+- ``motion_std``: noise per unit of motion: the measured increment's variance grows with the
+  rotation (or distance) itself, motion_std^2 per unit, so an encoder at rest reads exactly 0 and
+  the error after a drive depends on the distance, not on the time or the tick rate.
+- ``std``: white noise in time [input unit * sqrt(s)] (a measured angle's reading noise); the
+  integral of a rate input random-walks with variance std^2 T, at rest too.
+- ``count``: encoder quantisation: the increment is counted in whole counts of this size
+  [input unit * s] (2 pi / ticks per revolution for a wheel); ``phase`` carries each encoder's
+  position within its count from tick to tick (rounding to the nearest count, never drifting).
+
+One draw of z of u's shape per tick from the generator, only while some std is positive, so a
+seeded run is reproducible and the stream does not depend on the motion. The odometry
+integrates u_measured with the same model and integrator as the true state; with the errors
+off it is the true state.
 
 Input layouts (core.models): diff_drive (omega_r, omega_l) [rad/s], so per-wheel errors; the
 bicycle (v [m/s], phi [rad]), so speed and steering errors; the unicycle (v, omega).
@@ -36,50 +45,81 @@ __all__ = ['EncoderNoise', 'validate_encoder_noise', 'WheelOdometry']
 @dataclass(frozen=True)
 class EncoderNoise:
     """
-    Per-input measurement errors of a wheel odometry.
+    Per-input measurement errors of a wheel odometry (the formula in the module docstring).
 
     :ivar std: white-noise std per input [input unit * sqrt(s)] (>= 0).
     :ivar scale: scale error per input (a fraction: 0.01 reads 1 % high; > -1).
     :ivar seed: generator seed; None draws OS entropy (not reproducible).
+    :ivar motion_std: noise per unit of motion [sqrt(input unit * s)] (>= 0): the std of the
+        measured rotation [rad] after 1 rad of wheel rotation, of the distance after 1 m.
+    :ivar count: quantisation step per input [input unit * s] (>= 0; 0: none).
     """
 
     std: tuple
     scale: tuple
     seed: Optional[int] = None
+    motion_std: Optional[tuple] = None
+    count: Optional[tuple] = None
 
     @property
     def active(self) -> bool:
         """Whether the measured input can differ from the applied one."""
-        return any(s > 0.0 for s in self.std) or any(e != 0.0 for e in self.scale)
+        return self._drawn or any(e != 0.0 for e in self.scale) or \
+            any(c > 0.0 for c in self.count or ())
+
+    @property
+    def _drawn(self) -> bool:
+        return any(s > 0.0 for s in self.std + (self.motion_std or ()))
 
     def generator(self) -> np.random.Generator:
         """Return a new generator at the start of this noise's sequence."""
         return np.random.default_rng(self.seed)
 
-    def measure(self, u, dt: float, rng: np.random.Generator) -> list:
-        """
-        Return the measured input of a tick of dt [s] over which u was applied.
+    def phase(self, shape=None) -> np.ndarray:
+        """Return the encoders' starting positions within their counts (mid-count)."""
+        return np.full(shape or len(self.scale), 0.5)
 
-        Draws from rng only if some std is positive (one draw of shape (m,)).
+    def measure(self, u, dt: float, rng, phase=None) -> np.ndarray:
         """
-        out = [(1.0 + e) * float(v) for v, e in zip(u, self.scale)]
-        if any(s > 0.0 for s in self.std):
-            draw = rng.standard_normal(len(out)).tolist()
-            k = 1.0 / math.sqrt(dt)
-            out = [v + s * k * d for v, s, d in zip(out, self.std, draw)]
+        Return the measured input (shape of u, (..., m)) of a tick of dt [s] applying u.
+
+        :param rng: a Generator, or one per row of u (N, m): a fleet's per-robot streams.
+            Drawn from (z of u's shape) only if some std is positive.
+        :param phase: the encoders' positions within their counts (``phase()``, u's shape),
+            updated in place; needed for the quantisation (``count``), else unused.
+        """
+        u = np.asarray(u, dtype=float)
+        out = (1.0 + np.asarray(self.scale)) * u
+        if self._drawn:
+            if isinstance(rng, np.random.Generator):
+                z = rng.standard_normal(u.shape)
+            else:
+                z = np.stack([g.standard_normal(u.shape[-1]) for g in rng])
+            var = np.square(self.std) + np.square(self.motion_std or 0.0) * np.abs(u)
+            out = out + np.sqrt(var) * (1.0 / math.sqrt(dt)) * z
+        if phase is not None and any(c > 0.0 for c in self.count or ()):
+            counted = np.asarray(self.count) > 0.0
+            step = np.where(counted, self.count, 1.0)
+            position = phase + out * dt / step
+            whole = np.floor(position)
+            phase[...] = np.where(counted, position - whole, phase)
+            out = np.where(counted, whole * step / dt, out)
         return out
 
 
-def validate_encoder_noise(model, std=None, scale=None, seed=None) -> EncoderNoise:
+def validate_encoder_noise(model, std=None, scale=None, seed=None, *, motion_std=None,
+                           count=None) -> EncoderNoise:
     """
     Check encoder errors for a model; returns them as an EncoderNoise (None entries = 0).
 
-    :raises CoreError: wrong lengths, non-finite or negative std, scale <= -1, a bad seed.
+    :raises CoreError: wrong lengths, non-finite or negative std / motion_std / count,
+        scale <= -1, a bad seed.
     """
     model = get_model(model)
     m = model.n_inputs
     out = []
-    for what, values in (('std', std), ('scale', scale)):
+    for what, values in (('std', std), ('scale', scale), ('motion_std', motion_std),
+                         ('count', count)):
         if values is None:
             values = (0.0,) * m
         try:
@@ -91,9 +131,9 @@ def validate_encoder_noise(model, std=None, scale=None, seed=None) -> EncoderNoi
             raise CoreError(f'encoder {what} must have {m} entries for model {model.name!r} '
                             f'({", ".join(model.input_names)}), got {len(values)}')
         for name, v in zip(model.input_names, values):
-            if not math.isfinite(v) or (what == 'std' and v < 0.0) or \
+            if not math.isfinite(v) or (what != 'scale' and v < 0.0) or \
                     (what == 'scale' and v <= -1.0):
-                bound = '>= 0' if what == 'std' else '> -1'
+                bound = '> -1' if what == 'scale' else '>= 0'
                 raise CoreError(f'encoder {what} of {name!r} must be finite and {bound}, '
                                 f'got {v}')
         out.append(values)
@@ -101,7 +141,7 @@ def validate_encoder_noise(model, std=None, scale=None, seed=None) -> EncoderNoi
                              or seed < 0):
         raise CoreError(f'encoder noise seed must be a non-negative integer or None, got '
                         f'{seed!r}')
-    return EncoderNoise(out[0], out[1], seed)
+    return EncoderNoise(out[0], out[1], seed, out[2], out[3])
 
 
 class WheelOdometry:
@@ -121,6 +161,7 @@ class WheelOdometry:
     def __init__(self, model, method, params, noise: EncoderNoise):
         self.noise = noise
         self._rng = noise.generator()
+        self._phase = noise.phase()
         self._sim = Simulator(model, method, params) if noise.active else None
         self.map_to_odom = (0.0, 0.0, 0.0)
 
@@ -159,6 +200,7 @@ class WheelOdometry:
         x = self.in_odom(x_map)
         if self._sim is not None:
             self._sim.reset(x)
+            self._phase = self.noise.phase()
         return x
 
     def place(self, x_map, x_map_before) -> None:
@@ -176,14 +218,15 @@ class WheelOdometry:
         Advance one tick: return (odom-frame state, measured input).
 
         ``moved`` False (a step the world refused): the wheels did not turn, the odometry
-        stays; the measurement noise is drawn all the same, so the stream does not depend on
-        collisions.
+        stays (the encoders' count positions too); the measurement noise is drawn all the same,
+        so the stream does not depend on collisions.
         """
         if self._sim is None:
             if self.map_to_odom == (0.0, 0.0, 0.0):  # in_odom, without the call (per tick)
                 return list(x_map), list(u_applied)
             return self.in_odom(x_map), list(u_applied)
-        u = self.noise.measure(u_applied, dt, self._rng)
+        u = self.noise.measure(u_applied, dt, self._rng,
+                               self._phase if moved else self._phase.copy()).tolist()
         if moved:
             self._sim.step_or_hold(u, dt)
         return self._sim.state.tolist(), u

@@ -78,6 +78,7 @@ class Diagnostics:
                 values['collisions'] = node.engine.counts.collisions
                 values.update(node.maps.diagnostics())
                 values.update(node.world.diagnostics())
+                values.update(node.intake.diagnostics())
             else:  # the node's status counts its ticks; one status per robot follows
                 values = {'robots': len(fleet.robots), 'ticks': fleet.ticks,
                           'skipped ticks': node.skipped_ticks, **fleet.maps.diagnostics()}
@@ -111,6 +112,9 @@ class Diagnostics:
             status.hardware_id = f'{robot.model} ({robot.method})'
             if timed_out:
                 status.message = 'running; command timed out, robot stopped'
+            if node.intake.not_taken:
+                status.level = DiagnosticStatus.WARN
+                status.message = f'cmd_vel publishers of a type not taken: {node.intake.not_taken}'
         else:
             status.hardware_id = 'fleet'
         if wall_clock and self._windows > 1 and \

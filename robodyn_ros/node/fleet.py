@@ -484,7 +484,8 @@ class NodeFleet:
 
     def robot_snapshots(self) -> list[tuple[str, tuple]]:
         """Return (name, ``diagnostics.robot_snapshot``) per robot (call under the node's lock)."""
-        return [(r.name, robot_snapshot(r.engine, r.world.diagnostics()))
+        return [(r.name, robot_snapshot(r.engine, {**r.world.diagnostics(),
+                                                   **r.intake.diagnostics()}))
                 for r in self.robots.values()]
 
     def robot_statuses(self, node_name: str, snapshots: list[tuple[str, tuple]]) -> list:

@@ -10,6 +10,11 @@ Commands (cmd_vel, wheel_speeds) are not executor callbacks: the tick takes them
 (``take(now_ns)``) from subscriptions on a helper node that no executor spins, at most
 ``MAX_TAKE`` per topic, so a flood costs a bounded amount per tick and never competes with the
 tick for the executor or the GIL. ``initialpose`` (rare) is an executor callback: a teleport.
+
+cmd_vel's type (``cmd_vel_type``): the tick looks at the topic's publishers once per
+``LOOK_PERIOD_NS`` (``get_publishers_info_by_topic``). On ``auto`` it re-subscribes with the
+type they publish (Twist while there are none; with both, the type taken first is kept); a
+publisher of a type not taken is warned of once, naming its node, and shown in diagnostics.
 """
 
 from __future__ import annotations
@@ -28,6 +33,12 @@ from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
 
 __all__ = ['CommandIntake', 'make_command_node', 'take_polled']
+
+#: cmd_vel_type -> the type first subscribed (``auto``: Twist, what Jazzy's teleop publishes).
+CMD_VEL_TYPES = {'auto': Twist, 'twist': Twist, 'stamped': TwistStamped}
+#: The message types cmd_vel follows on ``auto``, by the name the graph gives.
+CMD_VEL_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
+LOOK_PERIOD_NS = 1_000_000_000  # [ns, steady clock] between two looks at cmd_vel's publishers
 
 
 def _ackermann_type() -> Any:
@@ -102,12 +113,18 @@ class CommandIntake:
         # (take, message type, handler, self) per polled topic, built once (take_polled).
         self._polled: list[tuple[Any, Any, Any, CommandIntake]] = []
         cfg = node.config if cfg is None else cfg
+        self._turn_warned = False  # a bicycle asked to turn in place, since the last reset
+        self._cmd_sub: Any = None
+        self._auto = cfg.cmd_vel_type == 'auto'
+        self._warned: set[tuple[str, str]] = set()  # (node, type) of publishers warned of
+        self.not_taken = ''  # publishers of cmd_vel whose type is not taken (diagnostics)
         if cfg.command_type == 'ackermann':
             self._poll(_ackermann_type(), prefix + 'ackermann_cmd', self._on_ackermann)
-        elif cfg.cmd_vel_stamped:
-            self._poll(TwistStamped, prefix + 'cmd_vel', self._on_twist_stamped)
         else:
-            self._poll(Twist, prefix + 'cmd_vel', self._on_twist)
+            self._cmd_topic = node.resolve_topic_name(prefix + 'cmd_vel')
+            self._subscribe_cmd_vel(CMD_VEL_TYPES[cfg.cmd_vel_type])
+            self._look(time.monotonic_ns())
+            self._polled.append((self._take_cmd_vel, None, self._on_cmd_vel, self))
         if cfg.robot.model == 'diff_drive':
             self._poll(Float64MultiArray, prefix + 'wheel_speeds', self._on_wheels)
         self._pose_sub = node.create_subscription(
@@ -136,6 +153,65 @@ class CommandIntake:
     def mark_reset(self) -> None:
         """Discard from now on the commands received before now (call under the lock)."""
         self._reset_wall_ns = time.time_ns()
+        self._turn_warned = False
+
+    # --- cmd_vel's type ----------------------------------------------------------------------
+
+    def _subscribe_cmd_vel(self, msg_type: Any) -> None:
+        """Subscribe cmd_vel (the helper node) with ``msg_type``, in place of the last one."""
+        if self._cmd_sub is not None:
+            self._subs.remove(self._cmd_sub)
+            self._cmd_node.destroy_subscription(self._cmd_sub)
+        self._cmd_type = msg_type
+        self._cmd_sub = self._cmd_node.create_subscription(
+            msg_type, self._cmd_topic, lambda _msg: None, QOS)
+        self._subs.append(self._cmd_sub)
+
+    def _look(self, now_ns: int) -> None:
+        """Follow (``auto``) or check the types cmd_vel's publishers use; warn of the others."""
+        self._next_look = now_ns + LOOK_PERIOD_NS
+        publishers: dict[str, list[str]] = {}  # type name -> its publishers' nodes
+        for info in self._node.get_publishers_info_by_topic(self._cmd_topic):
+            node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            publishers.setdefault(info.topic_type, []).append(node)
+        taken = f'geometry_msgs/msg/{self._cmd_type.__name__}'
+        followed = [name for name in publishers if name in CMD_VEL_NAMES]
+        if self._auto and taken not in publishers and len(followed) == 1:
+            self._subscribe_cmd_vel(CMD_VEL_NAMES[followed[0]])
+            taken = followed[0]
+            self._node.info('cmd_vel_type', f'{self._cmd_topic}: following its publishers, now '
+                            f'{taken}')
+        others = [(node, name) for name, nodes in publishers.items() if name != taken
+                  for node in nodes]
+        self.not_taken = ', '.join(f'{node} ({name})' for node, name in others)
+        why = 'publishers of both types: the first taken is kept' if self._auto else \
+            f'cmd_vel_type {"stamped" if self._cmd_type is TwistStamped else "twist"}'
+        for node, name in others:
+            if (node, name) not in self._warned:
+                self._warned.add((node, name))
+                self._node.warn(f'cmd_vel_type {node} {name}', f'{self._cmd_topic}: node {node} '
+                                f'publishes {name}, which is not taken (this node takes {taken}: '
+                                f'{why}); its commands are ignored')
+
+    def diagnostics(self) -> dict[str, str]:
+        """Return the type cmd_vel is taken as and the publishers of another (diagnostics)."""
+        if self._cmd_sub is None:
+            return {}
+        return {'cmd_vel type': f'{self._cmd_type.__name__} '
+                                f'({"auto" if self._auto else "held"})',
+                'cmd_vel publishers not taken': self.not_taken or 'none'}
+
+    def _take_cmd_vel(self, _msg_type: Any, raw: bool) -> Any:
+        """Take a cmd_vel message of the type subscribed; look at the publishers when due."""
+        if time.monotonic_ns() >= self._next_look:
+            self._look(time.monotonic_ns())
+        return self._cmd_sub.handle.take_message(self._cmd_type, raw)
+
+    def _on_cmd_vel(self, msg: Any, now_ns: int) -> None:
+        if self._cmd_type is TwistStamped:
+            self._on_twist_stamped(msg, now_ns)
+        else:
+            self._on_twist(msg, now_ns)
 
     def take(self, now_ns: int) -> None:
         """
@@ -185,15 +261,26 @@ class CommandIntake:
         if not all_finite(twist_values(msg)):
             self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_values(msg)}')
             return
-        self._offer('cmd_vel', self._engine.offer_twist, msg.linear.x, msg.angular.z, now_ns)
+        self._offer_twist(msg.linear.x, msg.angular.z, now_ns)
 
     def _on_twist_stamped(self, msg: TwistStamped, now_ns: int) -> None:
         if not all_finite(twist_values(msg.twist)):
             self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_values(msg.twist)}')
             return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._offer('cmd_vel', self._engine.offer_twist, msg.twist.linear.x,
-                    msg.twist.angular.z, now_ns, stamp_ns)
+        self._offer_twist(msg.twist.linear.x, msg.twist.angular.z, now_ns, stamp_ns)
+
+    def _offer_twist(self, v: float, omega: float, *times: int) -> None:
+        """Offer a twist; warn once per episode that a bicycle cannot turn in place."""
+        if v == 0.0 and omega != 0.0 and not self._turn_warned and \
+                self._engine.spec.model == 'bicycle' and \
+                self._engine.spec.steering_input == 'yaw_rate':
+            self._turn_warned = True
+            self._node.warn('turn_in_place', f'{self._cmd_topic}: linear.x 0 with angular.z '
+                            f'{omega:g}: a bicycle cannot turn in place; it holds its steering '
+                            'angle at rest (Nav2: no spin behavior, a car-like planner such as '
+                            'SmacPlannerHybrid; doc/node.md). Warned once until a reset')
+        self._offer('cmd_vel', self._engine.offer_twist, v, omega, *times)
 
     def _on_ackermann(self, msg: Any, now_ns: int) -> None:
         """

@@ -44,6 +44,8 @@ AUTO_INTEGRATOR = 'auto'
 MAX_PUBLISH_RATE = 1000.0  # [Hz]
 #: ``command_type`` values: cmd_vel (Twist / TwistStamped) or ackermann_cmd (bicycle).
 COMMAND_TYPES = ('twist', 'ackermann')
+#: ``cmd_vel_type`` values: follow the publishers' type, or hold Twist or TwistStamped.
+CMD_VEL_TYPES = ('auto', 'twist', 'stamped')
 #: Bound on |x| and |y| of a pose the robot is put at (initial_pose.*, initialpose) [m]: far
 #: beyond any map, and where a float64 still resolves a nanometre-scale step.
 MAX_POSITION = 1e7
@@ -171,8 +173,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('cmd_vel_timeout', _DOUBLE, _ROBOT.cmd_vel_timeout,
               'Seconds without a command after which the robot stops [s]; 0 disables. '
               'Stamped commands older than this on arrival are dropped.', low=0.0, high=1e6),
+    ParamSpec('cmd_vel_type', _STR, 'auto',
+              "cmd_vel's message type: 'auto' follows the type its publishers use (Twist while "
+              'there are none; with publishers of both, the one taken first is kept), '
+              "'twist' (geometry_msgs/Twist) or 'stamped' (TwistStamped) holds one.",
+              read_only=True, choices=CMD_VEL_TYPES),
     ParamSpec('cmd_vel_stamped', _BOOL, False,
-              'Subscribe to cmd_vel as geometry_msgs/TwistStamped instead of Twist.',
+              "true: cmd_vel_type 'stamped' (for parameter files written before cmd_vel_type).",
               read_only=True),
     ParamSpec('command_type', _STR, 'twist',
               "The command input: 'twist' subscribes to cmd_vel, 'ackermann' to ackermann_cmd "
@@ -261,21 +268,32 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'Radius [m] of the disc footprint that collides with occupied map cells: a step '
               'into them is not taken (moving away always is); 0 = no collisions.',
               low=0.0, high=100.0),
-    ParamSpec('odom_noise.wheel_speed_std', _DOUBLE, 0.0,
-              'diff_drive: white noise on each measured wheel speed [rad/sqrt(s)] that the '
-              'odometry integrates (seeded); 0 = none.', read_only=True, low=0.0, high=1e3),
+    ParamSpec('odom_noise.wheel_angle_std', _DOUBLE, 0.0,
+              'Noise of the wheel encoders per unit of rotation [rad/sqrt(rad)]: the std of '
+              'the measured angle after 1 rad of wheel rotation (seeded; diff_drive: each '
+              'wheel, bicycle and unicycle: the speed, through wheel_radius); exactly 0 at '
+              'rest; 0 = none.', read_only=True, low=0.0, high=10.0),
+    ParamSpec('odom_noise.encoder_resolution', _INT, 0,
+              'Encoder counts per wheel revolution the odometry measures whole counts of '
+              '(diff_drive: each wheel, bicycle and unicycle: the speed, through '
+              'wheel_radius); 0 = not quantised.', read_only=True, low=0, high=10**9),
     ParamSpec('odom_noise.left_wheel_scale_error', _DOUBLE, 0.0,
               'diff_drive: scale error of the measured left wheel speed (0.01 = 1 % high).',
               read_only=True, low=-0.5, high=0.5),
     ParamSpec('odom_noise.right_wheel_scale_error', _DOUBLE, 0.0,
               'diff_drive: scale error of the measured right wheel speed.', read_only=True,
               low=-0.5, high=0.5),
-    ParamSpec('odom_noise.speed_std', _DOUBLE, 0.0,
-              'bicycle, unicycle: white noise on the measured speed [m/sqrt(s)]; 0 = none.',
-              read_only=True, low=0.0, high=1e3),
     ParamSpec('odom_noise.steering_std', _DOUBLE, 0.0,
               'bicycle: white noise on the measured steering angle [rad/sqrt(s)]; 0 = none.',
               read_only=True, low=0.0, high=10.0),
+    ParamSpec('odom_noise.wheel_speed_std', _DOUBLE, 0.0,
+              'Deprecated (white noise in time: drifts at rest): diff_drive wheel speed noise '
+              '[rad/sqrt(s)]; use odom_noise.wheel_angle_std (doc/node.md).', read_only=True,
+              low=0.0, high=1e3),
+    ParamSpec('odom_noise.speed_std', _DOUBLE, 0.0,
+              'Deprecated (white noise in time: drifts at rest): bicycle, unicycle speed noise '
+              '[m/sqrt(s)]; use odom_noise.wheel_angle_std (doc/node.md).', read_only=True,
+              low=0.0, high=1e3),
     ParamSpec('odom_noise.seed', _INT, 0, 'Seed of the odometry noise generator.',
               read_only=True, low=0, high=2**62),
     ParamSpec('publish_scan', _BOOL, True,
@@ -479,7 +497,7 @@ class SimConfig:
     values: Mapping[str, Any]
     robot: RobotSpec
     # --- intake ---
-    cmd_vel_stamped: bool
+    cmd_vel_type: str  # CMD_VEL_TYPES ('stamped' also from cmd_vel_stamped)
     command_type: str  # COMMAND_TYPES: 'twist' (cmd_vel) or 'ackermann' (ackermann_cmd)
     # --- outputs ---
     pose_covariance: tuple  # 36 row-major
@@ -681,42 +699,60 @@ def check_value(spec: ParamSpec, value: Any) -> None:
                                  'values >= 0')
 
 
-def _encoder_errors(model: str, values: Mapping[str, Any]) -> tuple[tuple, tuple]:
-    """
-    Map the odom_noise parameters onto the model's inputs: (std per input, scale per input).
+#: Deprecated parameters -> the line logged when a parameter file sets one (doc/node.md).
+DEPRECATED = {
+    'odom_noise.wheel_speed_std': 'odom_noise.wheel_angle_std = wheel_speed_std / '
+                                  'sqrt(typical |wheel speed| [rad/s])',
+    'odom_noise.speed_std': 'odom_noise.wheel_angle_std = speed_std / sqrt(wheel_radius [m] * '
+                            'typical |v| [m/s])',
+}
 
-    diff_drive (omega_r, omega_l): the wheel speed noise on both, the scale errors per wheel;
-    bicycle (v, phi): speed and steering noise; unicycle (v, omega): speed noise.
+
+def deprecation(name: str, value: Any) -> str | None:
+    """Return the deprecation line of a parameter set to ``value`` (a per-robot form too)."""
+    base = name if name in SPECS else name.partition('.')[2]
+    if base not in DEPRECATED or not value:
+        return None
+    return (f'parameter {name!r} is deprecated: its noise is white in time, so the odometry '
+            f'drifts at a standstill; taken as before, but use {DEPRECATED[base]}: the same '
+            'drift per metre at that speed, none at rest')
+
+
+def _encoder_errors(model: str, values: Mapping[str, Any]) -> dict[str, tuple]:
+    """
+    Map the odom_noise parameters onto the model's inputs (``validate_encoder_noise``'s).
+
+    diff_drive (omega_r, omega_l): the wheel noise and resolution on both wheels, the scale
+    errors per wheel; bicycle (v, phi), unicycle (v, omega): the wheel noise and resolution on
+    the speed, through the wheel radius r (a distance d is d / r of rotation), the steering
+    noise on phi.
 
     :raises ParamError: a non-zero odom_noise parameter the model has no input for.
     """
-    wheel = float(values['odom_noise.wheel_speed_std'])
-    left = float(values['odom_noise.left_wheel_scale_error'])
-    right = float(values['odom_noise.right_wheel_scale_error'])
-    speed = float(values['odom_noise.speed_std'])
-    steering = float(values['odom_noise.steering_std'])
-    given = {'odom_noise.wheel_speed_std': wheel, 'odom_noise.left_wheel_scale_error': left,
-             'odom_noise.right_wheel_scale_error': right, 'odom_noise.speed_std': speed,
-             'odom_noise.steering_std': steering}
-    used = {'diff_drive': ('odom_noise.wheel_speed_std', 'odom_noise.left_wheel_scale_error',
-                           'odom_noise.right_wheel_scale_error'),
-            'bicycle': ('odom_noise.speed_std', 'odom_noise.steering_std'),
-            'unicycle': ('odom_noise.speed_std',)}.get(model, ())
+    given = {k: float(values[f'odom_noise.{k}']) for k in (
+        'wheel_angle_std', 'encoder_resolution', 'left_wheel_scale_error',
+        'right_wheel_scale_error', 'steering_std', 'wheel_speed_std', 'speed_std')}
+    wheels = ('wheel_angle_std', 'encoder_resolution')
+    used = {'diff_drive': wheels + ('wheel_speed_std', 'left_wheel_scale_error',
+                                    'right_wheel_scale_error'),
+            'bicycle': wheels + ('speed_std', 'steering_std'),
+            'unicycle': wheels + ('speed_std',)}
     for name, value in given.items():
-        if value != 0.0 and name not in used:
-            models = [m for m, names in (('diff_drive', ('wheel', 'scale')),
-                                         ('bicycle', ('speed', 'steering')),
-                                         ('unicycle', ('speed',)))
-                      if any(n in name for n in names)]
-            raise ParamError(f'parameter {name!r}: {value} is not allowed for model '
-                             f'{model!r}; allowed: 0 (it applies to {", ".join(models)})')
+        if value != 0.0 and name not in used.get(model, ()):
+            models = [m for m, names in used.items() if name in names]
+            raise ParamError(f'parameter {"odom_noise." + name!r}: {values["odom_noise." + name]}'
+                             f' is not allowed for model {model!r}; allowed: 0 (it applies to '
+                             f'{", ".join(models)})')
+    sigma, ticks = given['wheel_angle_std'], given['encoder_resolution']
+    count = 2.0 * math.pi / ticks if ticks else 0.0  # [rad] of wheel rotation
     if model == 'diff_drive':
-        return (wheel, wheel), (right, left)
-    if model == 'bicycle':
-        return (speed, steering), (0.0, 0.0)
-    if model == 'unicycle':
-        return (speed, 0.0), (0.0, 0.0)
-    return (0.0, 0.0), (0.0, 0.0)
+        wheel = given['wheel_speed_std']
+        return {'std': (wheel, wheel), 'motion_std': (sigma, sigma), 'count': (count, count),
+                'scale': (given['right_wheel_scale_error'], given['left_wheel_scale_error'])}
+    r = float(values['wheel_radius'])
+    return {'std': (given['speed_std'], given['steering_std']),
+            'motion_std': (sigma * math.sqrt(r), 0.0), 'count': (count * r, 0.0),
+            'scale': (0.0, 0.0)}
 
 
 def _world_config(values: Mapping[str, Any], prefix: str) -> WorldConfig:
@@ -810,6 +846,13 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
             ) from None
     x0 = [float(values['initial_pose.x']), float(values['initial_pose.y']),
           float(values['initial_pose.yaw'])] + [0.0] * (model.n_states - 3)
+    cmd_vel_type = values['cmd_vel_type']
+    if values['cmd_vel_stamped']:
+        if cmd_vel_type == 'twist':
+            raise ParamError("parameters 'cmd_vel_stamped' (true) and 'cmd_vel_type' (twist) "
+                             'disagree; allowed: cmd_vel_type auto or stamped, or '
+                             'cmd_vel_stamped false')
+        cmd_vel_type = 'stamped'
     if values['command_type'] == 'ackermann' and model_name != 'bicycle':
         raise ParamError(f"parameter 'command_type': 'ackermann' needs model 'bicycle', not "
                          f'{model_name!r}; allowed for {model_name}: twist')
@@ -831,7 +874,7 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
     if joints[0] == joints[1]:
         raise ParamError(f"parameters 'left_wheel_joint_name' and 'right_wheel_joint_name' are "
                          f'both {joints[0]!r}; allowed: two different names')
-    encoder_std, encoder_scale = _encoder_errors(model_name, values)
+    encoder = _encoder_errors(model_name, values)
     world = _world_config(values, prefix)
     if world.map_frame_id in (odom_frame, base_frame):
         raise ParamError(f"parameter 'map_frame_id': {world.map_frame_id!r} is also the odom or "
@@ -843,10 +886,11 @@ def build_config(values: Mapping[str, Any], namespace: str = '/') -> SimConfig:
         steering_input=values['steering_input'], publish_rate=float(values['publish_rate']),
         odom_frame_id=odom_frame, base_frame_id=base_frame, twist_limits=twist_limits,
         footprint_radius=float(values['footprint_radius']),
-        encoder_std=encoder_std, encoder_scale=encoder_scale,
+        encoder_std=encoder['std'], encoder_scale=encoder['scale'],
+        encoder_motion_std=encoder['motion_std'], encoder_count=encoder['count'],
         encoder_seed=int(values['odom_noise.seed']))
     return SimConfig(
-        values=dict(values), robot=robot, cmd_vel_stamped=bool(values['cmd_vel_stamped']),
+        values=dict(values), robot=robot, cmd_vel_type=cmd_vel_type,
         command_type=values['command_type'],
         pose_covariance=_diag36(values['pose_covariance_diagonal']),
         twist_covariance=_diag36(values['twist_covariance_diagonal']),
@@ -921,6 +965,10 @@ def declare_all(node: Any) -> dict[str, Any]:
                      and (not robots or robot_row(n) is None))
     if unknown:
         node.get_logger().warning(f'ignoring unknown parameter(s): {", ".join(unknown)}')
+    for name in sorted(overrides):
+        line = deprecation(name, overrides[name].value)
+        if line:
+            node.get_logger().warning(line)
     later = sorted({n.partition('.')[0] for n in overrides
                     if robots and n not in known and robot_row(n) is not None} - set(robots))
     if later:

@@ -108,7 +108,7 @@ class SimNode(Node):
             f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
             f'{robot.odom_frame_id} -> {robot.base_frame_id}, ' + (
                 'ackermann_cmd as AckermannDriveStamped' if cfg.command_type == 'ackermann'
-                else f'cmd_vel as {"TwistStamped" if cfg.cmd_vel_stamped else "Twist"}'))
+                else f'cmd_vel as {self.intake.diagnostics()["cmd_vel type"]}'))
 
     def destroy_node(self) -> None:
         """
