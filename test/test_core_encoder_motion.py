@@ -111,3 +111,20 @@ def test_seeded_runs_repeat_and_the_array_form_serves_per_robot_streams():
         for k, (row, rng) in enumerate(zip(u, single)):
             assert np.array_equal(together[k], noise.measure(row, DT, rng, phases[k]))
     assert np.array_equal(phase, phases) and together[1].tolist() == [0.0, 0.0]
+
+
+def test_the_documented_conversion_keeps_the_drift_per_metre_at_that_speed():
+    # doc/node.md: wheel_angle_std = wheel_speed_std / sqrt(|wheel speed|).
+    old_std, w, runs, ticks = 0.04, 9.0, 4000, 150  # [rad/sqrt(s)], [rad/s]
+    old = validate_encoder_noise('diff_drive', std=(old_std, old_std), seed=1)
+    new = validate_encoder_noise('diff_drive', motion_std=(old_std / math.sqrt(w),) * 2, seed=2)
+    u = np.full((runs, 2), w)
+    variances = []
+    for noise in (old, new):
+        rng, heading = noise.generator(), np.zeros(runs)
+        for _ in range(ticks):
+            measured = noise.measure(u, DT, rng)
+            heading += R / B * (measured[:, 0] - measured[:, 1]) * DT
+        variances.append(np.var(heading))
+    expected = 2.0 * (R / B) ** 2 * old_std ** 2 * ticks * DT
+    assert np.array(variances) / expected == pytest.approx([1.0, 1.0], abs=0.09)

@@ -99,6 +99,7 @@ def _intake(engine):
                                          warn=lambda kind, text: warnings.append((kind, text)))
     intake._engine = engine
     intake._received_ns = intake.arrival_ns = intake._reset_wall_ns = 0
+    intake._turn_warned, intake._cmd_topic = False, '/cmd_vel'
     return intake, warnings
 
 
@@ -154,6 +155,101 @@ def test_a_stale_twist_stamped_is_dropped_counted_and_reported():
     status = status_message('robodyn_sim', 'r', robot_snapshot(engine))
     values = {kv.key: kv.value for kv in status.values}
     assert (values['stale stamped commands'], values['commands rejected']) == ('5', '5')
+
+
+def test_a_bicycle_asked_to_turn_in_place_warns_once_per_episode():
+    engine = TickEngine(RobotSpec(model='bicycle', cmd_vel_timeout=0.0))
+    intake, warnings = _intake(engine)
+    t = NS_PER_S
+    for _ in range(3):
+        intake._on_twist(_twist(0.0, 0.5), t)
+        result = engine.tick(t)
+        t += 20_000_000
+    assert result.state == [0.0, 0.0, 0.0] and result.u_applied == [0.0, 0.0]  # phi held
+    assert [kind for kind, _ in warnings] == ['turn_in_place']
+    assert 'a bicycle cannot turn in place' in warnings[0][1] and 'Nav2' in warnings[0][1]
+    intake._on_twist(_twist(0.2, 0.5), t)  # driving and turning: nothing to say
+    intake.mark_reset()  # a new episode: warned again
+    intake._on_twist(_twist(0.0, -0.3), t)
+    assert len(warnings) == 2
+    for spec in (RobotSpec(model='bicycle', steering_input='angle'),  # steering at rest
+                 RobotSpec(model='unicycle')):  # turns in place
+        intake, warnings = _intake(TickEngine(spec))
+        intake._on_twist(_twist(0.0, 0.5), t)
+        assert warnings == []
+
+
+class _Graph:
+    """Stand-in node and helper node: cmd_vel's publishers, the intake's subscriptions."""
+
+    def __init__(self):
+        self.publishers, self.subscribed, self.lines = [], [], []
+
+    def get_publishers_info_by_topic(self, topic):
+        return [types.SimpleNamespace(node_namespace=ns, node_name=name,
+                                      topic_type=f'geometry_msgs/msg/{kind}')
+                for ns, name, kind in self.publishers]
+
+    def create_subscription(self, msg_type, topic, callback, qos):
+        self.subscribed.append(msg_type.__name__)
+        return msg_type
+
+    def destroy_subscription(self, sub):
+        pass
+
+    def warn(self, kind, text):
+        self.lines.append(text)
+
+    info = warn
+
+
+def _typed_intake(cmd_vel_type):
+    """Return a CommandIntake's cmd_vel type logic on ``_Graph`` stand-ins."""
+    from geometry_msgs.msg import TwistStamped
+    from robodyn_ros.node.intake import CMD_VEL_TYPES
+    graph = _Graph()
+    intake = CommandIntake.__new__(CommandIntake)
+    intake._node = intake._cmd_node = graph
+    intake._cmd_topic, intake._cmd_sub, intake._subs = '/cmd_vel', None, []
+    intake._auto, intake._warned = cmd_vel_type == 'auto', set()
+    intake._subscribe_cmd_vel(CMD_VEL_TYPES[cmd_vel_type])
+    assert CMD_VEL_TYPES['stamped'] is TwistStamped
+    return intake, graph
+
+
+def test_auto_follows_the_publishers_type_and_keeps_the_first_of_both():
+    intake, graph = _typed_intake('auto')
+    intake._look(0)
+    assert graph.subscribed == ['Twist'] and intake.not_taken == ''  # none: Twist
+    graph.publishers = [('/', 'nav2', 'TwistStamped')]
+    intake._look(0)
+    assert graph.subscribed == ['Twist', 'TwistStamped'] and intake._subs == [intake._cmd_sub]
+    graph.publishers.append(('/ns', 'teleop', 'Twist'))  # both: the first kept, named
+    for _ in range(2):
+        intake._look(0)
+    assert graph.subscribed == ['Twist', 'TwistStamped']
+    assert intake.not_taken == '/ns/teleop (geometry_msgs/msg/Twist)'
+    assert [line for line in graph.lines if 'not taken' in line] == [
+        '/cmd_vel: node /ns/teleop publishes geometry_msgs/msg/Twist, which is not taken (this '
+        'node takes geometry_msgs/msg/TwistStamped: publishers of both types: the first taken '
+        'is kept); its commands are ignored']
+    graph.publishers = [('/ns', 'teleop', 'Twist')]  # the first gone: the other followed
+    intake._look(0)
+    assert graph.subscribed[-1] == 'Twist' and intake.not_taken == ''
+    assert intake.diagnostics() == {'cmd_vel type': 'Twist (auto)',
+                                    'cmd_vel publishers not taken': 'none'}
+
+
+def test_a_held_type_is_kept_and_the_other_publishers_named_once():
+    intake, graph = _typed_intake('twist')
+    graph.publishers = [('/', 'nav2', 'TwistStamped')]
+    for _ in range(3):
+        intake._look(0)
+    assert graph.subscribed == ['Twist'] and len(graph.lines) == 1
+    assert 'node /nav2 publishes geometry_msgs/msg/TwistStamped' in graph.lines[0]
+    assert 'cmd_vel_type twist' in graph.lines[0]
+    assert intake.diagnostics()['cmd_vel publishers not taken'] == \
+        '/nav2 (geometry_msgs/msg/TwistStamped)'
 
 
 def test_one_robot_and_a_fleet_robot_warn_of_a_refused_step_in_the_same_words():

@@ -133,3 +133,47 @@ def test_quaternion_round_trip(yaw):
     assert quaternion_to_yaw(3 * x, 3 * y, 3 * z, 3 * w) == pytest.approx(back, abs=1e-12)
     with pytest.raises(ValueError):
         quaternion_to_yaw(0.0, 0.0, 0.0, 0.0)
+
+
+def test_cmd_vel_type_auto_by_default_and_cmd_vel_stamped_still_holds_stamped():
+    assert config().cmd_vel_type == 'auto'
+    assert config(cmd_vel_stamped=True).cmd_vel_type == 'stamped'
+    assert config(cmd_vel_stamped=True, cmd_vel_type='stamped').cmd_vel_type == 'stamped'
+    assert config(cmd_vel_type='twist').cmd_vel_type == 'twist'
+    with pytest.raises(ParamError, match="'cmd_vel_stamped' .* and 'cmd_vel_type' .* disagree"):
+        config(cmd_vel_stamped=True, cmd_vel_type='twist')
+    with pytest.raises(ParamError, match="'cmd_vel_type': 'Twist' is not allowed"):
+        config(cmd_vel_type='Twist')
+
+
+def test_encoder_parameters_map_onto_each_models_inputs():
+    r, sigma, ticks = 0.3, 0.02, 1024  # [m], [rad/sqrt(rad)], [counts/rev]
+    diff = config(odom_noise__wheel_angle_std=sigma, odom_noise__encoder_resolution=ticks,
+                  odom_noise__left_wheel_scale_error=0.01).robot
+    assert diff.encoder_motion_std == (sigma, sigma)
+    assert diff.encoder_count == (2 * math.pi / ticks,) * 2
+    assert diff.encoder_scale == (0.0, 0.01) and diff.encoder_std == (0.0, 0.0)
+    # The speed of a car: a distance d is d / r of wheel rotation.
+    car = config(model='bicycle', wheel_radius=r, odom_noise__wheel_angle_std=sigma,
+                 odom_noise__encoder_resolution=ticks, odom_noise__steering_std=0.01).robot
+    assert car.encoder_motion_std == (sigma * math.sqrt(r), 0.0)
+    assert car.encoder_count == (2 * math.pi * r / ticks, 0.0)
+    assert car.encoder_std == (0.0, 0.01)
+    with pytest.raises(ParamError, match="'odom_noise.encoder_resolution': 100 is not allowed "
+                                         "for model 'unicycle_dynamic'"):
+        config(model='unicycle_dynamic', odom_noise__encoder_resolution=100)
+    with pytest.raises(ParamError, match="'odom_noise.steering_std'.*applies to bicycle"):
+        config(odom_noise__steering_std=0.1)
+
+
+def test_the_deprecated_noise_keeps_its_meaning_with_a_conversion_line():
+    from robodyn_ros.node.params import deprecation
+    old = config(odom_noise__wheel_speed_std=0.05).robot
+    assert old.encoder_std == (0.05, 0.05) and old.encoder_motion_std == (0.0, 0.0)
+    line = deprecation('tb1.odom_noise.wheel_speed_std', 0.05)
+    assert line.startswith("parameter 'tb1.odom_noise.wheel_speed_std' is deprecated")
+    assert 'odom_noise.wheel_angle_std = wheel_speed_std / sqrt(typical |wheel speed| [rad/s])' \
+        in line
+    assert 'wheel_radius [m] * typical |v|' in deprecation('odom_noise.speed_std', 0.1)
+    assert deprecation('odom_noise.wheel_speed_std', 0.0) is None
+    assert deprecation('odom_noise.wheel_angle_std', 0.05) is None
