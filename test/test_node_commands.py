@@ -83,7 +83,8 @@ def test_reset_filter_uses_the_local_receive_time_not_the_senders_clock():
     ]
     handled = []
     node = types.SimpleNamespace(
-        MAX_TAKE=CommandIntake.MAX_TAKE, _reset_wall_ns=reset_ns, _received_ns=0)
+        MAX_TAKE=CommandIntake.MAX_TAKE, _reset_wall_ns=reset_ns, _received_ns=0,
+        look_in_turn=lambda polls: None)
     node._polled = [(_Subscription(taken).take_message, object,
                      lambda msg, now_ns: handled.append((msg, now_ns)), node)]
     CommandIntake.take(node, 42)
@@ -190,9 +191,13 @@ class _Graph:
                                       topic_type=f'geometry_msgs/msg/{kind}')
                 for ns, name, kind in self.publishers]
 
+    def resolve_topic_name(self, name):
+        return name
+
     def create_subscription(self, msg_type, topic, callback, qos):
         self.subscribed.append(msg_type.__name__)
-        return msg_type
+        return types.SimpleNamespace(msg_type=msg_type, handle=types.SimpleNamespace(
+            take_message=f'take {msg_type.__name__}'))
 
     def destroy_subscription(self, sub):
         pass
@@ -210,7 +215,7 @@ def _typed_intake(cmd_vel_type):
     graph = _Graph()
     intake = CommandIntake.__new__(CommandIntake)
     intake._node = intake._cmd_node = graph
-    intake._cmd_topic, intake._cmd_sub, intake._subs = '/cmd_vel', None, []
+    intake._cmd_topic, intake._cmd_sub, intake._subs, intake._polled = '/cmd_vel', None, [], []
     intake._auto, intake._warned = cmd_vel_type == 'auto', set()
     intake._subscribe_cmd_vel(CMD_VEL_TYPES[cmd_vel_type])
     assert CMD_VEL_TYPES['stamped'] is TwistStamped
@@ -218,12 +223,16 @@ def _typed_intake(cmd_vel_type):
 
 
 def test_auto_follows_the_publishers_type_and_keeps_the_first_of_both():
+    from geometry_msgs.msg import TwistStamped
     intake, graph = _typed_intake('auto')
     intake._look(0)
     assert graph.subscribed == ['Twist'] and intake.not_taken == ''  # none: Twist
     graph.publishers = [('/', 'nav2', 'TwistStamped')]
     intake._look(0)
     assert graph.subscribed == ['Twist', 'TwistStamped'] and intake._subs == [intake._cmd_sub]
+    # The poll entry taken each tick (shared with a fleet's list) changed in place.
+    assert intake._polled == [['take TwistStamped', TwistStamped, intake._on_twist_stamped,
+                               intake]]
     graph.publishers.append(('/ns', 'teleop', 'Twist'))  # both: the first kept, named
     for _ in range(2):
         intake._look(0)
@@ -238,6 +247,35 @@ def test_auto_follows_the_publishers_type_and_keeps_the_first_of_both():
     assert graph.subscribed[-1] == 'Twist' and intake.not_taken == ''
     assert intake.diagnostics() == {'cmd_vel type': 'Twist (auto)',
                                     'cmd_vel publishers not taken': 'none'}
+
+
+def test_a_fleets_robots_look_in_turn_each_at_most_once_per_period(monkeypatch):
+    from robodyn_ros.node import intake as intake_module
+    from robodyn_ros.node.intake import LOOK_PERIOD_NS, LOOK_SPACING_NS
+    now = [10 * LOOK_PERIOD_NS]  # [ns] the steady clock, stopped
+    monkeypatch.setattr(intake_module.time, 'monotonic_ns', lambda: now[0])
+    looked = []
+
+    def robot(name, cmd_vel=True):
+        intake = CommandIntake.__new__(CommandIntake)
+        intake._cmd_poll, intake._next_look = ([] if cmd_vel else None), 0
+        intake._look = lambda now_ns: (looked.append(name),
+                                       setattr(intake, '_next_look', now_ns + LOOK_PERIOD_NS))
+        return intake
+
+    robots = [robot('a'), robot('b'), robot('car', cmd_vel=False), robot('c')]
+    polls = [[None, None, None, r] for r in robots for _ in range(2)]  # two topics each
+    first = robots[0]
+    first._turn, first._turn_ns = 0, now[0] - 3 * LOOK_SPACING_NS
+    first.look_in_turn(polls)  # three turns due: entries 1, 2, 3 (a, b, b)
+    assert looked == ['a', 'b']
+    first.look_in_turn(polls)  # no turn due
+    now[0] += 100 * LOOK_SPACING_NS  # many due: one sweep of the list at most
+    first.look_in_turn(polls)
+    assert looked == ['a', 'b', 'c']  # a and b looked this period, car has no cmd_vel
+    now[0] += LOOK_PERIOD_NS
+    first.look_in_turn(polls)
+    assert sorted(looked) == ['a', 'a', 'b', 'b', 'c', 'c']  # a period later: all again
 
 
 def test_a_held_type_is_kept_and_the_other_publishers_named_once():

@@ -11,8 +11,9 @@ Commands (cmd_vel, wheel_speeds) are not executor callbacks: the tick takes them
 ``MAX_TAKE`` per topic, so a flood costs a bounded amount per tick and never competes with the
 tick for the executor or the GIL. ``initialpose`` (rare) is an executor callback: a teleport.
 
-cmd_vel's type (``cmd_vel_type``): the tick looks at the topic's publishers once per
-``LOOK_PERIOD_NS`` (``get_publishers_info_by_topic``). On ``auto`` it re-subscribes with the
+cmd_vel's type (``cmd_vel_type``): ``take_polled`` looks at a robot's publishers on it at most
+once per ``LOOK_PERIOD_NS`` (``get_publishers_info_by_topic``), a fleet's robots in turn, one
+per ``LOOK_SPACING_NS`` (a bounded cost per tick). On ``auto`` it re-subscribes with the
 type they publish (Twist while there are none; with both, the type taken first is kept); a
 publisher of a type not taken is warned of once, naming its node, and shown in diagnostics.
 """
@@ -39,6 +40,7 @@ CMD_VEL_TYPES = {'auto': Twist, 'twist': Twist, 'stamped': TwistStamped}
 #: The message types cmd_vel follows on ``auto``, by the name the graph gives.
 CMD_VEL_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
 LOOK_PERIOD_NS = 1_000_000_000  # [ns, steady clock] between two looks at cmd_vel's publishers
+LOOK_SPACING_NS = 2_000_000  # [ns, steady clock] between two robots' turns to look
 
 
 def _ackermann_type() -> Any:
@@ -64,12 +66,14 @@ def make_command_node(node: Node) -> Node:
                 start_parameter_services=False)
 
 
-def take_polled(polls: list[tuple[Any, Any, Any, CommandIntake]], now_ns: int) -> None:
+def take_polled(polls: list[list[Any]], now_ns: int) -> None:
     """
     Take the waiting commands of ``polls`` (``CommandIntake.polls``), as ``take`` does.
 
     A fleet's tick takes every robot's commands in one pass over all robots' polls.
     """
+    if polls:
+        polls[0][3].look_in_turn(polls)
     max_take = CommandIntake.MAX_TAKE
     for take, msg_type, handler, intake in polls:
         taken = take(msg_type, False)
@@ -110,11 +114,14 @@ class CommandIntake:
         self._own_cmd_node = cmd_node is None
         self._cmd_node = make_command_node(node) if cmd_node is None else cmd_node
         self._subs: list[Any] = []  # the polled subscriptions, on the helper node
-        # (take, message type, handler, self) per polled topic, built once (take_polled).
-        self._polled: list[tuple[Any, Any, Any, CommandIntake]] = []
+        # [take, message type, handler, self] per polled topic, built once (take_polled);
+        # cmd_vel's is changed in place when it is subscribed with another type.
+        self._polled: list[list[Any]] = []
+        self._turn, self._turn_ns = 0, time.monotonic_ns()  # the robots' turns to look
         cfg = node.config if cfg is None else cfg
         self._turn_warned = False  # a bicycle asked to turn in place, since the last reset
         self._cmd_sub: Any = None
+        self._cmd_poll: list[Any] | None = None
         self._auto = cfg.cmd_vel_type == 'auto'
         self._warned: set[tuple[str, str]] = set()  # (node, type) of publishers warned of
         self.not_taken = ''  # publishers of cmd_vel whose type is not taken (diagnostics)
@@ -123,8 +130,7 @@ class CommandIntake:
         else:
             self._cmd_topic = node.resolve_topic_name(prefix + 'cmd_vel')
             self._subscribe_cmd_vel(CMD_VEL_TYPES[cfg.cmd_vel_type])
-            self._look(time.monotonic_ns())
-            self._polled.append((self._take_cmd_vel, None, self._on_cmd_vel, self))
+            self._next_look = 0  # [ns, steady clock]: at its first turn
         if cfg.robot.model == 'diff_drive':
             self._poll(Float64MultiArray, prefix + 'wheel_speeds', self._on_wheels)
         self._pose_sub = node.create_subscription(
@@ -143,12 +149,13 @@ class CommandIntake:
         self._subs, self._polled = [], []
         self._node.destroy_subscription(self._pose_sub)
 
-    def _poll(self, msg_type: Any, name: str, handler: Any) -> None:
+    def _poll(self, msg_type: Any, name: str, handler: Any) -> Any:
         """Subscribe on the helper node to the node's resolved (remapped) topic name."""
         topic = self._node.resolve_topic_name(name)
         sub = self._cmd_node.create_subscription(msg_type, topic, lambda _msg: None, QOS)
         self._subs.append(sub)
-        self._polled.append((sub.handle.take_message, sub.msg_type, handler, self))
+        self._polled.append([sub.handle.take_message, sub.msg_type, handler, self])
+        return sub
 
     def mark_reset(self) -> None:
         """Discard from now on the commands received before now (call under the lock)."""
@@ -159,13 +166,18 @@ class CommandIntake:
 
     def _subscribe_cmd_vel(self, msg_type: Any) -> None:
         """Subscribe cmd_vel (the helper node) with ``msg_type``, in place of the last one."""
-        if self._cmd_sub is not None:
+        handler = self._on_twist_stamped if msg_type is TwistStamped else self._on_twist
+        if self._cmd_sub is None:
+            self._cmd_sub = self._poll(msg_type, self._cmd_topic, handler)
+            self._cmd_poll = self._polled[-1]
+        else:
             self._subs.remove(self._cmd_sub)
             self._cmd_node.destroy_subscription(self._cmd_sub)
+            self._cmd_sub = self._cmd_node.create_subscription(
+                msg_type, self._cmd_topic, lambda _msg: None, QOS)
+            self._subs.append(self._cmd_sub)
+            self._cmd_poll[:3] = [self._cmd_sub.handle.take_message, msg_type, handler]
         self._cmd_type = msg_type
-        self._cmd_sub = self._cmd_node.create_subscription(
-            msg_type, self._cmd_topic, lambda _msg: None, QOS)
-        self._subs.append(self._cmd_sub)
 
     def _look(self, now_ns: int) -> None:
         """Follow (``auto``) or check the types cmd_vel's publishers use; warn of the others."""
@@ -201,17 +213,24 @@ class CommandIntake:
                                 f'({"auto" if self._auto else "held"})',
                 'cmd_vel publishers not taken': self.not_taken or 'none'}
 
-    def _take_cmd_vel(self, _msg_type: Any, raw: bool) -> Any:
-        """Take a cmd_vel message of the type subscribed; look at the publishers when due."""
-        if time.monotonic_ns() >= self._next_look:
-            self._look(time.monotonic_ns())
-        return self._cmd_sub.handle.take_message(self._cmd_type, raw)
+    def look_in_turn(self, polls: list[list[Any]]) -> None:
+        """
+        Look at the cmd_vel publishers of the robots whose turn it is (``take_polled``).
 
-    def _on_cmd_vel(self, msg: Any, now_ns: int) -> None:
-        if self._cmd_type is TwistStamped:
-            self._on_twist_stamped(msg, now_ns)
-        else:
-            self._on_twist(msg, now_ns)
+        One entry of ``polls`` per LOOK_SPACING_NS since the last turn, each robot at most
+        once per LOOK_PERIOD_NS; this intake (the first of ``polls``) keeps the turn.
+        """
+        now_ns = time.monotonic_ns()
+        turns = min(len(polls), (now_ns - self._turn_ns) // LOOK_SPACING_NS)
+        if turns <= 0:
+            return
+        self._turn_ns = now_ns if turns == len(polls) else \
+            self._turn_ns + turns * LOOK_SPACING_NS
+        for _ in range(turns):
+            self._turn = (self._turn + 1) % len(polls)
+            intake = polls[self._turn][3]
+            if intake._cmd_poll is not None and now_ns >= intake._next_look:
+                intake._look(now_ns)
 
     def take(self, now_ns: int) -> None:
         """
@@ -229,8 +248,8 @@ class CommandIntake:
         """
         take_polled(self._polled, now_ns)
 
-    def polls(self) -> list[tuple[Any, Any, Any, CommandIntake]]:
-        """Return (take, message type, handler, self) per topic this takes (``take_polled``)."""
+    def polls(self) -> list[list[Any]]:
+        """Return [take, message type, handler, self] per topic this takes (``take_polled``)."""
         return self._polled
 
     # --- refusals ----------------------------------------------------------------------------
