@@ -29,6 +29,7 @@ bicycle (v [m/s], phi [rad]), so speed and steering errors; the unicycle (v, ome
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 import math
 from typing import Optional
 
@@ -64,12 +65,16 @@ class EncoderNoise:
     @property
     def active(self) -> bool:
         """Whether the measured input can differ from the applied one."""
-        return self._drawn or any(e != 0.0 for e in self.scale) or \
-            any(c > 0.0 for c in self.count or ())
+        return self._arrays[1] or any(e != 0.0 for e in self.scale) or self._arrays[3]
 
-    @property
-    def _drawn(self) -> bool:
-        return any(s > 0.0 for s in self.std + (self.motion_std or ()))
+    @cached_property
+    def _arrays(self) -> tuple:
+        """(1 + scale, drawn, (std^2, motion_std^2), counted, (count, counted mask)) per input."""
+        motion = self.motion_std or (0.0,) * len(self.std)
+        count = np.array(self.count or (0.0,) * len(self.std))
+        return (1.0 + np.array(self.scale), any(s > 0.0 for s in self.std + motion),
+                (np.square(self.std), np.square(motion)), bool(np.any(count > 0.0)),
+                (np.where(count > 0.0, count, 1.0), count > 0.0))
 
     def generator(self) -> np.random.Generator:
         """Return a new generator at the start of this noise's sequence."""
@@ -88,18 +93,16 @@ class EncoderNoise:
         :param phase: the encoders' positions within their counts (``phase()``, u's shape),
             updated in place; needed for the quantisation (``count``), else unused.
         """
+        gain, drawn, (std2, motion2), quantised, (step, counted) = self._arrays
         u = np.asarray(u, dtype=float)
-        out = (1.0 + np.asarray(self.scale)) * u
-        if self._drawn:
+        out = gain * u
+        if drawn:
             if isinstance(rng, np.random.Generator):
                 z = rng.standard_normal(u.shape)
             else:
                 z = np.stack([g.standard_normal(u.shape[-1]) for g in rng])
-            var = np.square(self.std) + np.square(self.motion_std or 0.0) * np.abs(u)
-            out = out + np.sqrt(var) * (1.0 / math.sqrt(dt)) * z
-        if phase is not None and any(c > 0.0 for c in self.count or ()):
-            counted = np.asarray(self.count) > 0.0
-            step = np.where(counted, self.count, 1.0)
+            out = out + np.sqrt(std2 + motion2 * np.abs(u)) * (1.0 / math.sqrt(dt)) * z
+        if phase is not None and quantised:
             position = phase + out * dt / step
             whole = np.floor(position)
             phase[...] = np.where(counted, position - whole, phase)
