@@ -278,6 +278,22 @@ def test_a_fleets_robots_look_in_turn_each_at_most_once_per_period(monkeypatch):
     assert sorted(looked) == ['a', 'a', 'b', 'b', 'c', 'c']  # a period later: all again
 
 
+def test_a_fleet_robots_status_warns_of_a_publisher_not_taken():
+    from robodyn_ros.node.diagnostics import robot_snapshot, status_message
+    engine = TickEngine(RobotSpec(model='diff_drive'))
+    intake, graph = _typed_intake('stamped')
+    graph.publishers = [('/', 'teleop', 'Twist')]
+    intake._look(0)
+    status = status_message('robodyn_sim', 'tb0', robot_snapshot(engine, intake.diagnostics()))
+    assert (status.level, status.message) == (
+        status.WARN, 'cmd_vel publishers of a type not taken: /teleop (geometry_msgs/msg/Twist)')
+    graph.publishers = []
+    intake._look(0)
+    status = status_message('robodyn_sim', 'tb0', robot_snapshot(engine, intake.diagnostics()),
+                            status)
+    assert (status.level, status.message) == (status.OK, 'running')
+
+
 def test_a_held_type_is_kept_and_the_other_publishers_named_once():
     intake, graph = _typed_intake('twist')
     graph.publishers = [('/', 'nav2', 'TwistStamped')]

@@ -112,9 +112,7 @@ class Diagnostics:
             status.hardware_id = f'{robot.model} ({robot.method})'
             if timed_out:
                 status.message = 'running; command timed out, robot stopped'
-            if node.intake.not_taken:
-                status.level = DiagnosticStatus.WARN
-                status.message = f'cmd_vel publishers of a type not taken: {node.intake.not_taken}'
+            _warn_not_taken(status, values)
         else:
             status.hardware_id = 'fleet'
         if wall_clock and self._windows > 1 and \
@@ -141,6 +139,14 @@ def _engine_values(engine: Any) -> dict[str, Any]:
         'stale stamped commands': c.stale, 'commands clipped': c.clipped,
         'ticks limited': c.limited_ticks, 'timeouts': c.timeouts, 'steps': c.steps,
     }
+
+
+def _warn_not_taken(status: DiagnosticStatus, values: dict[str, Any]) -> None:
+    """Make ``status`` a WARN naming cmd_vel's publishers of a type not taken, if any."""
+    not_taken = values.get('cmd_vel publishers not taken', 'none')
+    if not_taken != 'none':
+        status.level = DiagnosticStatus.WARN
+        status.message = f'cmd_vel publishers of a type not taken: {not_taken}'
 
 
 def robot_snapshot(engine: Any, extra: dict[str, Any] | None = None) -> tuple:
@@ -171,6 +177,7 @@ def status_message(node_name: str, robot: str, snapshot: tuple,
     status.hardware_id = hardware_id
     status.level = DiagnosticStatus.OK
     status.message = 'running; command timed out, robot stopped' if timed_out else 'running'
+    _warn_not_taken(status, values)
     pairs = status.values
     if len(pairs) == len(values) and all(kv.key == k for kv, k in zip(pairs, values)):
         for kv, value in zip(pairs, values.values()):
