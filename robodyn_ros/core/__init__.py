@@ -30,6 +30,7 @@ from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
     step, wrap_angle)
 from .limits import apply_limits, InputLimits, TwistLimits, validate_limits
+from .linear import expm, LinearModel, nth_order
 from .models import (
     arc_displacement, body_velocity, body_velocity_scalar, Constraint, CountingRhs, get_model,
     Model, model_names, MODELS, resolve_params, validate_params)
@@ -39,6 +40,7 @@ from .pfaffian import (
     constant_twist, constraint_names, detect_slip, SlipReport, trajectory_residuals)
 from .rollout import rollout
 from .simulator import CommandHold, Simulator, StepResult, tick_period_ns
+from .usermodel import columns, stack_like
 from .world import (
     cast_rays, disc_penetration, gate_steps, grid_penetration, LaserSpec, NO_RETURN_MODES,
     OccupancyGrid, scan)
@@ -56,7 +58,7 @@ __all__ = [
     'WheelOdometry',
     'constant_twist', 'constraint_names', 'detect_slip', 'SlipReport', 'trajectory_residuals',
     'Constraint',
-    'rollout',
+    'rollout', 'columns', 'stack_like', 'LinearModel', 'nth_order', 'expm',
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'tick_period_ns',

@@ -12,8 +12,8 @@ instead, each stage at its own time (the chapter's Algorithms 1.2 to 1.4: midpoi
 t + dt/2, RK4 at t, t + dt/2, t + dt/2, t + dt). A model says which it is with
 ``Model.time_varying``; ``step`` and ``rollout`` pass the time only to such models.
 
-Adaptive reference methods (``ADAPTIVE_METHODS``: rk45, dop853, lsoda) run
-scipy.integrate.solve_ivp over each step (core/adaptive.py; scipy imported on use).
+Adaptive reference methods (``ADAPTIVE_METHODS``: rk45, dop853, lsoda, odeint) run
+scipy.integrate.solve_ivp or odeint over each step (core/adaptive.py; scipy imported on use).
 
 Vectorisation contract: for a batch ``x`` of shape (B, n), ``step(f, x, u, dt, p)[b] ==
 step(f, x[b], u[b], dt, p)`` (``u`` may also be one shared input of shape (m,)).
@@ -27,6 +27,7 @@ from . import adaptive
 from .adaptive import ADAPTIVE_METHODS
 from .errors import check_number, CoreError
 from .models import get_model, resolve_params
+from .usermodel import with_rhs
 
 __all__ = [
     'euler', 'midpoint', 'rk4', 'INTEGRATORS', 'ADAPTIVE_METHODS', 'integrator_names',
@@ -260,7 +261,7 @@ def step(model, x, u, dt, p=None, method=None, *, t=0.0, rtol=None, atol=None):
     :param dt: step size [s], > 0.
     :param p: model parameters (missing ones take the model's defaults).
     :param method: 'exact', 'euler', 'midpoint', 'rk4' or an adaptive method ('rk45',
-        'dop853', 'lsoda'); None -> default_integrator(model).
+        'dop853', 'lsoda', 'odeint'); None -> default_integrator(model).
     :param t: start time of the step [s] (only time-varying models see it).
     :param rtol: relative tolerance of an adaptive method (default adaptive.DEFAULT_RTOL).
     :param atol: absolute tolerance of an adaptive method (default adaptive.DEFAULT_ATOL).
@@ -272,9 +273,10 @@ def step(model, x, u, dt, p=None, method=None, *, t=0.0, rtol=None, atol=None):
     model = get_model(model)
     method = resolve_method(model, method)
     tolerances = adaptive.check_tolerances(method, rtol, atol)
-    p = resolve_params(model, p)
+    p = model.check_params(resolve_params(model, p))
     x = check_state(model, x)
     u = check_input(model, u, x.shape[:-1])
+    model = with_rhs(model, x.shape[-1:] if method in ADAPTIVE_METHODS else x.shape)
     dt = check_dt(dt)
     t = check_time(t)
     try:

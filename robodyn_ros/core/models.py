@@ -107,11 +107,11 @@ class Model:
 
     name: str
     state_names: tuple
-    state_units: tuple
-    input_names: tuple
-    input_units: tuple
-    param_defaults: dict
-    f: ModelFunction
+    state_units: Optional[tuple] = None
+    input_names: tuple = ()
+    input_units: Optional[tuple] = None
+    param_defaults: dict = field(default_factory=dict)
+    f: Optional[ModelFunction] = None
     exact: Optional[ExactFunction] = None
     heading_index: Optional[int] = None
     constraint: Optional[ConstraintFunction] = None
@@ -122,6 +122,42 @@ class Model:
     constraints: tuple = ()
     twist_reads: tuple = ('state', 'last_input', 'dt')
     angle_steering: bool = False
+    h: Optional[Callable] = None
+    output_names: tuple = ()
+    param_domains: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Fill the default units and input domains; check every per-component length."""
+        if not callable(self.f):
+            raise CoreError(f'model {self.name!r} needs a callable f(x, u, p) -> x_dot')
+        n, m = len(self.state_names), len(self.input_names)
+        free = (-math.inf, math.inf)
+        for key, size, fill, per in (('state_units', n, '1', 'state'),
+                                     ('input_units', m, '1', 'input'),
+                                     ('input_domain', m, free, 'input')):
+            value = getattr(self, key)
+            value = (fill,) * size if value is None or value == () else tuple(value)
+            if len(value) != size:
+                raise CoreError(f'model {self.name!r}: {key} must have {size} entries (one '
+                                f'per {per}: {", ".join(getattr(self, per + "_names"))}), '
+                                f'got {len(value)}')
+            object.__setattr__(self, key, value)
+        if self.heading_index is not None and not 0 <= self.heading_index < n:
+            raise CoreError(f'model {self.name!r}: heading_index must be in [0, {n}), got '
+                            f'{self.heading_index}')
+        unknown = set(self.param_domains) - set(self.param_defaults)
+        if unknown:
+            raise CoreError(f'model {self.name!r}: param_domains names {sorted(unknown)}, '
+                            'which param_defaults lacks')
+        self.check_params(self.param_defaults)
+
+    def check_params(self, p) -> dict:
+        """Return p after checking each value against ``param_domains`` (CoreError outside)."""
+        for key, (lo, hi) in self.param_domains.items():
+            if key in p and not lo < p[key] < hi:
+                raise CoreError(f'parameter {key!r} = {p[key]!r} of model {self.name!r} must '
+                                f'lie in the open interval ({lo:g}, {hi:g})')
+        return p
 
     @classmethod
     def ode(cls, f, state_names=('x',), *, name='ode', state_units=None, time_varying=True,

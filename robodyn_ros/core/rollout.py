@@ -1,5 +1,6 @@
 """Rollouts: one call for one trajectory or a batch of B trajectories, looping over time only."""
 
+import inspect
 import math
 
 import numpy as np
@@ -12,6 +13,7 @@ from .integrators import (
 from .limits import apply_limits, validate_limits
 from .models import get_model, resolve_params
 from .noise import ProcessNoise, validate_noise_std
+from .usermodel import derived, with_rhs
 
 __all__ = ['rollout']
 
@@ -21,39 +23,65 @@ BLOCK_SIZE = 4096
 
 
 def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=None, *,
-            t0=0.0, rtol=None, atol=None):
+            t0=0.0, rtol=None, atol=None, n_steps=None, outputs=False):
     """
-    Simulate T steps of one trajectory or a batch, the input held over each step.
+    Simulate T steps of one trajectory or a batch, a held input or a control function.
 
     Per step: limits (rate relative to the previously applied input, starting from rest,
     u = 0; then bounds) -> integrate -> add process noise (one draw of shape (n,) or (B, n))
     -> wrap the heading. The same sequence as Simulator.step.
 
+    A control function ``controls(t)`` or ``controls(t, x)`` (with ``n_steps``) is sampled
+    wherever the integrator evaluates f (RK4: t, t + dt/2 twice, t + dt, at its stage
+    states), its bounds clipped at each sample; an adaptive method (and any model without
+    inputs) is then solved once over the horizon and sampled on the grid.
+
     :param model: a Model or its registry name.
     :param x0: initial state, (n,) or (B, n).
-    :param controls: (T, m), shared by the whole batch, or (B, T, m), one sequence per trajectory.
+    :param controls: (T, m), shared by the whole batch, (B, T, m), one sequence per
+        trajectory, or a function of t [s] (and x) returning (m,) or (B, m).
     :param dt: step size [s], > 0.
-    :param p: model parameters (defaults filled in).
-    :param method: integrator name; None -> default_integrator(model).
-    :param limits: InputLimits or None.
+    :param p: model parameters (defaults filled in, ``Model.param_domains`` checked).
+    :param method: integrator name; None -> default_integrator(model) (rk4 for a function).
+    :param limits: InputLimits or None (no rate limits with a control function).
     :param noise: ProcessNoise or None.
     :param t0: time of x0 [s]; step k runs from t0 + k dt (seen by time-varying models only).
-    :param rtol: relative tolerance of an adaptive method (rk45, dop853, lsoda).
+    :param rtol: relative tolerance of an adaptive method (rk45, dop853, lsoda, odeint).
     :param atol: absolute tolerance of an adaptive method.
+    :param n_steps: the number of steps T for a control function.
+    :param outputs: also return y_k = h(x_k, u_k) (``Model.h``; y = x without one), u_k the
+        input applied over step k (the last one held at T).
 
-    :returns: States of shape (T + 1, n) or (B, T + 1, n); index 0 is x0.
+    :returns: States of shape (T + 1, n) or (B, T + 1, n); index 0 is x0. With outputs:
+        (states, outputs), outputs (T + 1, q) or (B, T + 1, q).
 
-    :raises CoreError: bad shapes, non-finite values, dt <= 0, unknown names, or a non-finite
-        state produced on the way (the step index is named).
+    :raises CoreError: bad shapes, non-finite values, dt <= 0, unknown names, parameters
+        outside their domains, an f or u(t) answering the wrong shape, or a non-finite state
+        produced on the way (the step index is named).
     """
     model = get_model(model)
-    method = resolve_method(model, method)
-    tolerances = adaptive.check_tolerances(method, rtol, atol)
-    p = resolve_params(model, p)
     x = check_state(model, x0, 'x0').copy()
+    p = model.check_params(resolve_params(model, p))
     dt = check_dt(dt)
     t0 = check_time(t0, 't0')
     batch = x.shape[:-1]
+    base = model
+    sample = None
+    if callable(controls):
+        if method == 'exact':
+            raise CoreError("'exact' holds the input over each step; a control function "
+                            'needs euler, midpoint, rk4 or an adaptive method')
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) \
+                or n_steps < 1:
+            raise CoreError(f'a control function needs n_steps (an int >= 1), got {n_steps!r}')
+        sample = _sampler(model, controls, limits)
+        model = _driven(model, sample)
+        controls, limits = np.zeros((int(n_steps), 0)), None
+    elif n_steps is not None:
+        raise CoreError('n_steps is for a control function; an array of controls has T rows')
+    method = resolve_method(model, method)
+    tolerances = adaptive.check_tolerances(method, rtol, atol)
+    model = with_rhs(model, x.shape[-1:] if method in adaptive.ADAPTIVE_METHODS else x.shape)
     controls = _as_float_array(controls, 'controls')
     m = model.n_inputs
     if controls.ndim == 2 and controls.shape[1] == m:
@@ -79,20 +107,87 @@ def rollout(model, x0, controls, dt, p=None, method=None, limits=None, noise=Non
         rng = noise.generator() if noise.active else None
 
     n_steps = controls.shape[-2]
-    # Time-major storage, and for a batch component-major within a step: history[k, i] holds
-    # component i of the whole batch at step k, contiguous, which is what the Fortran-ordered
-    # blocks below copy into without a transpose.
-    history = np.empty((n_steps + 1,) + x.shape[::-1])
-    history[0] = x.T
+    times = t0 + dt * np.arange(n_steps + 1)
+    applied = np.empty((n_steps,) + batch + (m,)) if outputs else None
     with np.errstate(over='ignore', invalid='ignore'):  # overflow is reported below
-        _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, history,
-             t0, tolerances)
-    # (T + 1, n) for one trajectory; (T + 1, n, B) -> (B, T + 1, n) as a view for a batch.
-    return history.transpose(2, 0, 1) if batch else history
+        if method in adaptive.ADAPTIVE_METHODS and m == 0 and rng is None:
+            states = wrap_heading(model, adaptive.solve_horizon(model, method, x, times, p,
+                                                                tolerances))
+            if not np.isfinite(states).all():
+                raise CoreError(f'{method!r} failed or produced a non-finite state')
+        else:
+            # Time-major storage, and for a batch component-major within a step: history[k, i]
+            # holds component i of the whole batch at step k, contiguous, which is what the
+            # Fortran-ordered blocks below copy into without a transpose.
+            history = np.empty((n_steps + 1,) + x.shape[::-1])
+            history[0] = x.T
+            _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x,
+                 history, t0, tolerances, applied)
+            # (T + 1, n) for one trajectory; (T + 1, n, B) -> (B, T + 1, n), a view, for a batch.
+            states = history.transpose(2, 0, 1) if batch else history
+    if not outputs:
+        return states
+    return states, _outputs(base, states, applied, sample, times, p)
+
+
+def _outputs(model, states, applied, sample, times, p):
+    """Return y = h(x, u) at every sample (y = x without h), u the input applied there."""
+    if model.h is None:
+        return states.copy()
+    if sample is not None:  # the control function at each grid point
+        u = np.stack([np.broadcast_to(sample(t, states[..., k, :]), states.shape[:-2]
+                                      + (model.n_inputs,)) for k, t in enumerate(times)], -2)
+    else:
+        u = np.moveaxis(np.concatenate([applied, applied[-1:]]), 0, -2)
+    if model.time_varying:
+        return np.asarray(model.h(times, states, u, p), dtype=float)
+    return np.asarray(model.h(states, u, p), dtype=float)
+
+
+def _sampler(model, u_fn, limits):
+    """Return u(t, x) from a control function u(t) or u(t, x): first answer checked, bounded."""
+    try:
+        takes_x = len([q for q in inspect.signature(u_fn).parameters.values()
+                       if q.default is q.empty and q.kind in (q.POSITIONAL_ONLY,
+                                                              q.POSITIONAL_OR_KEYWORD)]) >= 2
+    except (TypeError, ValueError):  # a builtin without a signature: u(t)
+        takes_x = False
+    bounds = None
+    if limits is not None:
+        limits = validate_limits(model, limits)
+        if any(r == r for r in limits.rate):
+            raise CoreError('rate limits need a held input; a control function takes bounds '
+                            'only')
+        bounds = np.asarray(limits.lower), np.asarray(limits.upper)
+    checked = []
+
+    def sample(t, x):
+        u = u_fn(t, x) if takes_x else u_fn(t)
+        if not checked:
+            u = check_input(model, u, np.shape(x)[:-1], 'the control function\'s answer')
+            checked.append(True)
+        if bounds is not None:
+            u = np.fmin(np.fmax(u, bounds[0]), bounds[1])
+        return u
+
+    return sample
+
+
+def _driven(model, sample):
+    """Return the input-free time-varying model x' = f(x, u(t, x)) (f(t, ...) if time-varying)."""
+    f = model.f
+    if model.time_varying:
+        def rhs(t, x, _, p):
+            return f(t, x, sample(t, x), p)
+    else:
+        def rhs(t, x, _, p):
+            return f(x, sample(t, x), p)
+    return derived(model, f=rhs, input_names=(), input_units=(), input_domain=(), exact=None,
+                   exact_scalar=None, time_varying=True, h=None)
 
 
 def _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, history, t0,
-         tolerances):
+         tolerances, applied=None):
     """Fill history[1:] step by step (unchecked inner loop of rollout)."""
     batch = x.shape[:-1]
     m = model.n_inputs
@@ -110,6 +205,8 @@ def _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, 
             if limits is not None:
                 u, _ = apply_limits(limits, u, u_prev[i], dt)
                 u_prev[i] = u
+            if applied is not None:
+                applied[k][b] = u
             x_next = _advance(model, method, x_blocks[i], u, dt, p, t0 + k * dt, tolerances)
             if increment is not None:
                 x_next += increment[b]
