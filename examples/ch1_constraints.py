@@ -13,6 +13,7 @@ sampled at uneven stamps (as odometry in a bag is).
 Run: ``python examples/ch1_constraints.py --out /tmp/figures``
 """
 
+# %%
 import math
 
 from common import annotate, parse_args, plt, print_table, save
@@ -43,9 +44,10 @@ def pushed_recording(rng):
     return t, np.array(poses)
 
 
+# %%
 def main(argv=None):
     """Print the residual table and draw the residuals and the detected slip."""
-    args = parse_args(__doc__.splitlines()[1], argv)
+    args = parse_args(__doc__, argv)
     numbers = {'residuals': {}}
     rows = []
     for dt in (0.01, 0.1, 0.5):
@@ -111,5 +113,6 @@ def main(argv=None):
     return numbers
 
 
+# %%
 if __name__ == '__main__':
     main()

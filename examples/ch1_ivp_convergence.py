@@ -11,6 +11,7 @@ and 4.
 Run: ``python examples/ch1_ivp_convergence.py --out /tmp/figures``
 """
 
+# %%
 import math
 
 from common import parse_args, plt, print_table, save
@@ -47,9 +48,10 @@ def fitted_slope(dts, errors):
     return float(np.polyfit(np.log(dts), np.log(errors), 1)[0])
 
 
+# %%
 def main(argv=None):
     """Write Figure 1.7 with its convergence plot and print the error table."""
-    args = parse_args(__doc__.splitlines()[1], argv)
+    args = parse_args(__doc__, argv)
     errors = {m: [abs(solve(m, dt)[1][-1] - x_true(TF)) for dt in STEPS] for m in METHODS}
     # Fit where the error behaves like C dt^p (the last five halvings).
     slopes = {m: fitted_slope(STEPS[-5:], errors[m][-5:]) for m in METHODS}
@@ -96,5 +98,6 @@ def main(argv=None):
     return numbers
 
 
+# %%
 if __name__ == '__main__':
     main()

@@ -12,6 +12,7 @@ core's batched rollout gives the same statistics over many trajectories.
 Run: ``python examples/ch1_problem2_robot_dynamics.py --out /tmp/figures``
 """
 
+# %%
 from common import parse_args, plt, print_table, save
 from dynamics import RobotDynamics
 import numpy as np
@@ -28,9 +29,10 @@ def controls():
     return np.column_stack([np.full(N_STEPS, 1.0), 1.5 * np.sin(0.4 * t)])
 
 
+# %%
 def main(argv=None):
     """Roll the robot out with and without disturbances and print the statistics."""
-    args = parse_args(__doc__.splitlines()[1], argv)
+    args = parse_args(__doc__, argv)
     u_cmd = controls()
     robot = RobotDynamics(noise_std=NOISE_STD, seed=7)
     u_applied = np.array([robot.applied(u, DT) for u in u_cmd])
@@ -86,5 +88,6 @@ def main(argv=None):
     return numbers
 
 
+# %%
 if __name__ == '__main__':
     main()

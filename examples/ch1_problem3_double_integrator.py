@@ -11,6 +11,7 @@ each velocity is a random walk, std sigma_v sqrt(T dt).
 Run: ``python examples/ch1_problem3_double_integrator.py --out /tmp/figures``
 """
 
+# %%
 import time
 
 from common import annotate, parse_args, plt, print_table, save
@@ -47,9 +48,10 @@ def best_of(fn, repeats):
     return best, result
 
 
+# %%
 def main(argv=None):
     """Time the three rollouts, check them against the closed form, plot a batch."""
-    args = parse_args(__doc__.splitlines()[1], argv)
+    args = parse_args(__doc__, argv)
     n_batch, n_steps = (100, 100) if args.quick else (300, 200)
     u = controls(n_steps)
     truth = closed_form(u)
@@ -100,5 +102,6 @@ def main(argv=None):
     return numbers
 
 
+# %%
 if __name__ == '__main__':
     main()

@@ -13,6 +13,7 @@ figure also shows each model's forward-Euler path at a coarse dt.
 Run: ``python examples/ch1_robot_models.py --out /tmp/figures``
 """
 
+# %%
 import math
 
 from common import parse_args, plt, print_table, save
@@ -60,9 +61,10 @@ def drive(name, dt, method):
     return rollout(model, x0, inputs, dt, p, method), inputs
 
 
+# %%
 def main(argv=None):
     """Draw the four paths and print the inputs and the deviation from the arc chain."""
-    args = parse_args(__doc__.splitlines()[1], argv)
+    args = parse_args(__doc__, argv)
     truth = arc_chain()
     ends = np.cumsum([round(d / DT) for d, _ in SEGMENTS])
     ends_euler = np.cumsum([round(d / DT_EULER) for d, _ in SEGMENTS])
@@ -104,5 +106,6 @@ def main(argv=None):
     return numbers
 
 
+# %%
 if __name__ == '__main__':
     main()

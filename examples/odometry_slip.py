@@ -30,7 +30,7 @@ def add_arguments(parser):
 
 def main(argv=None):
     """Print the lateral-speed summary and the slipping intervals of a bag's odometry."""
-    args = parse_args(__doc__.splitlines()[1], argv, add_arguments)
+    args = parse_args(__doc__, argv, add_arguments)
     try:
         with BagReader(args.bag) as reader:
             rec = load_odometry(reader, odom_topic=args.odom_topic)

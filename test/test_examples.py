@@ -25,7 +25,9 @@ EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / 'examples'
 # odometry_slip (a bag tool, not a chapter part) has its own test below.
 SCRIPTS = ('ch1_constraints', 'ch1_ivp_convergence', 'ch1_robot_models',
            'ch1_problem1_odeint', 'ch1_problem2_robot_dynamics',
-           'ch1_problem3_double_integrator')
+           'ch1_problem3_double_integrator', 'ch1_pendulum', 'ch1_linear_models',
+           'ch1_kinematic_models')
+NOTEBOOKS = SCRIPTS + ('dubins_car',)
 
 
 def example_module(name):
@@ -55,6 +57,7 @@ def run_example(name, out, *args):
 
 def test_every_example_is_tested():
     assert sorted(p.stem for p in EXAMPLES.glob('ch1_*.py')) == sorted(SCRIPTS)
+    assert sorted(p.stem for p in EXAMPLES.glob('*.ipynb')) == sorted(NOTEBOOKS)
 
 
 def test_ivp_convergence(tmp_path):
@@ -106,10 +109,16 @@ def test_problem1_odeint(tmp_path):
     assert 1e-7 < numbers['rk4']['energy_drift'] < 1e-2
     assert numbers['lsoda']['small_angle_rel_error'] < 1e-5
     assert numbers['rk4']['small_angle_rel_error'] < 1e-3
-    assert numbers['lsoda']['f_evaluations'] > numbers['rk4']['f_evaluations'] == 4 * 200
-    assert numbers['bicycle_lsoda_error'] < 1e-6
-    assert numbers['bicycle_rk4_error'] < 1e-6
-    assert numbers['bicycle_euler_error'] > 1e-3
+    assert numbers['odeint']['energy_drift'] < 1e-7
+    assert numbers['odeint']['small_angle_rel_error'] < 1e-5
+    # One solve over the horizon: fewer evaluations than one restart per sample would need.
+    assert numbers['rk4']['f_evaluations'] == 4 * 200
+    assert numbers['odeint']['f_evaluations'] < 10 * 200
+    bike = numbers['bicycle_error']  # against scipy's odeint at rtol 1e-13, here
+    assert bike['rk4'] < 1e-7  # phi(t) = 0.3 sin t sampled inside each RK4 step of 0.01 s
+    assert bike['odeint rtol=1e-10'] < 1e-8 and bike['lsoda rtol=1e-10'] < 1e-8
+    assert 1e-8 < bike['lsoda rtol=1e-6'] < 1e-4
+    assert bike['euler'] > 1e-3 and bike['rk4, phi held'] > 1e-3
 
 
 def test_problem2_robot_dynamics(tmp_path):
@@ -166,6 +175,91 @@ def test_constraints(tmp_path):
     slip = numbers['slip']
     assert slip['flagged'] == list(range(100, 105)) and len(slip['intervals']) == 1
     assert 0.004 / 0.025 < slip['max_lateral_speed'] < 0.004 / 0.015
+
+
+def test_pendulum_constraint_drift(tmp_path):
+    _, numbers = run_example('ch1_pendulum', tmp_path)
+    drift = [numbers[m]['rod_drift'] for m in ('euler', 'midpoint', 'rk4', 'lsoda')]
+    assert all(b < a / 10 for a, b in zip(drift, drift[1:]))
+    assert drift[2] < 1e-5 and drift[3] < 1e-7
+    # The (x, y) model (eq. 1.23) follows the theta model (eq. 1.24) as closely as it integrates.
+    assert numbers['lsoda']['distance_to_theta_model'] < 1e-7
+    assert numbers['rk4']['distance_to_theta_model'] < 1e-5
+    assert numbers['theta_energy_drift'] < 1e-8
+
+
+def test_linear_models(tmp_path):
+    _, numbers = run_example('ch1_linear_models', tmp_path)
+    assert numbers['msd']['exact'] < 1e-14  # the zero-order hold of a constant force is exact
+    assert 1e-7 < numbers['msd']['rk4'] < 1e-3 and numbers['msd']['euler'] > 1e-2
+    assert numbers['newton_error'] < 1e-12 and numbers['superposition_error'] < 1e-13
+    assert numbers['time_varying_error'] < 1e-5 and numbers['output_is_square']
+
+
+def test_kinematic_models(tmp_path):
+    _, numbers = run_example('ch1_kinematic_models', tmp_path)
+    program = example_module('ch1_kinematic_models')
+    for name in ('unicycle', 'bicycle'):
+        assert numbers[name]['max_abs_AG'] < 1e-15
+        assert numbers[name]['max_core_residual'] < 1e-14
+        assert numbers[name]['rank_G'] == 2
+    assert numbers['bicycle_g_vs_core'] < 1e-12
+    # Two arcs of radius R = v / w (left, right), then straight back over their x extent.
+    v, w, t_arc, dt = program.PARK_V, program.PARK_W, program.PARK_T, 0.01
+    radius = v / w
+    back = round(2 * radius * math.sin(w * t_arc) / v / dt)
+    x, y, theta = numbers['parking_final']
+    assert y == pytest.approx(2 * radius * (1 - math.cos(w * t_arc)), abs=1e-9)
+    assert x == pytest.approx(2 * radius * math.sin(w * t_arc) - v * back * dt, abs=1e-9)
+    assert theta == pytest.approx(0.0, abs=1e-12)
+
+
+def test_dubins_car_in_ten_lines(tmp_path):
+    script = EXAMPLES / 'dubins_car.py'
+    assert len(script.read_text().splitlines()) <= 10  # flake8-clean: test_flake8
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          cwd=str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    final = np.array(proc.stdout.strip().strip('[]').split(), dtype=float)
+    # omega = 0.5 rad/s at 1 m/s from the origin: the circle of radius 2 m, 10 s (RK4).
+    np.testing.assert_allclose(final, [2 * math.sin(5.0), 2 * (1 - math.cos(5.0)), 5.0],
+                               atol=1e-7)
+
+
+def test_notebooks_are_their_scripts_without_outputs():
+    jupytext = pytest.importorskip('jupytext', reason='jupytext is not installed')
+    nbformat = pytest.importorskip('nbformat', reason='nbformat is not installed')
+    for name in NOTEBOOKS:
+        paired = jupytext.read(EXAMPLES / f'{name}.py')
+        stored = nbformat.read(EXAMPLES / f'{name}.ipynb', as_version=4)
+        assert [(c.cell_type, c.source) for c in stored.cells] == \
+            [(c.cell_type, c.source) for c in paired.cells], \
+            f'{name}.ipynb differs from {name}.py: jupytext --sync examples/{name}.py'
+        for cell in stored.cells:
+            assert not cell.get('outputs') and cell.get('execution_count') is None, name
+
+
+def test_notebooks_run_in_one_kernel():
+    # Every notebook, one after the other in one kernel (one start-up, imports shared).
+    nbclient = pytest.importorskip('nbclient', reason='nbclient is not installed')
+    nbformat = pytest.importorskip('nbformat', reason='nbformat is not installed')
+    from jupyter_client import KernelManager
+    manager = KernelManager(kernel_name='python3')
+    manager.start_kernel(cwd=str(EXAMPLES), env=dict(
+        os.environ, MPLBACKEND='Agg', ROBODYN_EXAMPLE_ARGS='--quick'))
+    try:
+        for name in NOTEBOOKS:
+            notebook = nbformat.read(EXAMPLES / f'{name}.ipynb', as_version=4)
+            nbclient.NotebookClient(notebook, km=manager, timeout=300).execute()
+            text = ''.join(o.get('text', '') for c in notebook.cells
+                           for o in c.get('outputs', []))
+            assert text.strip(), f'{name}.ipynb printed nothing'
+            if name == 'dubins_car':
+                assert '1.43267563' in text  # 2 (1 - cos 5), as the script prints
+            else:
+                assert '----' in text, f'{name}.ipynb printed no table'
+    finally:
+        manager.shutdown_kernel(now=True)
 
 
 DATA = pathlib.Path(__file__).resolve().parent / 'data'
