@@ -77,7 +77,7 @@ def main(argv=None):
     numbers['time_varying_error'] = float(np.abs(states[:, 0] - 2.0 * np.exp(-t ** 2 / 2)).max())
     numbers['output_is_square'] = bool(np.array_equal(y[:, 0], states[:, 0] ** 2))
     print_table('Other closed forms', ['check', 'largest error'],
-                [['F = m s\'\' (exact ZOH) vs F t^2 / 2m', f'{numbers["newton_error"]:.1e}'],
+                [["F = m s'' (exact ZOH) vs F t^2 / 2m", f'{numbers["newton_error"]:.1e}'],
                  ['superposition 2 u1 - 3 u2', f'{numbers["superposition_error"]:.1e}'],
                  ["x' = -t x (rk4) vs x0 e^(-t^2/2)", f'{numbers["time_varying_error"]:.1e}']])
 

@@ -52,9 +52,9 @@ def test_defaults_and_a_user_model_with_limits():
     ({'f': None}, 'needs a callable f'),
 ])
 def test_bad_model_definitions_are_refused(kwargs, pattern):
-    fields = dict(name='dubins', state_names=('x', 'y', 'theta'), input_names=('omega',),
-                  f=dubins_f, param_defaults={'speed': 1.0},
-                  param_domains={'speed': (0.0, math.inf)})
+    fields = {'name': 'dubins', 'state_names': ('x', 'y', 'theta'), 'input_names': ('omega',),
+              'f': dubins_f, 'param_defaults': {'speed': 1.0},
+              'param_domains': {'speed': (0.0, math.inf)}}
     with pytest.raises(CoreError, match=pattern):
         Model(**{**fields, **kwargs})
 

@@ -164,7 +164,7 @@ def _sampler(model, u_fn, limits):
     def sample(t, x):
         u = u_fn(t, x) if takes_x else u_fn(t)
         if not checked:
-            u = check_input(model, u, np.shape(x)[:-1], 'the control function\'s answer')
+            u = check_input(model, u, np.shape(x)[:-1], 'the control function u(t)')
             checked.append(True)
         if bounds is not None:
             u = np.fmin(np.fmax(u, bounds[0]), bounds[1])
