@@ -25,7 +25,7 @@ X_TRUE_10 = math.exp((10.0 - math.sin(10.0) * math.cos(10.0)) / 2)
 @pytest.mark.parametrize('method', sorted(ADAPTIVE_METHODS))
 def test_chapter_ivp_to_the_tolerance(method):
     states = rollout(IVP, [1.0], np.zeros((20, 0)), 0.5, method=method)
-    # 20 restarts at rtol = 1e-10 (LSODA, the loosest of the three, gives about 1e-9).
+    # One solve over the horizon (no inputs) at rtol = 1e-10 (LSODA gives about 1e-9).
     assert abs(states[-1, 0] - X_TRUE_10) / X_TRUE_10 < 100 * DEFAULT_RTOL
     loose = rollout(IVP, [1.0], np.zeros((20, 0)), 0.5, method=method, rtol=1e-4, atol=1e-6)
     assert 1e-9 < abs(loose[-1, 0] - X_TRUE_10) / X_TRUE_10 < 1e-2

@@ -138,7 +138,8 @@ def _outputs(model, states, applied, sample, times, p):
         u = np.stack([np.broadcast_to(sample(t, states[..., k, :]), states.shape[:-2]
                                       + (model.n_inputs,)) for k, t in enumerate(times)], -2)
     else:
-        u = np.moveaxis(np.concatenate([applied, applied[-1:]]), 0, -2)
+        last = applied[-1:] if len(applied) else np.zeros((1,) + applied.shape[1:])
+        u = np.moveaxis(np.concatenate([applied, last]), 0, -2)
     if model.time_varying:
         return np.asarray(model.h(times, states, u, p), dtype=float)
     return np.asarray(model.h(states, u, p), dtype=float)
