@@ -73,9 +73,9 @@ def main(argv=None):
 
     tv = Model('time_varying', ('x',), input_names=('u',), f=time_varying_f,
                h=lambda t, x, u, p: x * x, output_names=('x^2',), time_varying=True)
-    states, y = rollout(tv, [2.0], np.zeros((n, 1)), DT, method='rk4', outputs=True)
-    numbers['time_varying_error'] = float(np.abs(states[:, 0] - 2.0 * np.exp(-t ** 2 / 2)).max())
-    numbers['output_is_square'] = bool(np.array_equal(y[:, 0], states[:, 0] ** 2))
+    tv_x, tv_y = rollout(tv, [2.0], np.zeros((n, 1)), DT, method='rk4', outputs=True)
+    numbers['time_varying_error'] = float(np.abs(tv_x[:, 0] - 2.0 * np.exp(-t ** 2 / 2)).max())
+    numbers['output_is_square'] = bool(np.array_equal(tv_y[:, 0], tv_x[:, 0] ** 2))
     print_table('Other closed forms', ['check', 'largest error'],
                 [["F = m s'' (exact ZOH) vs F t^2 / 2m", f'{numbers["newton_error"]:.1e}'],
                  ['superposition 2 u1 - 3 u2', f'{numbers["superposition_error"]:.1e}'],
@@ -88,8 +88,8 @@ def main(argv=None):
         ax_msd.plot(t[::5], step_response(t, damping)[::5], 'k.', ms=3)
     annotate(ax_msd, xlabel='t [s]', ylabel='x [m]',
              title=f'mass-spring-damper under F = {FORCE} N (dots: closed form)')
-    ax_tv.plot(t, states[:, 0], label='x')
-    ax_tv.plot(t, y[:, 0], label='y = x^2')
+    ax_tv.plot(t, tv_x[:, 0], label='x')
+    ax_tv.plot(t, tv_y[:, 0], label='y = x^2')
     annotate(ax_tv, xlabel='t [s]', ylabel='value', title="x' = -t x, y = x^2")
     save(args, 'ch1_linear_models', fig, numbers)
     return numbers
