@@ -217,6 +217,8 @@ def test_kinematic_models(tmp_path):
 def test_dubins_car_in_ten_lines(tmp_path):
     script = EXAMPLES / 'dubins_car.py'
     assert len(script.read_text().splitlines()) <= 10  # flake8-clean: test_flake8
+    readme = (EXAMPLES.parent / 'README.md').read_text()
+    assert script.read_text() in readme  # the README's "Your own model" shows all of it
     proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                           cwd=str(tmp_path), timeout=120)
     assert proc.returncode == 0, proc.stderr
