@@ -184,7 +184,7 @@ def _driven(model, sample):
         def rhs(t, x, _, p):
             return f(x, sample(t, x), p)
     return derived(model, f=rhs, input_names=(), input_units=(), input_domain=(), exact=None,
-                   exact_scalar=None, time_varying=True, h=None)
+                   time_varying=True, h=None)
 
 
 def _run(model, method, p, dt, limits, noise, rng, controls, per_trajectory, x, history, t0,
