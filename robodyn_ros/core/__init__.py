@@ -32,6 +32,7 @@ from .integrators import (
     default_integrator, euler, integrator_names, INTEGRATORS, midpoint, resolve_method, rk4,
     step, wrap_angle)
 from .limits import apply_limits, InputLimits, TwistLimits, validate_limits
+from .linear import expm, LinearModel, nth_order
 from .models import (
     arc_displacement, body_velocity, Constraint, CountingRhs, get_model,
     Model, model_names, MODELS, resolve_params, validate_params)
@@ -41,6 +42,7 @@ from .pfaffian import (
     constant_twist, constraint_names, detect_slip, SlipReport, trajectory_residuals)
 from .rollout import rollout
 from .simulator import Simulator, Stepper, StepResult, tick_period_ns
+from .usermodel import columns, stack_like
 from .world import (
     cast_rays, disc_penetration, gate_steps, grid_penetration, LaserSpec, NO_RETURN_MODES,
     OccupancyGrid, scan)
@@ -56,7 +58,7 @@ __all__ = [
     'ProcessNoise', 'validate_noise_std', 'EncoderNoise', 'validate_encoder_noise',
     'constant_twist', 'constraint_names', 'detect_slip', 'SlipReport', 'trajectory_residuals',
     'Constraint',
-    'rollout',
+    'rollout', 'columns', 'stack_like', 'LinearModel', 'nth_order', 'expm',
     'twist_to_input', 'limited_twist_to_input', 'wheel_speeds_to_input', 'wheel_rates',
     'STEERING_INPUTS',
     'Simulator', 'StepResult', 'CommandHold', 'Stepper', 'Holds', 'tick_period_ns',

@@ -88,6 +88,10 @@ class RobotSpec:
     """Odometry scale error per input (a fraction); None: 0."""
     encoder_seed: int | None = None
     """Seed of the odometry measurement noise."""
+    encoder_motion_std: Sequence[float] | None = None
+    """Odometry noise per unit of motion [sqrt(input unit * s)] (core.odometry); None: 0."""
+    encoder_count: Sequence[float] | None = None
+    """Odometry quantisation step per input [input unit * s]; None: none."""
 
     @property
     def dt(self) -> float:
@@ -106,7 +110,8 @@ class RobotSpec:
         :raises CoreError: invalid encoder errors for the model.
         """
         return validate_encoder_noise(self.model, self.encoder_std, self.encoder_scale,
-                                      self.encoder_seed)
+                                      self.encoder_seed, motion_std=self.encoder_motion_std,
+                                      count=self.encoder_count)
 
     def simulator(self, x0: Sequence[float] | None = None) -> Simulator:
         """
@@ -249,7 +254,7 @@ class TickEngine:
         """
         old = self.spec
         for name in ('model', 'method', 'publish_rate', 'noise_seed', 'encoder_std',
-                     'encoder_scale', 'encoder_seed'):
+                     'encoder_scale', 'encoder_seed', 'encoder_motion_std', 'encoder_count'):
             if getattr(spec, name) != getattr(old, name):
                 raise CoreError(f'{name} cannot change on a running robot '
                                 f'({getattr(old, name)!r} -> {getattr(spec, name)!r})')
@@ -481,7 +486,7 @@ class TickEngine:
         """
         self._at_rest(self.spec.x0 if x is None else x)
         self._group.set_map_to_odom(self._k, (0.0, 0.0, 0.0))
-        self._group.odometer.reset(self._k, self.state)
+        self._group.restart_odometry(self._k, self.state)
         return self.state
 
     def _at_rest(self, x: Sequence[float]) -> None:
@@ -509,7 +514,7 @@ class TickEngine:
         truth = odom if m2o == (0.0, 0.0, 0.0) else \
             list(compose_pose(m2o, odom[:3])) + odom[3:]
         self._at_rest(truth)
-        self._group.odometer.reset(self._k, self._in_odom(self.state))
+        self._group.restart_odometry(self._k, self._in_odom(self.state))
         return self.state
 
     def place_in_map(self, x: float, y: float, yaw: float) -> list[float]:

@@ -110,7 +110,8 @@ class Group:
     """Robots of one model and method on arrays (see the module docstring)."""
 
     _ARRAYS = ('kind', 'fresh', 'timed_out', 'epoch', 'counts', 'dt', 'angle', 'bounds',
-               'radius', 'map_to_odom', 'drift', 'enc_std', 'enc_scale')
+               'radius', 'map_to_odom', 'drift', 'enc_std', 'enc_scale', 'enc_motion', 'enc_step',
+               'enc_phase')
     _LISTS = ('specs', 'grids', 'enc_rngs', 'handles')
 
     def __init__(self, model, method=None) -> None:
@@ -133,6 +134,9 @@ class Group:
         self.drift = np.zeros(0, dtype=bool)
         self.enc_std = np.zeros((0, m))
         self.enc_scale = np.zeros((0, m))
+        self.enc_motion = np.zeros((0, m))
+        self.enc_step = np.zeros((0, m))
+        self.enc_phase = np.zeros((0, m))
         self.specs: list = []
         self.grids: list = []
         self.enc_rngs: list = []
@@ -186,6 +190,9 @@ class Group:
         self.drift = np.append(self.drift, noise.active)
         self.enc_std = np.vstack((self.enc_std, [noise.std]))
         self.enc_scale = np.vstack((self.enc_scale, [noise.scale]))
+        self.enc_motion = np.vstack((self.enc_motion, [noise.motion]))
+        self.enc_step = np.vstack((self.enc_step, [noise.step]))
+        self.enc_phase = np.vstack((self.enc_phase, [noise.phase()]))
         self.specs.append(spec)
         self.grids.append(None)
         self.enc_rngs.append(noise.generator())
@@ -246,6 +253,11 @@ class Group:
         self.angle[k] = spec.steering_input == 'angle'
         self.specs[k] = spec
         self._flags()
+
+    def restart_odometry(self, k: int, x_odom) -> None:
+        """Start row k's odometry at ``x_odom`` (odom frame), its encoders mid-count."""
+        self.odometer.reset(k, x_odom)
+        self.enc_phase[k] = 0.5
 
     def set_map_to_odom(self, k: int, pose) -> None:
         """Set row k's map -> odom transform (x, y, yaw)."""
@@ -430,15 +442,20 @@ class Group:
             at = np.flatnonzero(drift)
             rows = k_rows[at]
             m = self.model.n_inputs
-            std = self.enc_std[rows]
+            std, motion = self.enc_std[rows], self.enc_motion[rows]
+            drawn = ((std > 0.0) | (motion > 0.0)).any(axis=1)
             draw = np.zeros((len(rows), m))
             for i, k in enumerate(rows.tolist()):
-                if (std[i] > 0.0).any():
+                if drawn[i]:
                     draw[i] = self.enc_rngs[k].standard_normal(m)
             dts = np.broadcast_to(dt, (len(k_rows),))[at] if isinstance(dt, np.ndarray) \
                 else np.full(len(rows), dt)
-            measured = measure_rows(u[at], dts, std, self.enc_scale[rows], draw)
+            phase = self.enc_phase[rows]
+            measured = measure_rows(u[at], dts, std, self.enc_scale[rows], draw, motion,
+                                    self.enc_step[rows], phase)
             moved = ~blocked[at]
+            # A refused step turns no wheel: its encoders keep their count positions.
+            self.enc_phase[rows[moved]] = phase[moved]
             if moved.any():
                 self.odometer.step(measured[moved], dts[moved], rows[moved], fallback=True)
             odom[at] = self.odometer.x[rows]

@@ -10,6 +10,12 @@ Commands (cmd_vel, wheel_speeds) are not executor callbacks: the tick takes them
 (``take(now_ns)``) from subscriptions on a helper node that no executor spins, at most
 ``MAX_TAKE`` per topic, so a flood costs a bounded amount per tick and never competes with the
 tick for the executor or the GIL. ``initialpose`` (rare) is an executor callback: a teleport.
+
+cmd_vel's type (``cmd_vel_type``): ``take_polled`` looks at a robot's publishers on it at most
+once per ``LOOK_PERIOD_NS`` (``get_publishers_info_by_topic``), a fleet's robots in turn, one
+per ``LOOK_SPACING_NS`` (a bounded cost per tick). On ``auto`` it re-subscribes with the
+type they publish (Twist while there are none; with both, the type taken first is kept); a
+publisher of a type not taken is warned of once, naming its node, and shown in diagnostics.
 """
 
 from __future__ import annotations
@@ -28,6 +34,13 @@ from ..core.engine import Refusal, TickEngine
 from ..core.frames import quaternion_to_yaw
 
 __all__ = ['CommandIntake', 'make_command_node', 'take_polled']
+
+#: cmd_vel_type -> the type first subscribed (``auto``: Twist, what Jazzy's teleop publishes).
+CMD_VEL_TYPES = {'auto': Twist, 'twist': Twist, 'stamped': TwistStamped}
+#: The message types cmd_vel follows on ``auto``, by the name the graph gives.
+CMD_VEL_NAMES = {'geometry_msgs/msg/Twist': Twist, 'geometry_msgs/msg/TwistStamped': TwistStamped}
+LOOK_PERIOD_NS = 1_000_000_000  # [ns, steady clock] between two looks at cmd_vel's publishers
+LOOK_SPACING_NS = 2_000_000  # [ns, steady clock] between two robots' turns to look
 
 
 def _ackermann_type() -> Any:
@@ -53,12 +66,14 @@ def make_command_node(node: Node) -> Node:
                 start_parameter_services=False)
 
 
-def take_polled(polls: list[tuple[Any, Any, Any, CommandIntake]], now_ns: int) -> None:
+def take_polled(polls: list[list[Any]], now_ns: int) -> None:
     """
     Take the waiting commands of ``polls`` (``CommandIntake.polls``), as ``take`` does.
 
     A fleet's tick takes every robot's commands in one pass over all robots' polls.
     """
+    if polls:
+        polls[0][3].look_in_turn(polls)
     max_take = CommandIntake.MAX_TAKE
     for take, msg_type, handler, intake in polls:
         taken = take(msg_type, False)
@@ -99,15 +114,23 @@ class CommandIntake:
         self._own_cmd_node = cmd_node is None
         self._cmd_node = make_command_node(node) if cmd_node is None else cmd_node
         self._subs: list[Any] = []  # the polled subscriptions, on the helper node
-        # (take, message type, handler, self) per polled topic, built once (take_polled).
-        self._polled: list[tuple[Any, Any, Any, CommandIntake]] = []
+        # [take, message type, handler, self] per polled topic, built once (take_polled);
+        # cmd_vel's is changed in place when it is subscribed with another type.
+        self._polled: list[list[Any]] = []
+        self._turn, self._turn_ns = 0, time.monotonic_ns()  # the robots' turns to look
         cfg = node.config if cfg is None else cfg
+        self._turn_warned = False  # a bicycle asked to turn in place, since the last reset
+        self._cmd_sub: Any = None
+        self._cmd_poll: list[Any] | None = None
+        self._auto = cfg.cmd_vel_type == 'auto'
+        self._warned: set[tuple[str, str]] = set()  # (node, type) of publishers warned of
+        self.not_taken = ''  # publishers of cmd_vel whose type is not taken (diagnostics)
         if cfg.command_type == 'ackermann':
             self._poll(_ackermann_type(), prefix + 'ackermann_cmd', self._on_ackermann)
-        elif cfg.cmd_vel_stamped:
-            self._poll(TwistStamped, prefix + 'cmd_vel', self._on_twist_stamped)
         else:
-            self._poll(Twist, prefix + 'cmd_vel', self._on_twist)
+            self._cmd_topic = node.resolve_topic_name(prefix + 'cmd_vel')
+            self._subscribe_cmd_vel(CMD_VEL_TYPES[cfg.cmd_vel_type])
+            self._next_look = 0  # [ns, steady clock]: at its first turn
         if cfg.robot.model == 'diff_drive':
             self._poll(Float64MultiArray, prefix + 'wheel_speeds', self._on_wheels)
         self._pose_sub = node.create_subscription(
@@ -126,16 +149,88 @@ class CommandIntake:
         self._subs, self._polled = [], []
         self._node.destroy_subscription(self._pose_sub)
 
-    def _poll(self, msg_type: Any, name: str, handler: Any) -> None:
+    def _poll(self, msg_type: Any, name: str, handler: Any) -> Any:
         """Subscribe on the helper node to the node's resolved (remapped) topic name."""
         topic = self._node.resolve_topic_name(name)
         sub = self._cmd_node.create_subscription(msg_type, topic, lambda _msg: None, QOS)
         self._subs.append(sub)
-        self._polled.append((sub.handle.take_message, sub.msg_type, handler, self))
+        self._polled.append([sub.handle.take_message, sub.msg_type, handler, self])
+        return sub
 
     def mark_reset(self) -> None:
         """Discard from now on the commands received before now (call under the lock)."""
         self._reset_wall_ns = time.time_ns()
+        self._turn_warned = False
+
+    # --- cmd_vel's type ----------------------------------------------------------------------
+
+    def _subscribe_cmd_vel(self, msg_type: Any) -> None:
+        """Subscribe cmd_vel (the helper node) with ``msg_type``, in place of the last one."""
+        handler = self._on_twist_stamped if msg_type is TwistStamped else self._on_twist
+        if self._cmd_sub is None:
+            self._cmd_sub = self._poll(msg_type, self._cmd_topic, handler)
+            self._cmd_poll = self._polled[-1]
+        else:
+            self._subs.remove(self._cmd_sub)
+            self._cmd_node.destroy_subscription(self._cmd_sub)
+            self._cmd_sub = self._cmd_node.create_subscription(
+                msg_type, self._cmd_topic, lambda _msg: None, QOS)
+            self._subs.append(self._cmd_sub)
+            self._cmd_poll[:3] = [self._cmd_sub.handle.take_message, msg_type, handler]
+        self._cmd_type = msg_type
+
+    def _look(self, now_ns: int) -> None:
+        """Follow (``auto``) or check the types cmd_vel's publishers use; warn of the others."""
+        self._next_look = now_ns + LOOK_PERIOD_NS
+        publishers: dict[str, list[str]] = {}  # type name -> its publishers' nodes
+        for info in self._node.get_publishers_info_by_topic(self._cmd_topic):
+            node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            publishers.setdefault(info.topic_type, []).append(node)
+        taken = f'geometry_msgs/msg/{self._cmd_type.__name__}'
+        followed = [name for name in publishers if name in CMD_VEL_NAMES]
+        if self._auto and taken not in publishers and len(followed) == 1:
+            self._subscribe_cmd_vel(CMD_VEL_NAMES[followed[0]])
+            taken = followed[0]
+            self._node.info('cmd_vel_type', f'{self._cmd_topic}: following its publishers, now '
+                            f'{taken}')
+        others = [(node, name) for name, nodes in publishers.items() if name != taken
+                  for node in nodes]
+        self.not_taken = ', '.join(f'{node} ({name})' for node, name in others)
+        why = 'publishers of both types: the first taken is kept' if self._auto else \
+            f'cmd_vel_type {"stamped" if self._cmd_type is TwistStamped else "twist"}'
+        for node, name in others:
+            if (node, name) not in self._warned:
+                self._warned.add((node, name))
+                self._node.warn(f'cmd_vel_type {node} {name}', f'{self._cmd_topic}: node {node} '
+                                f'publishes {name}, which is not taken (this node takes {taken}: '
+                                f'{why}); its commands are ignored')
+
+    def diagnostics(self) -> dict[str, str]:
+        """Return the type cmd_vel is taken as and the publishers of another (diagnostics)."""
+        if self._cmd_sub is None:
+            return {}
+        return {'cmd_vel type': f'{self._cmd_type.__name__} '
+                                f'({"auto" if self._auto else "held"})',
+                'cmd_vel publishers not taken': self.not_taken or 'none'}
+
+    def look_in_turn(self, polls: list[list[Any]]) -> None:
+        """
+        Look at the cmd_vel publishers of the robots whose turn it is (``take_polled``).
+
+        One entry of ``polls`` per LOOK_SPACING_NS since the last turn, each robot at most
+        once per LOOK_PERIOD_NS; this intake (the first of ``polls``) keeps the turn.
+        """
+        now_ns = time.monotonic_ns()
+        turns = min(len(polls), (now_ns - self._turn_ns) // LOOK_SPACING_NS)
+        if turns <= 0:
+            return
+        self._turn_ns = now_ns if turns == len(polls) else \
+            self._turn_ns + turns * LOOK_SPACING_NS
+        for _ in range(turns):
+            self._turn = (self._turn + 1) % len(polls)
+            intake = polls[self._turn][3]
+            if intake._cmd_poll is not None and now_ns >= intake._next_look:
+                intake._look(now_ns)
 
     def take(self, now_ns: int) -> None:
         """
@@ -153,8 +248,8 @@ class CommandIntake:
         """
         take_polled(self._polled, now_ns)
 
-    def polls(self) -> list[tuple[Any, Any, Any, CommandIntake]]:
-        """Return (take, message type, handler, self) per topic this takes (``take_polled``)."""
+    def polls(self) -> list[list[Any]]:
+        """Return [take, message type, handler, self] per topic this takes (``take_polled``)."""
         return self._polled
 
     # --- refusals ----------------------------------------------------------------------------
@@ -185,15 +280,26 @@ class CommandIntake:
         if not all_finite(twist_values(msg)):
             self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_values(msg)}')
             return
-        self._offer('cmd_vel', self._engine.offer_twist, msg.linear.x, msg.angular.z, now_ns)
+        self._offer_twist(msg.linear.x, msg.angular.z, now_ns)
 
     def _on_twist_stamped(self, msg: TwistStamped, now_ns: int) -> None:
         if not all_finite(twist_values(msg.twist)):
             self._reject('nan', f'cmd_vel with a NaN or Inf field: {twist_values(msg.twist)}')
             return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._offer('cmd_vel', self._engine.offer_twist, msg.twist.linear.x,
-                    msg.twist.angular.z, now_ns, stamp_ns)
+        self._offer_twist(msg.twist.linear.x, msg.twist.angular.z, now_ns, stamp_ns)
+
+    def _offer_twist(self, v: float, omega: float, *times: int) -> None:
+        """Offer a twist; warn once per episode that a bicycle cannot turn in place."""
+        if v == 0.0 and omega != 0.0 and not self._turn_warned and \
+                self._engine.spec.model == 'bicycle' and \
+                self._engine.spec.steering_input == 'yaw_rate':
+            self._turn_warned = True
+            self._node.warn('turn_in_place', f'{self._cmd_topic}: linear.x 0 with angular.z '
+                            f'{omega:g}: a bicycle cannot turn in place; it holds its steering '
+                            'angle at rest (Nav2: no spin behavior, a car-like planner such as '
+                            'SmacPlannerHybrid; doc/node.md). Warned once until a reset')
+        self._offer('cmd_vel', self._engine.offer_twist, v, omega, *times)
 
     def _on_ackermann(self, msg: Any, now_ns: int) -> None:
         """
