@@ -34,18 +34,25 @@ Command topics:
 - No command at all (``odometry_only``): the odometry's own body twist drives the model
   between its stamps, the consistency check of any recording with odometry.
 
-The steps, each in its module: loading the recording (``bag.recording.load_recording``: topics,
-decoding, clocks, stale commands), the engine at the start state (``bag.start``), the feed of
-commands in receive order (``bag.feed``), then here the tick times and the loop; the
-comparison with the recording is ``bag.compare``.
+One path for every replay. Each robot's recording is begun (``begin``: checked, the engine at its
+start from ``bag.start``, the tick times, the feed of its commands in receive order from
+``bag.feed``) and is a row of the engine from then on. Robots that cannot touch each other (one
+bag, K bags, a fleet robot replayed alone) are rows of one ``core.group.Group`` per (model,
+method), each through its own steps (``Group.run``: own time line, step sizes and end, masked
+once it ends). The robots of a fleet bag whose footprints stop each other tick together on the
+union of their stamps through ``core.fleet.FleetEngine.tick``, the fleet node's own gate across
+its groups: a robot joins at the tick its replay starts from and leaves after its last recorded
+tick, so it is an obstacle only while it is recorded. Each row's steps are then reduced to its
+compared ticks, its own ``ReplayResult`` (``Begun.result``); the comparison with the recording
+is ``bag.compare``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -54,11 +61,22 @@ from robodyn_ros.bag.feed import Feed
 from robodyn_ros.bag.recording import Recording
 from robodyn_ros.bag.spacing import Spacing, substep_times
 from robodyn_ros.bag.start import engine_at_start, from_first_input
-from robodyn_ros.core import CoreError, EngineRun, get_model, RobotSpec, RunError, \
+from robodyn_ros.core import CoreError, FleetEngine, get_model, RobotSpec, RunError, \
     tick_period_ns, TickEngine
 
+__all__ = ['Member', 'ReplayResult', 'replay', 'replay_fleet', 'replay_many']
+
 PROGRESS_STEP = 5000
-"""Ticks between two calls of replay's progress callback."""
+"""Ticks between two calls of a replay's progress callback."""
+
+
+@dataclass
+class Member:
+    """One robot to replay: its recording, its spec and the map it ran in (None: none)."""
+
+    rec: Recording
+    spec: RobotSpec
+    grid: Any = None
 
 
 @dataclass
@@ -154,14 +172,21 @@ def _tick_times(rec: Recording, spec: RobotSpec, start: str) -> tuple[np.ndarray
     return rec.odom_ns, int(rec.odom_ns[0]) - period_ns  # the node's first tick: one period
 
 
+class _Steps(NamedTuple):
+    """What a row's run kept of each of its steps, in order: (S,) and (S, ...) arrays."""
+
+    times: np.ndarray  # [ns]
+    dts: np.ndarray  # [s]
+    odom: np.ndarray
+    state: np.ndarray
+    u: np.ndarray
+    odom_twist: np.ndarray
+    timed_out: np.ndarray
+
+
 @dataclass
 class Begun:
-    """
-    A replay's first steps taken (``begin``): the recording checked, the engine at its start.
-
-    ``bag.replay.replay`` and ``bag.fleet_replay`` (each robot) start the same way and build
-    their results the same way (``result``); only the loop between differs.
-    """
+    """A replay's first steps taken (``begin``): the recording checked, the engine at its start."""
 
     rec: Recording  # from its first recorded input when it starts from the bag
     spec: RobotSpec
@@ -173,6 +198,8 @@ class Begun:
     ticks: np.ndarray  # (N,) int64 compared tick times
     previous: int  # [ns] the time the first interval starts from
     last: tuple[float, float]  # the body twist (v_x, omega_z) before the first step
+    first: tuple  # (odometry state, applied input, true state) before the first step
+    label: str = ''  # put before its error messages (``robot tb0: ``)
 
     @property
     def intervals(self) -> np.ndarray:
@@ -182,70 +209,105 @@ class Begun:
             return np.zeros(0, dtype=np.int64)
         return ticks - np.concatenate([[self.previous], ticks[:-1]]).astype(np.int64)
 
-    def result(self, period_ns: int, rows: Any, label: str = '') -> ReplayResult:
+    def steps(self, period_ns: int) -> tuple[list[int], list[float]]:
         """
-        Return the ``ReplayResult`` of the replay's rows, one per compared tick.
+        Return the times and lengths of the steps into the compared ticks.
 
-        :param rows: what the loop kept (``_Loop``, a fleet replay's robot): ``states``,
-            ``truth``, ``inputs``, ``twist`` and ``change``, each a list (or an array) of one
-            row per compared tick, and its ``steps`` and ``timed_out_ticks``.
-        :param label: put before the error message (``robot tb0: ``).
+        A tick on the node's grid is one step of the nominal dt; another interval is stepped
+        in ``bag.spacing``'s sub-steps (none for a repeated stamp: its commands are only taken,
+        and the feed took them before the step at that stamp already).
+        """
+        t_list, intervals = self.ticks.tolist(), self.intervals.tolist()
+        nominal = self.spec.dt
+        if all(interval == period_ns for interval in intervals):
+            return t_list, [nominal] * len(t_list)
+        times: list[int] = []
+        dts: list[float] = []
+        for t_ns, interval in zip(t_list, intervals):
+            sub, dt = substep_times(t_ns, interval, period_ns, nominal)
+            times.extend(sub)
+            dts.extend([dt] * len(sub))
+        return times, dts
+
+    def result(self, run: _Steps) -> ReplayResult:
+        """
+        Return the ``ReplayResult`` of the row's steps, one row per compared tick.
+
+        Per compared tick: the odometry's state, the true state, the applied input and the
+        body twist (v_x, omega_z) after its last step (before the first step for a tick
+        without one), and the sum of step * |change| of that twist into it (the quantisation
+        bound's input).
+
         :raises ReplayError: the bag's commands exist but the engine applied none.
         """
-        rec, spec, engine, model = self.rec, self.spec, self.engine, self.model
-        applied = engine.counts.accepted
-        if applied == 0 and len(rec.command_ns) and rec.command_kind != 'odometry':
-            ticks = self.ticks
+        rec, engine, model = self.rec, self.engine, self.model
+        counts = engine.counts
+        if counts.accepted == 0 and len(rec.command_ns) and rec.command_kind != 'odometry':
             raise ReplayError(
-                f'{label}none of the {len(rec.command_ns)} commands on {rec.command_topic} was '
-                f'applied (received {rec.command_ns[0] * 1e-9:.9g}..'
-                f'{rec.command_ns[-1] * 1e-9:.9g} s, ticks at {ticks[0] * 1e-9:.9g}..'
-                f'{ticks[-1] * 1e-9:.9g} s); nothing was replayed')
+                f'{self.label}none of the {len(rec.command_ns)} commands on {rec.command_topic} '
+                f'was applied (received {rec.command_ns[0] * 1e-9:.9g}..'
+                f'{rec.command_ns[-1] * 1e-9:.9g} s, ticks at {self.ticks[0] * 1e-9:.9g}..'
+                f'{self.ticks[-1] * 1e-9:.9g} s); nothing was replayed')
+        n, m = model.n_states, model.n_inputs
+        odom, inputs, truth = (np.vstack([np.reshape(row, (1, width)), steps]) for row, width,
+                               steps in zip(self.first, (n, m, n), (run.odom, run.u, run.state)))
+        twist = np.vstack([[[self.last[0], 0.0, self.last[1]]], run.odom_twist])[:, ::2]
+        ends = np.searchsorted(run.times, self.ticks, side='right')  # each tick's last step
+        steps_in = np.diff(ends, prepend=0)
+        step_change = np.abs(np.diff(twist, axis=0)) * run.dts.reshape(-1, 1)
+        change = np.zeros((len(ends), 2))
+        one = steps_in == 1
+        change[one] = step_change[ends[one] - 1]
+        for k in np.flatnonzero(steps_in > 1).tolist():  # summed in step order
+            cv = cw = 0.0
+            for dv, dw in step_change[ends[k] - steps_in[k]:ends[k]].tolist():
+                cv += dv
+                cw += dw
+            change[k] = (cv, cw)
         first = 1 if self.start == 'bag' else 0
+        period_ns = tick_period_ns(self.spec.publish_rate)
         return ReplayResult(
-            spec=spec, recording=rec, start=self.start, dt=spec.dt,
+            spec=self.spec, recording=rec, start=self.start, dt=self.spec.dt,
             t_ns=np.asarray(self.ticks, dtype=np.int64), recorded_pose=rec.odom_pose[first:],
-            recorded_twist=rec.odom_twist[first:],
-            state=_rows(rows.states, model.n_states),
-            u_applied=_rows(rows.inputs, model.n_inputs), twist=_rows(rows.twist, 2),
-            timeouts=engine.counts.timeouts, resets=self.feed.resets,
-            noise_skip=self.noise_skip, change=_rows(rows.change, 2),
-            spacing=Spacing.of(self.intervals, period_ns, rows.steps), applied_commands=applied,
-            timed_out_ticks=rows.timed_out_ticks, truth=_rows(rows.truth, model.n_states),
-            collisions=engine.counts.collisions)
+            recorded_twist=rec.odom_twist[first:], state=odom[ends], u_applied=inputs[ends],
+            twist=twist[ends], timeouts=counts.timeouts, resets=self.feed.resets,
+            noise_skip=self.noise_skip, change=change,
+            spacing=Spacing.of(self.intervals, period_ns, len(run.times)),
+            applied_commands=counts.accepted, timed_out_ticks=int(run.timed_out.sum()),
+            truth=truth[ends], collisions=counts.collisions)
 
 
-def begin(rec: Recording, spec: RobotSpec, start: str, max_skip: int,
-          grid: Any = None) -> Begun:
+def begin(member: Member, start: str, max_skip: int, label: str = '') -> Begun:
     """
     Check the recording, put the engine at the start state, find the tick times, start the feed.
 
     :raises ReplayError: the recording cannot replay with this spec (``_check``), or the
-        engine cannot start (``bag.start``).
+        engine cannot start (``bag.start``); the message starts with ``label``.
     """
-    start, model = _check(rec, spec, start)
-    if start == 'bag':
-        rec = from_first_input(rec)
-    engine, noise_skip = engine_at_start(rec, spec, model, start, max_skip)
-    engine.set_grid(grid)
+    rec, spec = member.rec, member.spec
+    try:
+        start, model = _check(rec, spec, start)
+        if start == 'bag':
+            rec = from_first_input(rec)
+        engine, noise_skip = engine_at_start(rec, spec, model, start, max_skip)
+    except ReplayError as err:
+        raise ReplayError(f'{label}{err}') from None
+    engine.set_grid(member.grid)
     ticks, previous = _tick_times(rec, spec, start)
     feed = Feed(rec, engine, spec.dt)
     if start == 'bag':  # commands up to the first recorded tick are already in the hold
         feed.before_start(int(rec.odom_ns[0]))
     last = rec.odom_twist[0] if start == 'bag' else (0.0, 0.0)
     return Begun(rec, spec, start, model, engine, noise_skip, feed, ticks, previous,
-                 (float(last[0]), float(last[1])))
+                 (float(last[0]), float(last[1])),
+                 (engine.odom_state, engine.u_applied, engine.state), label)
 
 
 def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
            progress: Callable[[int, int], None] | None = None,
            max_skip: int = 200_000, grid: Any = None) -> ReplayResult:
     """
-    Step the core through the recorded ticks under the recorded commands.
-
-    Named steps: check, the engine at the start state, the tick times (``begin``), the loop
-    (commands fed up to each step's time, sub-steps by ``bag.spacing``), the result
-    (``Begun.result``).
+    Step the core through the recorded ticks under the recorded commands: a batch of one.
 
     :param rec: The decoded recording.
     :param spec: Model, limits, noise, timeout and rate from the node's parameters.
@@ -260,128 +322,214 @@ def replay(rec: Recording, spec: RobotSpec, *, start: str = 'auto',
         once with ``done == total`` at the end.
     :param grid: the map (a ``core.world.OccupancyGrid``) the node ran in: with the spec's
         ``footprint_radius`` its collisions are replayed (None: no map).
-    :raises ReplayError: the spec does not build a Simulator, a command does not map, or the
-        bag's commands exist but none was applied.
+    :raises ReplayError: the spec does not build the engine, a step failed, or the bag's
+        commands exist but none was applied.
     """
-    begun = begin(rec, spec, start, max_skip, grid)
-    period_ns = tick_period_ns(spec.publish_rate)
-    loop = _loop(begun, period_ns, progress)
-    n_ticks = len(begun.ticks)
-    if progress is not None:
-        progress(n_ticks, n_ticks)
-    return begun.result(period_ns, loop)
+    return _raised(replay_many([Member(rec, spec, grid)], start=start, progress=progress,
+                               max_skip=max_skip)[0])
 
 
-@dataclass
-class _Loop:
-    """What the loop kept of each compared tick, one row each."""
-
-    states: np.ndarray
-    truth: np.ndarray
-    inputs: np.ndarray
-    twist: np.ndarray
-    change: np.ndarray
-    steps: int
-    timed_out_ticks: int
-
-
-def _rows(rows: list, width: int) -> np.ndarray:
-    return np.array(rows, dtype=float).reshape(len(rows), width)
-
-
-def _steps(t_list: list[int], intervals: list[int], period_ns: int,
-           nominal: float) -> tuple[list[int], list[float], np.ndarray]:
+def replay_fleet(members: Mapping[str, Member], *, start: str = 'auto',
+                 progress: Callable[[int, int], None] | None = None,
+                 max_skip: int = 200_000) -> dict[str, ReplayResult]:
     """
-    Return the steps of the compared ticks: their times, lengths, and how many each tick has.
+    Replay a fleet bag's robots together, as the fleet node ticks them (module docstring).
 
-    A tick on the node's grid is one step of the nominal dt; another interval is stepped in
-    ``bag.spacing``'s sub-steps (none for a repeated stamp: its commands are only taken).
+    :param members: robot name -> its recording, spec and map, in the fleet's order.
+    :returns: robot name -> its ReplayResult, in the order of ``members``.
+    :raises ReplayError: a robot's recording does not replay (the message names it), the
+        robots tick at different rates, or a step failed.
     """
-    if all(interval == period_ns for interval in intervals):
-        return t_list, [nominal] * len(t_list), np.ones(len(t_list), dtype=np.int64)
-    times: list[int] = []
-    dts: list[float] = []
-    counts = []
-    for t_ns, interval in zip(t_list, intervals):
-        if interval == period_ns:  # one step of exactly the node's dt
-            times.append(t_ns)
-            dts.append(nominal)
-            counts.append(1)
+    return _raised(replay_many([members], start=start, progress=progress,
+                               max_skip=max_skip)[0])
+
+
+def _raised(outcome: Any) -> Any:
+    if isinstance(outcome, ReplayError):
+        raise outcome
+    return outcome
+
+
+def replay_many(bags: Sequence[Member | Mapping[str, Member]], *, start: str = 'auto',
+                progress: Callable[[int, int], None] | None = None,
+                max_skip: int = 200_000) -> list[Any]:
+    """
+    Replay K recordings as K rows of one batch, each with its own verdict.
+
+    :param bags: each a ``Member`` (one robot: its own bag, or a fleet robot replayed alone)
+        or a mapping robot name -> ``Member`` (a fleet bag's robots replayed together).
+    :param start: as ``replay``'s, for every robot.
+    :param progress: called as ``progress(done, total)`` over the batch's ticks.
+    :returns: per bag, in order: its ``ReplayResult`` (for a mapping: robot name -> its
+        ``ReplayResult``), or the ``ReplayError`` that stopped that bag (the others go on).
+    """
+    out: list[Any] = [None] * len(bags)
+    rows, fleets = [], []
+    for i, bag in enumerate(bags):
+        try:
+            if isinstance(bag, Member):
+                rows.append((i, begin(bag, start, max_skip)))
+            else:
+                fleets.append((i, _begin_fleet(bag, start, max_skip)))
+        except ReplayError as err:
+            out[i] = err
+    groups: dict[tuple, list] = {}
+    for i, begun in rows:
+        groups.setdefault((begun.model.name, begun.engine.method), []).append((i, begun))
+    total = sum(max(len(b.ticks) for _, b in part) for part in groups.values()) + \
+        sum(len(_timeline(robots)) for _, robots in fleets)
+    report = _reporter(progress, total)
+    for part in groups.values():
+        try:
+            runs = _run_rows([begun for _, begun in part], report)
+        except ReplayError as err:
+            for i, _ in part:  # a failed step: each row alone, so that only its bag fails
+                out[i] = err if len(part) == 1 else \
+                    replay_many([bags[i]], start=start, max_skip=max_skip)[0]
             continue
-        sub, dt = substep_times(t_ns, interval, period_ns, nominal)
-        times.extend(sub)
-        dts.extend([dt] * len(sub))
-        counts.append(len(sub))
-    return times, dts, np.array(counts, dtype=np.int64)
+        for (i, begun), run in zip(part, runs):
+            try:
+                out[i] = begun.result(run)
+            except ReplayError as err:
+                out[i] = err
+    for i, robots in fleets:
+        try:
+            runs = _run_fleet(robots, report)
+            out[i] = {name: begun.result(run) for (name, begun), run in zip(robots.items(), runs)}
+        except ReplayError as err:
+            out[i] = err
+    if progress is not None:
+        progress(total, total)
+    return out
 
 
-def _loop(begun: Begun, period_ns: int, progress: Callable[[int, int], None] | None) -> _Loop:
+def _reporter(progress: Callable[[int, int], None] | None,
+              total: int) -> Callable[[int], None] | None:
+    """Return ``add(ticks)``, counting ticks done and reporting below the total (None: none)."""
+    if progress is None:
+        return None
+    done = [0]
+
+    def add(ticks: int) -> None:
+        done[0] += ticks
+        if done[0] < total:
+            progress(done[0], total)
+    return add
+
+
+def _run_rows(begins: list[Begun], report: Callable[[int], None] | None) -> list[_Steps]:
     """
-    Tick the engine through the compared ticks: the commands fed up to each step's time.
+    Step rows of one model and method that do not touch each other, each through its own steps.
 
-    Each interval is stepped in ``bag.spacing``'s sub-steps (one step of the nominal dt on the
-    node's grid, the common case); the engine runs the steps in one call (``TickEngine.run``,
-    bit for bit its ``advance`` step by step), cut only where a repeated stamp takes its
-    commands without a step and where progress is reported. Per compared tick it keeps the
-    odometry's state, the applied input and body twist (v_x, omega_z) at its end and the sum
-    of step * |change| of that twist into it (the quantisation bound's input).
+    The rows move into one group; one ``Group.run`` steps them all, each at its own step
+    times, a row masked once its steps end; the run is cut only for a progress report (every
+    ``PROGRESS_STEP`` ticks of the longest row).
+
+    :raises ReplayError: a step failed (the message names its time and the row's label).
+    """
+    plans = [begun.steps(tick_period_ns(begun.spec.publish_rate)) for begun in begins]
+    group = begins[0].engine.group
+    for begun in begins[1:]:
+        begun.engine.move_to(group)
+    lengths = np.array([len(times) for times, _ in plans], dtype=np.int64)
+    width = int(lengths.max())
+    times = np.zeros((len(begins), width), dtype=np.int64)
+    dts = np.zeros((len(begins), width))
+    for k, (row_times, row_dts) in enumerate(plans):
+        times[k, :len(row_times)] = row_times
+        dts[k, :len(row_dts)] = row_dts
+    longest = max(range(len(begins)), key=lambda k: len(begins[k].ticks))
+    ticks = begins[longest].ticks
+    ends = np.searchsorted(times[longest, :lengths[longest]], ticks, side='right')
+    cuts = ends[PROGRESS_STEP - 1:len(ticks) - 1:PROGRESS_STEP].tolist() \
+        if report else []
+    rows = [begun.engine.row for begun in begins]
+    feeds = [begun.feed.until for begun in begins]
+    parts = []
+    try:
+        for a, b in zip([0] + cuts, cuts + [width]):
+            parts.append(group.run(times[:, a:b], dts[:, a:b], np.clip(lengths - a, 0, b - a),
+                                   feeds, [begun.feed.next_ns for begun in begins], rows))
+            if b < width and report:
+                report(PROGRESS_STEP)
+    except RunError as err:
+        raise ReplayError(f'{begins[err.row].label}tick at t={err.t_ns * 1e-9:.9f} s: '
+                          f'{err}') from None
+    return [_Steps(times[k, :lengths[k]], dts[k, :lengths[k]],
+                   *(np.concatenate([getattr(part, field)[k] for part in parts])[:lengths[k]]
+                     for field in ('odom', 'state', 'u', 'odom_twist', 'timed_out')))
+            for k in range(len(begins))]
+
+
+def _begin_fleet(members: Mapping[str, Member], start: str,
+                 max_skip: int) -> dict[str, Begun]:
+    """Begin each robot of a fleet replayed together; refuse robots of different rates."""
+    robots = {name: begin(member, start, max_skip, f'robot {name}: ')
+              for name, member in members.items()}
+    if not robots:
+        raise ReplayError('no robot to replay')
+    rates = {begun.spec.publish_rate for begun in robots.values()}
+    if len(rates) > 1:
+        raise ReplayError(f'the robots tick at different rates ({sorted(rates)} Hz); a fleet '
+                          'node has one publish_rate')
+    return robots
+
+
+def _timeline(robots: Mapping[str, Begun]) -> list[int]:
+    """Return a fleet's stamps: every robot's compared ticks and the ticks they start from."""
+    return sorted({t for begun in robots.values() for t in begun.ticks.tolist()}
+                  | {begun.previous for begun in robots.values()})
+
+
+def _run_fleet(robots: Mapping[str, Begun],
+               report: Callable[[int], None] | None) -> list[_Steps]:
+    """
+    Tick a fleet's robots together on its timeline (``_timeline``): one ``FleetEngine.tick``
+    per step, every present robot's commands fed first; a robot joins at the tick its replay
+    starts from and leaves after its last compared tick.
 
     :raises ReplayError: a step failed (the message names its time).
     """
-    engine, feed = begun.engine, begun.feed
-    t_list = begun.ticks.tolist()
-    first = (engine.odom_state, engine.u_applied, engine.state)  # before the first step
-    times, dts, counts = _steps(t_list, begun.intervals.tolist(), period_ns, begun.spec.dt)
-    ends = np.cumsum(counts)  # steps taken once each tick is done
-    n_ticks = len(t_list)
-    # Where the run is cut: a repeated stamp (its commands taken at its time), a progress call.
-    cuts = sorted(set(np.flatnonzero(counts == 0).tolist()) | set(
-        range(PROGRESS_STEP - 1, n_ticks - 1, PROGRESS_STEP) if progress is not None else ()))
-    runs = []
-    done = 0
-    t_ns = begun.previous
+    first = next(iter(robots.values()))
+    nominal, period_ns = first.spec.dt, tick_period_ns(first.spec.publish_rate)
+    joins: dict[int, list[str]] = {}
+    leaves: dict[int, list[str]] = {}
+    for name, begun in robots.items():
+        joins.setdefault(begun.previous, []).append(name)
+        leaves.setdefault(int(begun.ticks[-1]), []).append(name)
+    timeline = _timeline(robots)
+    kept: dict[str, list] = {name: [] for name in robots}
+    fleet = FleetEngine()
+    t_sub = timeline[0]
     try:
-        for k in cuts + [n_ticks - 1]:
-            end = int(ends[k]) if n_ticks else 0
-            if end > done:
-                runs.append(engine.run(times[done:end], dts[done:end], feed.until,
-                                       feed.next_ns))
-                done = end
-            if not n_ticks:
-                break
-            t_ns = t_list[k]
-            if counts[k] == 0:
-                feed.until(t_ns)  # a repeated stamp: no step, its commands taken
-            if progress is not None and (k + 1) % PROGRESS_STEP == 0 and k + 1 < n_ticks:
-                progress(k + 1, n_ticks)  # the last tick's call follows the loop, once
-    except RunError as err:
-        raise ReplayError(f'tick at t={err.t_ns * 1e-9:.9f} s: {err}') from None
+        for i, stamp in enumerate(timeline):
+            if i and len(fleet):
+                times, dt = substep_times(stamp, stamp - timeline[i - 1], period_ns, nominal)
+                for t_sub in times:
+                    for name in fleet:
+                        feed = robots[name].feed
+                        if feed.next_ns <= t_sub:
+                            feed.until(t_sub)
+                    tick = fleet.tick(t_sub, None if dt == nominal else dt)
+                    for name in tick:
+                        kept[name].append((t_sub, dt, tick[name]))
+            for name in joins.get(stamp, ()):
+                fleet.insert(name, robots[name].engine)
+            for name in leaves.get(stamp, ()):
+                fleet.remove(name)
+            if report and (i + 1) % PROGRESS_STEP == 0:
+                report(PROGRESS_STEP)
     except CoreError as err:
-        raise ReplayError(f'tick at t={t_ns * 1e-9:.9f} s: {err}') from None
-    return _per_tick(runs, first, counts, ends, dts, begun.last)
-
-
-def _per_tick(runs: list[EngineRun], first: tuple, counts: np.ndarray, ends: np.ndarray,
-              dts: list[float], last: tuple[float, float]) -> _Loop:
-    """Return the rows of each compared tick: its last step's (or the ones before it)."""
-    n, m = len(first[0]), len(first[1])
-    odom = np.vstack([np.reshape(first[0], (1, n))] + [run.odom for run in runs])
-    truth = np.vstack([np.reshape(first[2], (1, n))] + [run.state for run in runs])
-    inputs = np.vstack([np.reshape(first[1], (1, m))] + [run.u_applied for run in runs])
-    twist = np.vstack([[[last[0], 0.0, last[1]]]] + [run.odom_twist for run in runs])[:, ::2]
-    timed_out = sum(int(run.timed_out.sum()) for run in runs)
-    index = ends  # row of each tick's last step (row 0: none yet)
-    # step * |change| of the twist into each step, summed over each tick's steps in order
-    step_change = np.abs(np.diff(twist, axis=0)) * np.reshape(np.asarray(dts, dtype=float),
-                                                              (-1, 1))
-    change = np.zeros((len(counts), 2))
-    one = counts == 1
-    change[one] = step_change[index[one] - 1]
-    for k in np.flatnonzero(counts > 1).tolist():
-        cv = cw = 0.0
-        for dv, dw in step_change[index[k] - counts[k]:index[k]].tolist():
-            cv += dv
-            cw += dw
-        change[k] = (cv, cw)
-    return _Loop(odom[index], truth[index], inputs[index], twist[index], change,
-                 int(ends[-1]) if len(ends) else 0, timed_out)
+        raise ReplayError(f'tick at t={t_sub * 1e-9:.9f} s: {err}') from None
+    out = []
+    for name, begun in robots.items():
+        n, m = begun.model.n_states, begun.model.n_inputs
+        rows = kept[name]
+        out.append(_Steps(
+            np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows]),
+            np.array([r[2].odom for r in rows]).reshape(-1, n),
+            np.array([r[2].state for r in rows]).reshape(-1, n),
+            np.array([r[2].u_applied for r in rows]).reshape(-1, m),
+            np.array([r[2].odom_twist for r in rows]).reshape(-1, 3),
+            np.array([r[2].timed_out for r in rows], dtype=bool)))
+    return out

@@ -20,10 +20,9 @@ from typing import Any, NoReturn
 
 from robodyn_ros.bag.errors import BagError
 from robodyn_ros.bag.fleet import detect_robots, robot_topics
-from robodyn_ros.bag.fleet_replay import FleetMember, replay_fleet
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec, Recording
-from robodyn_ros.bag.replay import replay, ReplayResult
+from robodyn_ros.bag.replay import Member, replay, replay_fleet, ReplayResult
 from robodyn_ros.bag.topics import find
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
@@ -410,7 +409,7 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom
     A fleet bag's robots (``fleet_robots``) are each replayed through its own namespace
     (``load_recording(..., robot=)``: ``odom`` is ``/tb0/odom``) with its own spec from the fleet's
     parameters (``fleet_of``), exactly as one robot's bag is; robots with footprints that may
-    stop each other are replayed together (``bag.fleet_replay``, the fleet node's tick), the
+    stop each other are replayed together (``bag.replay.replay_fleet``, the fleet node's tick), the
     fleet's others with a footprint as obstacles of the chosen ones (``obstacles``: returned
     too, after the chosen, flagged). ``args.values`` is set to the parameter values used
     (the parameter file read and parsed once, by ``load_values``).
@@ -469,7 +468,7 @@ def _joint_members(reader: BagReader, args: argparse.Namespace, listed: Sequence
 def _together(args: argparse.Namespace, configs: Mapping[str, SimConfig],
               chosen: Mapping[str, str], others: Mapping[str, str]) -> bool:
     """
-    Whether a fleet bag's robots replay together (``bag.fleet_replay``), not each alone.
+    Whether a fleet bag's robots replay together (``bag.replay.replay_fleet``), not each alone.
 
     When another robot's footprint matters to a chosen one: both have a footprint (they may
     stop each other), or the chosen one scans a map (its scans see the other as a disc);
@@ -506,7 +505,7 @@ def _replay_together(reader: BagReader, args: argparse.Namespace,
         # cmd_input_applied: exact), whatever --command the chosen robots replay.
         rec, spec, grid = _load_one(reader, args, configs[robot], f'{label}: robot {robot}',
                                     require_odom, prefix, '' if robot in chosen else None)
-        members[robot] = FleetMember(rec, spec, grid)
+        members[robot] = Member(rec, spec, grid)
         grids[robot] = grid
     others = [robot for robot in members if robot not in chosen]
     print(f'{label}: note: robots {", ".join(members)} replayed together, as the fleet node '

@@ -10,7 +10,7 @@ existing one is refused before replaying). A bag without odometry (commands only
 ``publish_rate`` from its first command until the timeout after its last;
 ``--odometry-only`` drives the model by the odometry's own twist. A fleet bag: each robot
 (or those of ``--robot NAME``) is replayed and reported on its own (robots with footprints
-together, as the fleet node ticks them: ``bag.fleet_replay``); ``-o`` writes every replayed
+together, as the fleet node ticks them: ``bag.replay.replay_fleet``); ``-o`` writes every replayed
 robot into the one bag under its names as recorded (``NAME/odom``, ``NAME/pose``). The new bag
 holds the parameters the replay used; with ``--with-commands`` also each robot's replayed
 command topic, so that ``regress`` replays it again.
