@@ -5,7 +5,10 @@ Bag benchmarks: replay speed, recorder throughput, bag size per minute.
 
 1. Replay speed, in simulated seconds per wall second, on a synthetic 10-minute 50 Hz bag
    (diff_drive, odom + cmd_vel_applied at 50 Hz, cmd_vel at 20 Hz), for both command topics,
-   with and without writing the replayed odom and pose to a new bag.
+   with and without writing the replayed odom and pose to a new bag; then K such recordings
+   replayed as K rows of one batch (``bag.replay.replay_many``), the aggregate speed beside
+   the floor in the same run: the bare batched exact integration of K rows over the same
+   steps (``core.integrators.step``: no rule, no command, no bookkeeping).
 2. Recorder throughput: the installed ``record`` (separate process, own ROS domain) against
    an rclpy publisher of nav_msgs/Odometry paced at increasing rates (reliable, depth 1000 on
    both sides) for a few seconds each; the highest rate with no message lost.
@@ -34,11 +37,12 @@ from robodyn_ros.bag.compare import compare  # noqa: E402
 from robodyn_ros.bag.output import write_replay  # noqa: E402
 from robodyn_ros.bag.reader import BagReader  # noqa: E402
 from robodyn_ros.bag.recording import load_recording  # noqa: E402
-from robodyn_ros.bag.replay import replay  # noqa: E402
+from robodyn_ros.bag.replay import Member, replay, replay_many  # noqa: E402
 from robodyn_ros.bag.synthetic import odometry_message, twist_message  # noqa: E402
 from robodyn_ros.bag.typestore import message_class, serialize  # noqa: E402
 from robodyn_ros.bag.writer import BagWriter  # noqa: E402
 from robodyn_ros.core import body_velocity, RobotSpec, Simulator, twist_to_input  # noqa: E402
+from robodyn_ros.core.integrators import step  # noqa: E402
 from robodyn_ros.core.models import get_model  # noqa: E402
 
 RATE = 50.0  # [Hz]
@@ -129,6 +133,44 @@ def bench_replay(tmp: Path, minutes: float) -> list[str]:
             rows.append(f'| {command} | {"yes" if output else "no"} | {wall:.2f} | '
                         f'{simulated:.0f} | {simulated / wall:.0f} | '
                         f'{comparison.max_position_error:.1e} |')
+    return rows
+
+
+def bench_batch(tmp: Path, sizes: tuple[int, ...]) -> list[str]:
+    """
+    Return the batch table: K copies of the long bag's recording as K rows of one batch.
+
+    Replay only: each command topic's recording is loaded once before the clock starts (a
+    bag's loading is its own, not batched). Aggregate x real time = K x simulated / wall.
+    """
+    spec = RobotSpec(model='diff_drive', method='exact',
+                     params=dict(get_model('diff_drive').param_defaults), publish_rate=RATE)
+    model, p = get_model('diff_drive'), dict(get_model('diff_drive').param_defaults)
+    rows = ['| command topic | K bags | wall [s] | simulated [s] | aggregate x real time | '
+            'floor wall [s] | floor x real time | max error [m] |',
+            '|---|---|---|---|---|---|---|---|']
+    recs = {}
+    for command in ('/cmd_vel_applied', '/cmd_vel'):
+        with BagReader(tmp / 'long') as reader:
+            recs[command] = load_recording(reader, command_topic=command, timeout=0.5)
+    floors = {}
+    for k in sizes:
+        steps = len(recs['/cmd_vel'].odom_ns) - 1
+        x, u = np.zeros((k, 3)), np.tile([6.0, 5.0], (k, 1))
+        t = time.perf_counter()
+        for _ in range(steps):
+            x = step(model, x, u, 1.0 / RATE, p, 'exact')
+        floors[k] = time.perf_counter() - t
+    for command, rec in recs.items():
+        for k in sizes:
+            t = time.perf_counter()
+            results = replay_many([Member(rec, spec)] * k)
+            wall = time.perf_counter() - t
+            simulated = k * len(results[0].t_ns) / RATE
+            error = max(compare(r).max_position_error for r in results[:1] + results[-1:])
+            rows.append(f'| {command} | {k} | {wall:.2f} | {simulated:.0f} | '
+                        f'{simulated / wall:.0f} | {floors[k]:.2f} | '
+                        f'{simulated / floors[k]:.0f} | {error:.1e} |')
     return rows
 
 
@@ -233,18 +275,25 @@ def main() -> int:
     """Run all three benchmarks and print markdown tables."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--quick', action='store_true', help='1-minute bag, fewer rates')
+    parser.add_argument('--replay-only', action='store_true', help='the replay tables only')
     args = parser.parse_args()
-    print(f'# bench_bag ({os.cpu_count()} cores, python {sys.version.split()[0]})\n')
+    load = ', '.join(f'{v:.2f}' for v in os.getloadavg())
+    print(f'# bench_bag ({os.cpu_count()} cores, python {sys.version.split()[0]}, '
+          f'load average {load})\n')
     with tempfile.TemporaryDirectory(prefix='robodyn-bench-') as name:
         tmp = Path(name)
         print('## Replay speed (simulated s per wall s)\n')
         print('\n'.join(bench_replay(tmp, 1.0 if args.quick else 10.0)))
         print('\n'.join(bench_replay_jittered(tmp, 1.0 if args.quick else 10.0)) + '\n')
-        print('## Bag size per minute at 50 Hz\n')
-        print('\n'.join(bench_sizes(tmp)) + '\n')
-        print('## Recorder throughput (nav_msgs/Odometry)\n')
-        rates = [2000, 5000] if args.quick else [1000, 2000, 5000, 8000, 12000, 20000]
-        print('\n'.join(bench_recorder(tmp, rates, 1.0 if args.quick else 3.0)) + '\n')
+        print('## K bags as K rows of one batch (replay only)\n')
+        print('\n'.join(bench_batch(tmp, (1, 8, 64))) + '\n')
+        if not args.replay_only:
+            print('## Bag size per minute at 50 Hz\n')
+            print('\n'.join(bench_sizes(tmp)) + '\n')
+            print('## Recorder throughput (nav_msgs/Odometry)\n')
+            rates = [2000, 5000] if args.quick else [1000, 2000, 5000, 8000, 12000, 20000]
+            print('\n'.join(bench_recorder(tmp, rates, 1.0 if args.quick else 3.0)) + '\n')
+    print(f'load average at the end: {", ".join(f"{v:.2f}" for v in os.getloadavg())}')
     return 0
 
 

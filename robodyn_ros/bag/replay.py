@@ -484,9 +484,11 @@ def _timeline(robots: Mapping[str, Begun]) -> list[int]:
 def _run_fleet(robots: Mapping[str, Begun],
                report: Callable[[int], None] | None) -> list[_Steps]:
     """
-    Tick a fleet's robots together on its timeline (``_timeline``): one ``FleetEngine.tick``
-    per step, every present robot's commands fed first; a robot joins at the tick its replay
-    starts from and leaves after its last compared tick.
+    Tick a fleet's robots together on its timeline (``_timeline``), the fleet node's way.
+
+    One ``FleetEngine.tick`` per step (sub-steps by ``bag.spacing``), every present robot's
+    commands fed first; a robot joins at the tick its replay starts from and leaves after its
+    last compared tick.
 
     :raises ReplayError: a step failed (the message names its time).
     """
