@@ -8,7 +8,7 @@ Bag benchmarks: replay speed, recorder throughput, bag size per minute.
    with and without writing the replayed odom and pose to a new bag; then K such recordings
    replayed as K rows of one batch (``bag.replay.replay_many``), the aggregate speed beside
    the floor in the same run: the bare batched exact integration of K rows over the same
-   steps (``core.integrators.step``: no rule, no command, no bookkeeping).
+   steps (the model's closed form ``Model.exact``: no rule, no command, no bookkeeping).
 2. Recorder throughput: the installed ``record`` (separate process, own ROS domain) against
    an rclpy publisher of nav_msgs/Odometry paced at increasing rates (reliable, depth 1000 on
    both sides) for a few seconds each; the highest rate with no message lost.
@@ -42,7 +42,6 @@ from robodyn_ros.bag.synthetic import odometry_message, twist_message  # noqa: E
 from robodyn_ros.bag.typestore import message_class, serialize  # noqa: E402
 from robodyn_ros.bag.writer import BagWriter  # noqa: E402
 from robodyn_ros.core import body_velocity, RobotSpec, Simulator, twist_to_input  # noqa: E402
-from robodyn_ros.core.integrators import step  # noqa: E402
 from robodyn_ros.core.models import get_model  # noqa: E402
 
 RATE = 50.0  # [Hz]
@@ -159,7 +158,7 @@ def bench_batch(tmp: Path, sizes: tuple[int, ...]) -> list[str]:
         x, u = np.zeros((k, 3)), np.tile([6.0, 5.0], (k, 1))
         t = time.perf_counter()
         for _ in range(steps):
-            x = step(model, x, u, 1.0 / RATE, p, 'exact')
+            x = model.exact(x, u, 1.0 / RATE, p)
         floors[k] = time.perf_counter() - t
     for command, rec in recs.items():
         for k in sizes:

@@ -162,3 +162,18 @@ def test_a_fleet_bag_in_the_batch_stops_its_robots_as_on_its_own():
     assert out[2].collisions == 0
     assert out[2].state[-1, 0] == pytest.approx(-1.0 + v * n * dt_ns * 1e-9, abs=1e-12)
     assert np.abs(out[0].state - replay(other.rec, other.spec).state).max() <= 1e-12
+
+
+def test_a_step_that_fails_in_a_batch_fails_only_its_bag():
+    # A teleport to a NaN pose (a reset epoch with a bad initialpose) cannot be followed: that
+    # bag's replay fails at the tick, named; the other rows of the batch replay as alone.
+    good = batch()[0]
+    bad = twist_recording(8, 100, T0, 20_000_000)
+    at = len(bad.command_ns) // 2
+    epoch = np.where(np.arange(len(bad.command_ns)) < at, 0.0, 1.0)
+    bad = replace(bad, epoch=epoch, initialpose_ns=bad.command_ns[at:at + 1],
+                  initialpose=np.array([[math.nan, 0.0, 0.0]]))
+    out = replay_many([good, Member(bad, RobotSpec(model='diff_drive'))])
+    assert isinstance(out[1], ReplayError) and str(out[1]).startswith('tick at t=')
+    alone = replay(good.rec, good.spec)
+    assert np.abs(out[0].state - alone.state).max() <= 1e-12 * travelled(alone)[0]

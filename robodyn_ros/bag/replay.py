@@ -3,36 +3,15 @@ Offline replay of a bag's command topic through the core, tick for tick as sim_n
 
 No DDS and no wall clock: the tick times are the stamps of the recorded ``odom`` (the node's
 tick times), so a replay differs from the node only where a command's arrival falls on the
-other side of a tick. The loop only feeds the recorded commands, in receive order, to the
-node's own per-robot engine (``core.engine.TickEngine``: hold, timeout, stale stamps, limits,
-mapping, step) and ticks it on the recorded tick times. No rule or equation lives here.
+other side of a tick. The replay only feeds the recorded commands, in receive order, to the
+node's own engine (each robot a ``core.engine.TickEngine`` handle on a row: hold, timeout,
+stale stamps, limits, mapping, step) and ticks it on the recorded tick times. No rule or
+equation lives here.
 
 Each compared tick steps the model by the recorded stamp difference, in sub-steps no longer
-than the nominal period across a gap (``bag.spacing``); command receive times in another clock
-than the odometry's stamps are detected and aligned, or refused (``bag.clocks``).
-
-Command topics:
-
-- ``cmd_vel`` (Twist or TwistStamped), or the bag's only Twist topic: each message takes
-  effect at the first tick at or after its receive timestamp, and is judged at that tick's
-  stamp t_k as the node does: a stamped command older than the timeout at t_k is dropped,
-  else accepted at min(stamp, t_k); an unstamped one is accepted at t_k (its timeout runs
-  from there); non-finite ones are rejected; the engine limits (``RobotSpec.twist_limits``)
-  and maps the twist at every tick.
-- ``cmd_input_applied`` (Float64MultiArray, one row per tick, layout ``core.applied``): the
-  tick's stamp, the reset epoch and the model input the node applied at that tick; replaying
-  it reproduces the recorded odometry to rounding. Bags from before that topic carry the
-  same input in ``cmd_vel_applied`` (TwistStamped stamped with the tick time: u in
-  ``angular.x, angular.y``, the epoch in ``linear.z``), replayed the same way; in a bag that
-  has ``cmd_input_applied``, ``cmd_vel_applied`` is the applied body twist only, so asking for
-  it replays ``cmd_input_applied`` (a note says so).
-- ``wheel_speeds`` (Float64MultiArray ``[left, right]`` rad/s, diff_drive only), mapped on
-  arrival.
-- ``ackermann_cmd`` (ackermann_msgs/AckermannDriveStamped, bicycle with ``command_type:
-  ackermann``): the input (v, phi) = (drive.speed, drive.steering_angle), judged by its stamp
-  like a TwistStamped; a NaN or Inf in any field is rejected, as the node does.
-- No command at all (``odometry_only``): the odometry's own body twist drives the model
-  between its stamps, the consistency check of any recording with odometry.
+than the nominal period across a gap (``bag.spacing``). The command topics (``cmd_vel``,
+``cmd_input_applied`` and its older layout in ``cmd_vel_applied``, ``wheel_speeds``,
+``ackermann_cmd``, or the odometry's own twist) and how each is judged: doc/bags.md, Replay.
 
 One path for every replay. Each robot's recording is begun (``begin``: checked, the engine at its
 start from ``bag.start``, the tick times, the feed of its commands in receive order from
