@@ -85,24 +85,26 @@ def map_twist(model, linear_x, angular_z, p, x, u_prev, angle, dt):
     ``p`` maps each parameter to a float or a (K,) array; ``dt`` a float or (K,).
     """
     name = model.name
+    out = np.empty((len(linear_x), 2))
     with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
         if name == 'unicycle':
-            return np.stack((linear_x, angular_z), axis=1)
-        if name == 'diff_drive':
-            omega_l, omega_r = wheel_speeds(linear_x, angular_z, p)
-            return np.stack(np.broadcast_arrays(omega_r, omega_l), axis=1)
-        if name == 'bicycle':
-            phi = np.where(angle, angular_z,
-                           yaw_rate_steering(linear_x, angular_z, p['wheelbase'], u_prev[:, 1]))
-            return np.stack((linear_x, phi), axis=1)
-        if name == 'unicycle_dynamic':
-            return np.stack((angular_z, (linear_x - x[:, 3]) / dt), axis=1)
-        vx, vy = x[:, 2], x[:, 3]
-        speed = np.hypot(vx, vy)
-        moving = speed > 0.0
-        safe = np.where(moving, speed, 1.0)
-        c, s = np.where(moving, vx / safe, 1.0), np.where(moving, vy / safe, 0.0)
-        return np.stack(((linear_x * c - vx) / dt, (linear_x * s - vy) / dt), axis=1)
+            out[:, 0], out[:, 1] = linear_x, angular_z
+        elif name == 'diff_drive':
+            out[:, 1], out[:, 0] = wheel_speeds(linear_x, angular_z, p)
+        elif name == 'bicycle':
+            out[:, 0] = linear_x
+            out[:, 1] = np.where(angle, angular_z, yaw_rate_steering(
+                linear_x, angular_z, p['wheelbase'], u_prev[:, 1]))
+        elif name == 'unicycle_dynamic':
+            out[:, 0], out[:, 1] = angular_z, (linear_x - x[:, 3]) / dt
+        else:
+            vx, vy = x[:, 2], x[:, 3]
+            speed = np.hypot(vx, vy)
+            moving = speed > 0.0
+            safe = np.where(moving, speed, 1.0)
+            c, s = np.where(moving, vx / safe, 1.0), np.where(moving, vy / safe, 0.0)
+            out[:, 0], out[:, 1] = (linear_x * c - vx) / dt, (linear_x * s - vy) / dt
+    return out
 
 
 def twist_to_input(model, linear_x, angular_z, p, state, u_prev, *, steering_input='yaw_rate',

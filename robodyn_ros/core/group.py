@@ -27,7 +27,7 @@ from .commands import map_twist, STEERING_INPUTS
 from .errors import CoreError
 from .hold import Holds
 from .limits import limit_twist, validate_limits
-from .models import body_velocity, resolve_params
+from .models import body_velocity, resolve_params, twist_rows
 from .noise import validate_noise_std
 from .odometry import in_odom_rows, measure_rows
 from .simulator import Stepper
@@ -150,6 +150,7 @@ class Group:
         self.footprints = bool((self.radius > 0.0).any())
         self.drifting = bool(self.drift.any())
         self.shifted = (self.map_to_odom != 0.0).any(axis=1)
+        self.any_shifted = bool(self.shifted.any())
         self.any_timed_out = bool(self.timed_out.any())
         self.any_fresh = bool(self.fresh.any())
         self.inputs = bool((self.kind == INPUT).any())
@@ -270,9 +271,9 @@ class Group:
             dt = self.uniform_dt if self.uniform_dt is not None else _per_row(self.dt, index)
         t = t_ns * 1e-9 if not isinstance(t_ns, np.ndarray) else t_ns.astype(float) * 1e-9
         values, timed_out = self.holds.current(t, index)
-        if self.any_timed_out or timed_out.any():
+        if self.any_timed_out or np.count_nonzero(timed_out):
             new_timeouts = timed_out & ~_per_row(self.timed_out, index)
-            if new_timeouts.any():
+            if np.count_nonzero(new_timeouts):
                 self.counts[k_rows[new_timeouts], _C['timeouts']] += 1
             if index is None:
                 self.timed_out = timed_out.copy()
@@ -383,7 +384,7 @@ class Group:
                 blocked[sel] = ~gate_steps(grid, before_xy[sel], after_xy[sel], radius[sel])
             if blocked_by_others is not None:
                 blocked |= blocked_by_others
-            if blocked.any():
+            if np.count_nonzero(blocked):
                 x = x.copy()
                 x[blocked] = st.before[blocked]
                 stepper.x[k_rows[blocked]] = st.before[blocked]
@@ -391,7 +392,7 @@ class Group:
         fresh = _per_row(self.fresh, index).copy()
         clip = st.clipped
         counts = self.counts
-        if clip.any():
+        if np.count_nonzero(clip):
             counts[k_rows, _C['limited_ticks']] += clip
             counts[k_rows, _C['clipped']] += clip & fresh
         if index is None:
@@ -407,11 +408,11 @@ class Group:
         p = stepper.uniform if index is None else \
             {key: v[index] if isinstance(v, np.ndarray) else v
              for key, v in stepper.uniform.items()}
-        twist = np.column_stack(body_velocity(self.model, x, u, p))
+        twist = twist_rows(self.model, x, u, p)
         odom, odom_twist = x, twist
-        if self.drifting or self.shifted.any():
+        if self.drifting or self.any_shifted:
             odom, odom_twist = self._odometry(k_rows, index, x, u, dt, blocked, twist, p)
-        if blocked.any():
+        if st.before is not None and np.count_nonzero(blocked):
             twist = np.where(blocked[:, None], 0.0, twist)
             odom_twist = np.where(blocked[:, None], 0.0, odom_twist)
         return GroupTick(k_rows, x, u, twist, odom, odom_twist, clip, st.timed_out, fresh,
@@ -444,7 +445,7 @@ class Group:
             odom[at] = self.odometer.x[rows]
             sub = {key: v[at] if isinstance(v, np.ndarray) else v for key, v in p.items()}
             odom_twist = twist.copy()
-            odom_twist[at] = np.column_stack(body_velocity(self.model, odom[at], measured, sub))
+            odom_twist[at] = twist_rows(self.model, odom[at], measured, sub)
         return odom, odom_twist
 
 

@@ -98,13 +98,13 @@ class Holds:
         every = rows is None
         age = t - (self.t if every else self.t[rows])
         fire = age > (self.armed if every else self.armed[rows])
-        if fire.any():
+        if np.count_nonzero(fire):
             fired = np.flatnonzero(fire) if every else rows[fire]
             self.expired[fired] = self.timeout[fired]
             self.armed[fired] = math.inf
         timed_out = age > (self.expired if every else self.expired[rows])
         values = self.values if every else self.values[rows]
-        if timed_out.any():
+        if np.count_nonzero(timed_out):
             values = np.where(timed_out[:, None], 0.0, values)
         return values, timed_out
 

@@ -39,7 +39,7 @@ import numpy as np
 from .errors import CoreError
 
 __all__ = [
-    'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity',
+    'Model', 'MODELS', 'get_model', 'model_names', 'body_velocity', 'twist_rows',
     'resolve_params',
     'validate_params', 'arc_displacement', 'diff_drive_twist',
     'bicycle_yaw_rate', 'cos_sin', 'sinc_g', 'Constraint', 'CountingRhs',
@@ -229,7 +229,7 @@ def arc_displacement(theta, v, omega, dt):
     """
     a = omega * dt
     small = np.abs(a) < _SERIES_THRESHOLD
-    series = np.any(small)
+    series = np.count_nonzero(small)
     if series:
         a2 = a * a
         s_series = dt * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0))
@@ -524,7 +524,8 @@ def body_velocity(model, x, u, p):
     if p is None or (model.param_defaults and not set(model.param_defaults) <= set(p)):
         p = resolve_params(model, p)
     name = model.name
-    zero = np.zeros(np.broadcast_shapes(x.shape[:-1], u.shape[:-1]))
+    zero = np.zeros(x.shape[:-1] if x.shape[:-1] == u.shape[:-1] else
+                    np.broadcast_shapes(x.shape[:-1], u.shape[:-1]))
     if name == 'unicycle':
         return zero + u[..., 0], zero, zero + u[..., 1]
     if name == 'diff_drive':
@@ -535,3 +536,10 @@ def body_velocity(model, x, u, p):
     if name == 'unicycle_dynamic':
         return zero + x[..., 3], zero, zero + u[..., 0]
     return zero + x[..., 2], zero + x[..., 3], zero
+
+
+def twist_rows(model, x, u, p) -> np.ndarray:
+    """Return ``body_velocity`` of states (K, n) under inputs (K, m) as rows (K, 3)."""
+    out = np.empty((len(x), 3))
+    out[:, 0], out[:, 1], out[:, 2] = body_velocity(model, x, u, p)
+    return out

@@ -284,7 +284,7 @@ class Stepper:
                       for key, v in self.uniform.items()}
         x_new, u, clipped, ok = self._try(x, u_prev, u_cmd, dt, params, k_rows, rows)
         refused = ~ok
-        all_moved = not refused.any()
+        all_moved = not np.count_nonzero(refused)
         if all_moved:
             moved = ok
         else:
@@ -351,7 +351,7 @@ class Stepper:
         hi = self.model.heading_index
         if hi is not None:
             theta = x_new[:, hi]
-            if ((theta > math.pi) | (theta <= -math.pi)).any():
+            if np.count_nonzero((theta > math.pi) | (theta <= -math.pi)):
                 with np.errstate(invalid='ignore'):
                     x_new[:, hi] = wrap_angle(theta)
         return x_new, u if u is not u_cmd else u.copy(), clipped, ok
