@@ -8,10 +8,10 @@ microseconds per robot-tick:
 
 - ``single``: N separate ``TickEngine`` objects ticked one after the other (what N nodes, or
   one node looping over N engines, would cost);
-- ``fleet``: one ``FleetEngine.tick`` (the per-robot rules, one batched integration per
+- ``fleet``: one ``FleetEngine.tick`` (every rule on arrays, one group per
   model and method);
 - ``floor``: the numpy floor in the same run: the bare batched exact integration alone
-  (``batch_step`` on the (N, 3) state, no rules, no noise), the least a tick can cost.
+  (``Model.exact`` on the (N, 3) state, no rules, no noise), the least a tick can cost.
 
 Table 1 is a fleet of diff_drive robots; table 2 a mixed fleet (half diff_drive, half
 bicycle, noise on every robot with its own seed), two batches per tick.
@@ -23,7 +23,7 @@ tick's figures: in the node the intake is outside the stepping window; its own m
 last column). Per tick of ``FleetEngine.tick``: best and
 median wall time and the mean CPU time of the calling thread [ms] over ``--ticks`` ticks
 (garbage collection off while timing), against the numpy floor of the same batched step
-(``batch_step`` of the (N, 3) unicycle state, then the heading wrap), the least such a tick
+(``Model.exact`` of the (N, 3) unicycle state, then the heading wrap), the least such a tick
 can cost. The stepping target of issue 12 is 5 ms (5 % of the 100 ms tick) at N = 1000 in
 the running node.
 """
@@ -37,7 +37,7 @@ import time
 
 from benchtools import table
 import numpy as np
-from robodyn_ros.core import batch_step, FleetEngine, get_model, RobotSpec, TickEngine
+from robodyn_ros.core import FleetEngine, get_model, RobotSpec, TickEngine
 from robodyn_ros.core.integrators import wrap_angle
 
 T0 = 1_000_000_000_000  # [ns]
@@ -95,7 +95,7 @@ def measure(n, mixed, budget):
     p = dict(model.param_defaults)
 
     def floor(k):
-        batch_step(model, 'exact', x, u, 0.02, p)
+        model.exact(x, u, 0.02, p)
 
     return (per_tick(tick_singles, budget) / n, per_tick(tick_fleet, budget) / n,
             per_tick(floor, budget) / n)
@@ -113,7 +113,7 @@ def measure_node_fleet(n, commanded, ticks):
     p = dict(model.param_defaults)
 
     def floor():
-        y = batch_step(model, 'exact', x, u, 0.1, p)
+        y = model.exact(x, u, 0.1, p)
         y[:, 2] = wrap_angle(y[:, 2])
 
     walls, cpus, floors, offers = [], [], [], [0]
