@@ -1,48 +1,29 @@
 """
 When a node ticks: the drivers that call ``node.tick(stamp)``, behind one protocol.
 
-``SimNode.tick(stamp)`` says WHAT a tick does (take the waiting commands, step the robot's
-``core.engine.TickEngine`` by exactly dt = 1 / publish_rate with the command timeout evaluated
-at ``stamp``, publish everything stamped ``stamp``; thread-safe, never blocks on the executor).
-A ``TickDriver`` decides WHEN, and which clock ``stamp`` comes from; ``make_driver(node)`` is
-the one place that chooses one, from the node's typed ``SimConfig``:
+``SimNode.tick(stamp)`` says what a tick does; a ``TickDriver`` decides when, and which clock
+``stamp`` comes from; ``make_driver(node)`` chooses one from the node's ``SimConfig``:
 
-- ``WallRateDriver`` (the default): a dedicated thread sleeping to absolute deadlines
-  ``m0 + k dt`` on the monotonic clock (a late wake-up does not shift later ticks: no drift,
-  no dropped ticks); stamps are ``t0 + k * dt`` in the node's clock (t0 = start), so
-  consecutive stamps differ by exactly dt. A few ticks late, it ticks at once until on time.
-  More than ``MAX_LAG_TICKS`` behind (a stalled or suspended process), it catches up without a
-  burst of messages: the missed ticks are stepped unpublished (``node.step_unpublished``,
-  held command and timeout as usual), then the current tick publishes, so the state at every
-  published stamp is the model integrated over the stamps; the skipped publishes are counted
-  (``node.count_skipped``) and one throttled warning says so. A stall longer than
-  ``MAX_STALL_CATCH_UP_S`` is not stepped (the state holds over it, as for a seek).
-  ``tick_thread_priority`` gives the thread SCHED_FIFO priority, ``tick_spin`` polls the clock
-  for the last part of each wait.
-- ``TimerDriver`` (``ROBODYN_TICK_DRIVER=timer``): the same deadlines and stamps from a
-  steady-clock timer in the executor, kept for bench_node.py's comparison (the thread costs
-  less CPU per tick because no wait set is rebuilt per tick).
-- ``OwnedClockDriver`` (``publish_clock: true`` or ``step_mode: true``): the node owns
-  simulated time. Each tick advances it by exactly dt (integer nanoseconds, from 0),
-  publishes rosgraph_msgs/Clock on ``/clock`` and then calls ``tick``. The node's own ROS
-  clock is overridden with the simulated time, so everything the node stamps or times out
-  (``get_clock().now()``) is simulated time. ``real_time_factor`` paces the ticks against the
-  steady wall clock (1.0 = wall pace, 10 = ten times faster, 0 = as fast as the machine
-  allows); with ``step_mode: true`` the clock is frozen and only the ``~/step`` service
-  advances it, ``step_count`` ticks per call.
-- ``ExternalClockDriver`` (``use_sim_time: true``, someone else publishes ``/clock``): one tick
-  per dt of simulated time elapsed, stamped on the dt grid (multiples of dt since the epoch).
-  A paused clock gives no ticks; a backward jump restarts the grid at the new time (state
-  kept, no catch-up, one log line); a forward jump of up to ``MAX_CATCH_UP_S`` is caught up
-  tick by tick, a longer one is treated as a seek (the grid restarts there, one log line).
-  Both jumps call ``node.clock_jumped(delta_ns)`` so a held command keeps its age.
+- ``WallRateDriver`` (default): a thread sleeping to absolute monotonic deadlines ``m0 + k dt``
+  (no drift), stamps ``t0 + k dt`` in the node's clock. A few ticks late it ticks at once;
+  more than ``MAX_LAG_TICKS`` behind it steps the missed ticks unpublished
+  (``node.step_unpublished``), counts them (``node.count_skipped``) and warns once; a stall
+  longer than ``MAX_STALL_CATCH_UP_S`` is not stepped. ``tick_thread_priority`` (SCHED_FIFO)
+  and ``tick_spin`` (poll the clock at the end of each wait) tune it.
+- ``TimerDriver`` (``ROBODYN_TICK_DRIVER=timer``): the same deadlines from an executor timer.
+- ``OwnedClockDriver`` (``publish_clock`` or ``step_mode``): the node owns simulated time,
+  advances it by exactly dt per tick, publishes ``/clock`` and overrides its own ROS clock;
+  ``real_time_factor`` paces it (0 = as fast as possible); ``step_mode`` freezes it and
+  ``~/step`` advances ``step_count`` ticks per call.
+- ``ExternalClockDriver`` (``use_sim_time``): one tick per dt of simulated time, on the dt
+  grid; a paused clock gives no ticks, a backward jump restarts the grid, a forward jump up to
+  ``MAX_CATCH_UP_S`` is caught up tick by tick and a longer one is a seek; both jumps call
+  ``node.clock_jumped(delta_ns)`` so a held command keeps its age.
 
-What a driver needs from the node (``DrivenNode``): ``tick(stamp)``, ``config`` (the typed
-``SimConfig``), ``record_lateness(ns)``, ``count_skipped(n)``, ``clock_jumped(ns)``,
-``warn(kind, text)``, ``use_sim_time`` and the rclpy Node API (clock, timers, publishers,
-services, parameter callbacks). The simulated-time drivers run in the node's executor thread
-(timers, a guard condition and the clock's jump callback), so such a tick never races a
-command or a parameter callback; the wall-clock thread relies on the tick's lock.
+What a driver needs from the node (``DrivenNode``): ``tick(stamp)``, ``config``,
+``record_lateness(ns)``, ``count_skipped(n)``, ``clock_jumped(ns)``, ``warn(kind, text)``,
+``use_sim_time`` and the rclpy Node API. The simulated-time drivers run in the executor's
+thread, so their ticks never race a callback; the wall-clock thread relies on the tick's lock.
 """
 
 from __future__ import annotations
@@ -75,32 +56,30 @@ __all__ = [
 CLOCK_TOPIC = '/clock'
 STEP_SERVICE = '~/step'
 
-#: /clock QoS: reliable, keep-last 10, volatile (what nav2_loopback_sim publishes). A reliable
-#: writer matches both kinds of follower: rclpy / rclcpp TimeSource subscribe best-effort
-#: depth 1 (and then get best-effort delivery), a recorder or tool asking for reliable gets it.
+#: /clock QoS: reliable, keep-last 10, volatile (nav2_loopback_sim's): it matches best-effort
+#: TimeSource followers and reliable recorders alike.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 
-#: External clock: the largest forward jump [s of simulated time] caught up tick by tick
-#: (``ros2 bag play --clock`` publishes at 40 Hz: a bag at 100x moves 2.5 s per message, at
-#: 400x 10 s). Longer jumps are seeks: no burst of ticks, the grid restarts at the new time.
+#: External clock: the largest forward jump [s of simulated time] caught up tick by tick (a
+#: fast ``ros2 bag play --clock``); longer jumps are seeks: the grid restarts at the new time.
 MAX_CATCH_UP_S = 10.0
 
-#: Owned clock: wall time [s] one executor turn may spend ticking before it hands the executor
-#: back (commands, services and parameter calls are served between turns).
+#: Owned clock: wall time [s] one executor turn may spend ticking before the executor serves
+#: commands, services and parameter calls again.
 TURN_BUDGET_S = 0.005
 
-#: Owned clock, real_time_factor > 0: the pacing timer's shortest period [s]. At high factors
-#: one timer call runs every tick that is due (the pace holds on average).
+#: Owned clock, real_time_factor > 0: the pacing timer's shortest period [s] (a call runs
+#: every tick due).
 MIN_TIMER_PERIOD_S = 0.001
 
-#: Owned clock: how far [s, wall] the ticks may fall behind the requested pace before the pace
-#: is re-anchored (no later burst to make up; a warning says what factor is achieved).
+#: Owned clock: how far [s, wall] the ticks may fall behind the pace before it is re-anchored
+#: (no burst to make up; a warning says what factor is achieved).
 MAX_LAG_S = 0.1
 
-#: Wall clock: the longest stall [s] whose missed ticks are stepped (at 1 kHz 60 000 steps,
-#: about a second of work); after a longer one the state holds over the gap.
+#: Wall clock: the longest stall [s] whose missed ticks are stepped; after a longer one the
+#: state holds over the gap.
 MAX_STALL_CATCH_UP_S = 60.0
 
 #: Minimum wall time [s] between two "falling behind" warnings.
@@ -166,12 +145,11 @@ class OwnedClockDriver:
     """
     The node owns simulated time: publish ``/clock`` and tick at ``real_time_factor`` pace.
 
-    :param node: the node that owns the tick (the clock, timers, publisher and service are
-        created on it); its config's ``publish_rate``, ``real_time_factor``, ``step_mode`` and
-        ``step_count`` are read here (and again after every accepted live change).
+    :param node: the node that owns the tick (clock, timers, publisher and service are its);
+        its config's rate, ``real_time_factor``, ``step_mode`` and ``step_count`` are read
+        here and after every accepted live change.
     :param tick: the per-tick callable, ``node.tick`` by default.
-    :param start_ns: simulated time [ns] before the first tick (the first tick is stamped
-        ``start_ns + dt``).
+    :param start_ns: simulated time [ns] before the first tick (stamped ``start_ns + dt``).
     """
 
     def __init__(self, node: DrivenNode, tick: Callable[[Time], None] | None = None, *,
@@ -194,8 +172,7 @@ class OwnedClockDriver:
         self._record_lateness = node.record_lateness
 
         if node.use_sim_time:
-            # One clock per node: following /clock while publishing it would feed the node
-            # its own, already older, time. The node's clock is the simulated time anyway.
+            # One clock per node: following its own /clock would feed it older time.
             self._log.warning('publish_clock is true: the node publishes /clock itself and '
                               'does not follow it (use_sim_time set to false)')
             node.set_parameters([Parameter('use_sim_time', value=False)])
@@ -214,8 +191,6 @@ class OwnedClockDriver:
         self._step_srv = node.create_service(Trigger, STEP_SERVICE, self._on_step)
         node.add_on_set_parameters_callback(self._validate_parameters)
         node.add_post_set_parameters_callback(self._apply_parameters)
-
-    # --- public ---
 
     def start(self) -> None:
         """Start ticking (unless in step mode, where only ``~/step`` ticks)."""
@@ -236,8 +211,6 @@ class OwnedClockDriver:
         """Run ``n`` ticks now: each moves the clock by dt, publishes it, then ticks."""
         for _ in range(n):
             self._advance()
-
-    # --- ticking ---
 
     def _time(self, t_ns: int) -> Time:
         return Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
@@ -325,8 +298,6 @@ class OwnedClockDriver:
         self._anchor_ticks = self.ticks
         self._guard.trigger()
 
-    # --- step service ---
-
     def _on_step(self, request: Trigger.Request, response: Trigger.Response) \
             -> Trigger.Response:
         if not self._step_mode:
@@ -339,9 +310,6 @@ class OwnedClockDriver:
         response.message = f'advanced {n} tick(s) to t = {self._sim_ns / NS_PER_S:.9f} s'
         return response
 
-    # --- parameters ---
-
-    # Ranges (real_time_factor >= 0, step_count >= 1) are the parameter table's rules.
     _validate_parameters = staticmethod(refusal(
         'use_sim_time', True,
         'publish_clock is true: the node owns /clock and cannot follow it'))
@@ -358,12 +326,7 @@ class OwnedClockDriver:
 
 
 class ExternalClockDriver:
-    """
-    Tick on someone else's ``/clock`` (``use_sim_time: true``): one tick per dt elapsed.
-
-    :param node: the rclpy node, with ``use_sim_time`` true (its clock follows ``/clock``).
-    :param tick: the per-tick callable, ``node.tick`` by default.
-    """
+    """Tick on someone else's ``/clock`` (``use_sim_time``): one tick per dt elapsed."""
 
     def __init__(self, node: DrivenNode, tick: Callable[[Time], None] | None = None) -> None:
         self._node = node
@@ -405,10 +368,8 @@ class ExternalClockDriver:
         """
         Tell the node the clock jumped by ``delta_ns`` without ticks (a seek or a rewind).
 
-        ``SimNode.clock_jumped(delta_ns)`` shifts the times the node remembers (the held
-        command's acceptance time) by the jump, so a command keeps its age across it: a
-        timed-out command stays timed out after a rewind instead of holding until the clock
-        passes its old acceptance time again.
+        The node shifts the held command's acceptance time by the jump, so a command keeps
+        its age across it (a timed-out one stays timed out after a rewind).
         """
         self._node.clock_jumped(delta_ns)
 
@@ -467,8 +428,8 @@ def catch_up(node: DrivenNode, t0_ns: int, k: int, behind: int, dt_ns: int) -> N
     """
     After a stall, step ticks ``k .. k + behind - 1`` (stamps ``t0 + i dt``) unpublished.
 
-    Counts the ``behind`` skipped publishes and warns (throttled); a stall longer than
-    ``MAX_STALL_CATCH_UP_S`` is not stepped (too much work at once), only counted.
+    Counts the skipped publishes and warns (throttled); a stall longer than
+    ``MAX_STALL_CATCH_UP_S`` is only counted.
     """
     node.count_skipped(behind)
     stalled_s = behind * dt_ns / NS_PER_S
@@ -486,8 +447,8 @@ class WallRateDriver:
     """
     Tick at 1/dt on the wall clock from a dedicated thread with absolute deadlines.
 
-    Stamps are ``t0 + k * dt`` in the node's clock; the thread sleeps on the monotonic clock
-    to the k-th deadline, so a late wake-up does not shift later ticks (no drift).
+    Stamps are ``t0 + k * dt`` in the node's clock; the thread sleeps to the k-th monotonic
+    deadline, so a late wake-up does not shift later ticks.
     """
 
     MAX_LAG_TICKS = 50  # fall further behind than this and the driver skips ahead
@@ -557,12 +518,7 @@ class WallRateDriver:
 
 
 class TimerDriver:
-    """
-    Tick at 1/dt from a steady-clock timer in the node's executor (no second thread).
-
-    Same stamps and deadlines as ``WallRateDriver``: each timer call runs every tick whose
-    deadline ``m0 + k dt`` has passed, so a late call catches up instead of dropping ticks.
-    """
+    """Tick at 1/dt from an executor timer: ``WallRateDriver``'s stamps and deadlines."""
 
     MAX_LAG_TICKS = WallRateDriver.MAX_LAG_TICKS
 
@@ -607,11 +563,10 @@ def make_driver(node: DrivenNode) -> TickDriver:
     """
     Return the driver that decides when ``node`` ticks, from its config.
 
-    ``publish_clock`` (or ``step_mode``) -> OwnedClockDriver; else ``use_sim_time`` ->
-    ExternalClockDriver; else the wall clock: WallRateDriver (TimerDriver with
-    ROBODYN_TICK_DRIVER=timer). A node not owning its clock refuses a live ``step_mode:
-    true``; one on the wall clock refuses a live ``use_sim_time: true`` (as the external-clock
-    driver refuses the opposite switch).
+    ``publish_clock`` / ``step_mode`` -> OwnedClockDriver; ``use_sim_time`` ->
+    ExternalClockDriver; else WallRateDriver (TimerDriver with ROBODYN_TICK_DRIVER=timer).
+    A node not owning its clock refuses a live ``step_mode: true``, one on the wall clock a
+    live ``use_sim_time: true``.
     """
     cfg = node.config
     if cfg.publish_clock or cfg.step_mode:
@@ -630,8 +585,7 @@ _refuse_step_mode = refusal(
     'step_mode', True,
     'step_mode needs the node to own the clock: start it with publish_clock or step_mode true')
 
-#: A live use_sim_time on a node ticking on the wall clock: the wall-clock driver keeps stamping
-#: ticks with wall time, so following /clock from then on would mix two clocks in one output.
+#: A live use_sim_time on a node ticking on the wall clock would mix two clocks in one output.
 _refuse_use_sim_time = refusal(
     'use_sim_time', True,
     'the node ticks on the wall clock: use_sim_time is read at start-up; restart the node '

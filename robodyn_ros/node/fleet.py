@@ -6,9 +6,10 @@ A fleet in one node: N robots' intakes and outputs around one ``core.fleet.Fleet
 ``<name>/``: a ``CommandIntake`` (``<name>/cmd_vel`` ..., ``<name>/initialpose``; one helper
 node for every robot's commands), its engine in the fleet engine, and ``RobotOutputs``
 (``<name>/odom``, ``pose``, ``joint_states``, ``cmd_vel_applied``); plus a ``<name>/reset``
-service. What the fleet shares: one tick (the FleetEngine integrates the robots sharing a model
-and method in one batch), one TFMessage per tick with every robot's transform, ``~/reset`` for
-all, and the diagnostics (one status per robot, the node's with stepping and publishing times).
+service. What the fleet shares: one tick (the FleetEngine ticks the robots sharing a model
+and method as rows of one group), one TFMessage per tick with every robot's transform,
+``~/reset`` for all, and the diagnostics (one status per robot, the node's with stepping and
+publishing times).
 
 The world (node/world.py): ONE map for the node (``MapIO``: the ``map`` file published, or the
 map topic taken), given to every robot's engine for its collisions; per robot a ``WorldIO``
@@ -232,11 +233,10 @@ class NodeFleet:
         """
         Take a robot out of the fleet now; its publishers, subscriptions and service go later.
 
-        rclpy destroys an entity safely only in the thread of the executor that waits on it:
-        destroyed from the tick thread while the executor builds its wait set, the executor
-        raised InvalidHandle ("destruction was requested") and the node died (ros2/rclpy#1142;
-        test_node_fleet's live remove under load). The tick no longer sees the robot; the
-        guard condition's callback, run by the executor between waits, destroys its parts.
+        rclpy destroys an entity safely only in the thread of the executor that waits on it
+        (destroyed from the tick thread while the executor builds its wait set, the executor
+        raises InvalidHandle: ros2/rclpy#1142). The tick no longer sees the robot; the guard
+        condition's callback, run by the executor between waits, destroys its parts.
         """
         robot = self.robots.pop(name)
         self.engine.remove(name)
@@ -294,10 +294,10 @@ class NodeFleet:
 
         Such a declaration needs no validation: the robot's configuration, its start-up
         values included, was validated with the change of ``robots`` that added it, and each
-        start-up value is checked as it is declared (``declare_robot``). Validating the whole
-        fleet once per declared parameter made a live add cost robots x parameters
-        validations (40 robots added to 40: 2361 validations, 55 s). Only the declaring thread
-        is answered yes: a parameter set from the services meanwhile is validated as ever.
+        start-up value is checked as it is declared (``declare_robot``); validating the whole
+        fleet once per declared parameter would cost robots x parameters validations. Only
+        the declaring thread is answered yes: a parameter set from the services meanwhile is
+        validated as ever.
         """
         return (bool(self._declaring) and self._declaring_thread == threading.get_ident()
                 and all(split_robot_param(p.name, self._declaring) is not None for p in params))

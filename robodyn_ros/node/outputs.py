@@ -514,9 +514,8 @@ class FleetOutputs:
         The per-tick outputs are volatile (QOS, TF_QOS): a subscription matched later never
         gets a message published before it, so a message published to no subscription reaches
         nobody, and skipping it changes nothing any subscriber sees. A topic not found
-        subscribed is asked at every tick (asking costs about a third of publishing, measured
-        over 3000 publishers: doc/fleet.md, Performance); one found subscribed is published
-        without asking until the flags are forgotten.
+        subscribed is asked at every tick (asking is cheaper than publishing: doc/fleet.md);
+        one found subscribed is published without asking until the flags are forgotten.
         """
         listened = self._listened[kind]
         for k, ((count, publish_raw), data) in enumerate(zip(getattr(self, kind), messages)):

@@ -244,7 +244,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'per-robot parameters <name>.<parameter>; empty = one robot, as without it. '
               'Live: added robots start at their initial pose at rest, removed ones stop.',
               node_level=True),
-    # --- world: map, collisions, ground truth, odometry errors, laser scan (issue 13) ---
+    # --- world: map, collisions, ground truth, odometry errors, laser scan ---
     _node_start_up('map', _STR, '',
                    'map_server map file (YAML with image, resolution, origin, ...), published '
                    'on map (transient local); empty = take a nav_msgs/OccupancyGrid from the '

@@ -2,8 +2,8 @@
 Reused serialised messages: a message's CDR bytes with the per-tick fields written in place.
 
 ``Publisher.publish(msg)`` converts every field of a Python message to C before the
-middleware serialises it (~9 us for an Odometry here); ``publish(bytes)`` hands finished CDR
-to the middleware (~1 us). A ``PatchedMessage`` holds the bytes of a template message (frame
+middleware serialises it; ``publish(bytes)`` hands finished CDR to the middleware, which
+costs a fraction of that. A ``PatchedMessage`` holds the bytes of a template message (frame
 ids, covariances: what changes only with a parameter) and rewrites the few fields a tick
 changes (stamp, pose, twist) at their offsets, so the bytes published are exactly
 ``serialize_message(msg)`` of the message with those values.

@@ -317,10 +317,10 @@ def main(args: list[str] | None = None) -> int:
         print(f'[{NODE_NAME}] invalid parameter: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
-    # The tick thread needs the GIL promptly even while callbacks run (default is 5 ms).
+    # The tick thread needs the GIL promptly even while callbacks run.
     sys.setswitchinterval(2e-4)
     # What start-up built lives as long as the node: out of the cyclic collector's full
-    # passes (a fleet of 1000 robots is ~600 000 objects, a full pass ~0.35 s of the GIL).
+    # passes (a large fleet is many objects, and a full pass holds the GIL).
     gc.freeze()
     driver = make_driver(node)
     executor = SingleThreadedExecutor(context=node.context)
