@@ -75,16 +75,12 @@ def close(a, b):
     return len(a) == len(b) and all(abs(x - y) <= TOL * scale for x, y in zip(a, b))
 
 
-class Fingerprint:
-    """A TickResult's discrete fields exactly, its floats to ``close``."""
+class Agreed:
+    """Discrete fields compared exactly, float sequences to ``close``."""
 
-    def __init__(self, result):
-        """Keep the result's fields."""
-        self.discrete = (result.clipped, result.timed_out,
-                         None if result.refusal is None else str(result.refusal),
-                         result.fresh, result.epoch, result.blocked)
-        self.floats = (result.state, result.u_applied, result.twist, result.odom,
-                       result.odom_twist, result.map_to_odom)
+    def __init__(self, discrete, floats):
+        """Keep both parts."""
+        self.discrete, self.floats = discrete, floats
 
     def __eq__(self, other):
         """Equal discrete fields, close floats."""
@@ -93,10 +89,16 @@ class Fingerprint:
 
     def __repr__(self):
         """Show both parts."""
-        return f'Fingerprint({self.discrete}, {self.floats})'
+        return f'Agreed({self.discrete}, {self.floats})'
 
 
-fingerprint = Fingerprint
+def fingerprint(result):
+    """A TickResult's discrete fields exactly, its floats to ``close``."""
+    return Agreed((result.clipped, result.timed_out,
+                   None if result.refusal is None else str(result.refusal),
+                   result.fresh, result.epoch, result.blocked),
+                  (result.state, result.u_applied, result.twist, result.odom,
+                   result.odom_twist, result.map_to_odom))
 
 
 def offer(rng, name, engine, k):
@@ -302,26 +304,11 @@ def test_rows_of_one_group_keep_their_own_timeouts_resets_and_clipping():
     assert clipped == {'r1', 'r3', 'r6'}
 
 
-class EngineView:
+def engine_view(engine):
     """What a caller reads of an engine between ticks: floats to ``close``, the rest exactly."""
-
-    def __init__(self, engine):
-        """Read the engine."""
-        self.discrete = (engine.timed_out, engine.fresh, engine.epoch, vars(engine.counts),
-                         engine.params)
-        self.floats = (engine.state, engine.u_applied, engine.odom_state, engine.map_to_odom)
-
-    def __eq__(self, other):
-        """Equal discrete reads, close floats."""
-        return self.discrete == other.discrete and all(
-            close(a, b) for a, b in zip(self.floats, other.floats))
-
-    def __repr__(self):
-        """Show both parts."""
-        return f'EngineView({self.discrete}, {self.floats})'
-
-
-engine_view = EngineView
+    return Agreed((engine.timed_out, engine.fresh, engine.epoch, vars(engine.counts),
+                   engine.params),
+                  (engine.state, engine.u_applied, engine.odom_state, engine.map_to_odom))
 
 
 def test_an_engine_on_a_row_is_its_robot_through_configure_reset_teleport_and_remove():

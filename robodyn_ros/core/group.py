@@ -30,7 +30,7 @@ from .limits import limit_twist, validate_limits
 from .models import body_velocity, resolve_params, twist_rows
 from .noise import validate_noise_std
 from .odometry import in_odom_rows, measure_rows
-from .simulator import Stepper
+from .simulator import copy_row, delete_row, Stepper
 from .world import gate_steps
 
 __all__ = ['Group', 'GroupTick', 'GroupRun', 'RunError', 'COUNTS', 'TWIST', 'INPUT', 'NEVER']
@@ -199,11 +199,7 @@ class Group:
         self.stepper.take(other.stepper, k)
         self.odometer.take(other.odometer, k)
         self.holds.take(other.holds, k)
-        for name in self._ARRAYS:
-            setattr(self, name, np.concatenate((getattr(self, name),
-                                                getattr(other, name)[k:k + 1])))
-        for name in self._LISTS:
-            getattr(self, name).append(getattr(other, name)[k])
+        copy_row(self, other, k, self._ARRAYS, self._LISTS)
         self.handles[-1] = handle
         other._delete(k)
         self._flags()
@@ -217,10 +213,7 @@ class Group:
         self._delete(k)
 
     def _delete(self, k: int) -> None:
-        for name in self._ARRAYS:
-            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
-        for name in self._LISTS:
-            del getattr(self, name)[k]
+        delete_row(self, k, self._ARRAYS, self._LISTS)
         for i, handle in enumerate(self.handles[k:], start=k):
             handle._k = i
         self._flags()

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from .errors import CoreError
+from .simulator import copy_row, delete_row
 
 __all__ = ['Holds', 'CommandHold']
 
@@ -55,17 +56,14 @@ class Holds:
 
     def take(self, other: 'Holds', k: int) -> int:
         """Move row k of ``other`` here; return its index."""
-        for name in self._ROWS:
-            setattr(self, name, np.concatenate((getattr(self, name),
-                                                getattr(other, name)[k:k + 1])))
+        copy_row(self, other, k, self._ROWS)
         other.remove(k)
         self._arm()
         return len(self.t) - 1
 
     def remove(self, k: int) -> None:
         """Delete row k."""
-        for name in self._ROWS:
-            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
+        delete_row(self, k, self._ROWS)
         self._arm()
 
     def hold(self, k: int, u, t: float) -> None:

@@ -22,7 +22,7 @@ from .limits import limit_input, validate_limits
 from .models import get_model, resolve_params
 from .noise import validate_noise_std
 
-__all__ = ['Stepper', 'Simulator', 'StepResult', 'NS_PER_S',
+__all__ = ['Stepper', 'Simulator', 'StepResult', 'NS_PER_S', 'copy_row', 'delete_row',
            'tick_period_ns', 'float_list']
 
 NS_PER_S = 1_000_000_000
@@ -70,6 +70,22 @@ def tick_period_ns(publish_rate: float) -> int:
     if not (math.isfinite(rate) and rate > 0.0):
         raise ValueError(f'publish_rate must be a finite positive rate [Hz], got {publish_rate}')
     return max(1, round(NS_PER_S / rate))
+
+
+def copy_row(dst, src, k: int, arrays=(), lists=()) -> None:
+    """Append row k of ``src``'s arrays and lists (attribute names) to ``dst``'s."""
+    for name in arrays:
+        setattr(dst, name, np.concatenate((getattr(dst, name), getattr(src, name)[k:k + 1])))
+    for name in lists:
+        getattr(dst, name).append(getattr(src, name)[k])
+
+
+def delete_row(obj, k: int, arrays=(), lists=()) -> None:
+    """Delete row k of ``obj``'s arrays and lists (attribute names)."""
+    for name in arrays:
+        setattr(obj, name, np.delete(getattr(obj, name), k, axis=0))
+    for name in lists:
+        del getattr(obj, name)[k]
 
 
 def _seed(seed):
@@ -155,11 +171,7 @@ class Stepper:
 
     def take(self, other: 'Stepper', k: int) -> int:
         """Move row k of ``other`` (same model and method) here, as it is; return its index."""
-        for name in self._ROWS:
-            setattr(self, name, np.concatenate((getattr(self, name),
-                                                getattr(other, name)[k:k + 1])))
-        for name in self._LISTS:
-            getattr(self, name).append(getattr(other, name)[k])
+        copy_row(self, other, k, self._ROWS, self._LISTS)
         self.params = {key: np.append(v, other.params[key][k]) for key, v in self.params.items()}
         other.remove(k)
         self._flags()
@@ -167,10 +179,7 @@ class Stepper:
 
     def remove(self, k: int) -> None:
         """Delete row k (the rows after it move up by one)."""
-        for name in self._ROWS:
-            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
-        for name in self._LISTS:
-            del getattr(self, name)[k]
+        delete_row(self, k, self._ROWS, self._LISTS)
         self.params = {key: np.delete(v, k) for key, v in self.params.items()}
         self._flags()
 
