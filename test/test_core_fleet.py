@@ -93,7 +93,7 @@ class Agreed:
 
 
 def fingerprint(result):
-    """A TickResult's discrete fields exactly, its floats to ``close``."""
+    """Return a TickResult's discrete fields exactly, its floats to ``close``."""
     return Agreed((result.clipped, result.timed_out,
                    None if result.refusal is None else str(result.refusal),
                    result.fresh, result.epoch, result.blocked),
@@ -305,7 +305,7 @@ def test_rows_of_one_group_keep_their_own_timeouts_resets_and_clipping():
 
 
 def engine_view(engine):
-    """What a caller reads of an engine between ticks: floats to ``close``, the rest exactly."""
+    """Return what a caller reads of an engine: floats to ``close``, the rest exactly."""
     return Agreed((engine.timed_out, engine.fresh, engine.epoch, vars(engine.counts),
                    engine.params),
                   (engine.state, engine.u_applied, engine.odom_state, engine.map_to_odom))
