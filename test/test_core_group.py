@@ -12,7 +12,7 @@ import math
 from closed_forms import arc
 import numpy as np
 import pytest
-from robodyn_ros.core import Group, RobotSpec, TickEngine
+from robodyn_ros.core import FleetEngine, Group, RobotSpec, TickEngine
 from robodyn_ros.core.group import NEVER
 
 
@@ -107,3 +107,43 @@ def test_a_run_of_rows_with_their_own_feeds_and_ends_is_each_robots_run_alone():
         assert np.isnan(out.state[k, n:]).all() and not out.timed_out[k, n:].any()
         assert handles[k].counts == alone.counts and alone.counts.steps == n
     assert out.timed_out.any()
+
+
+def test_a_fleet_robot_agrees_with_the_robot_alone_over_ten_thousand_ticks():
+    # The agreement bound: 1e-12 m per metre travelled and 1e-12 rad per radian turned, every
+    # discrete decision the same, over 10 000 ticks of changing commands.
+    specs = {'dd': RobotSpec(model='diff_drive', cmd_vel_timeout=0.3, x0=(1.0, -1.0, 0.2)),
+             'car': RobotSpec(model='bicycle', cmd_vel_timeout=0.3, x0=(-2.0, 0.5, 3.0)),
+             'dyn': RobotSpec(model='unicycle_dynamic', cmd_vel_timeout=0.3,
+                              x0=(0.0, 2.0, -1.0, 0.0))}
+    fleet = FleetEngine(specs)
+    alone = {name: TickEngine(spec) for name, spec in specs.items()}
+    rng = np.random.default_rng(11)
+    path = dict.fromkeys(specs, 0.0)
+    turned = dict.fromkeys(specs, 0.0)
+    last = {name: e.state for name, e in alone.items()}
+    for k in range(1, 10_001):
+        t = k * 20_000_000
+        if k % 400 == 1:
+            command = {name: (rng.uniform(-1, 1), rng.uniform(-1, 1)) for name in specs}
+        if k % 10 == 1 and k % 2000 < 1800:  # then a silence (timeouts)
+            for name in specs:
+                fleet[name].offer_twist(*command[name], t)
+                alone[name].offer_twist(*command[name], t)
+        out = fleet.tick(t)
+        for name, engine in alone.items():
+            want = engine.tick(t)
+            got = out[name]
+            assert (got.timed_out, got.fresh, got.clipped, got.refusal) == \
+                (want.timed_out, want.fresh, want.clipped, want.refusal)
+            x = want.state
+            path[name] += math.hypot(x[0] - last[name][0], x[1] - last[name][1])
+            turned[name] += abs(math.remainder(x[2] - last[name][2], 2 * math.pi))
+            last[name] = x
+            if k % 1000 == 0:
+                assert math.hypot(got.state[0] - x[0], got.state[1] - x[1]) <= \
+                    1e-12 * max(path[name], 1.0), name
+                assert abs(math.remainder(got.state[2] - x[2], 2 * math.pi)) <= \
+                    1e-12 * max(turned[name], 1.0), name
+    assert min(path.values()) > 20.0 and min(turned.values()) > 20.0
+    assert all(e.counts.timeouts >= 5 for e in alone.values())
