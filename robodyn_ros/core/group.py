@@ -151,6 +151,7 @@ class Group:
         self.drifting = bool(self.drift.any())
         self.shifted = (self.map_to_odom != 0.0).any(axis=1)
         self.any_shifted = bool(self.shifted.any())
+        self.all_rows = np.arange(len(self.dt))
         self.any_timed_out = bool(self.timed_out.any())
         self.any_fresh = bool(self.fresh.any())
         self.inputs = bool((self.kind == INPUT).any())
@@ -259,7 +260,7 @@ class Group:
     def step(self, t_ns, dt=None, rows=None) -> _Step:
         """Decide every row's input and step it: the tick up to the footprint gate."""
         index = rows
-        k_rows = np.arange(len(self)) if index is None else index
+        k_rows = self.all_rows if index is None else index
         if dt is None:
             dt = self.uniform_dt if self.uniform_dt is not None else _per_row(self.dt, index)
         t = t_ns * 1e-9 if not isinstance(t_ns, np.ndarray) else t_ns.astype(float) * 1e-9
@@ -272,7 +273,8 @@ class Group:
                 self.timed_out = timed_out.copy()
             else:
                 self.timed_out[index] = timed_out
-            self.any_timed_out = bool(self.timed_out.any())
+            self.all_rows = np.arange(len(self.dt))
+        self.any_timed_out = bool(self.timed_out.any())
         stepper = self.stepper
         m = self.model.n_inputs
         as_input = (_per_row(self.kind, index) == INPUT) & ~timed_out if self.inputs else None
@@ -337,19 +339,20 @@ class Group:
                        np.full((k_count, t_count, 3), math.nan),
                        np.zeros((k_count, t_count), dtype=bool))
         every = k_count == len(self) and (rows == np.arange(len(self))).all()
+        uniform = bool((dts == dts.flat[0]).all()) if dts.size else True
+        full = int(lengths.min()) if k_count else 0
         for j in range(int(lengths.max()) if k_count else 0):
-            active = np.flatnonzero(j < lengths)
+            active = slice(None) if j < full else np.flatnonzero(j < lengths)
             t = times_ns[active, j]
-            due = np.flatnonzero(next_ns[active] <= t)
-            for i in active[due].tolist():
-                try:
-                    next_ns[i] = feeds[i](int(times_ns[i, j]))
-                except CoreError as err:
-                    raise RunError(str(err), int(times_ns[i, j]), i) from None
-            whole = every and len(active) == k_count
-            dt = dts[active, j]
-            r = self.tick(t, dt if (dt != dt[0]).any() else float(dt[0]),
-                          None if whole else rows[active])
+            due = next_ns[active] <= t
+            if np.count_nonzero(due):
+                for i in np.arange(k_count)[active][due].tolist():
+                    try:
+                        next_ns[i] = feeds[i](int(times_ns[i, j]))
+                    except CoreError as err:
+                        raise RunError(str(err), int(times_ns[i, j]), i) from None
+            dt = float(dts[0, j]) if uniform else dts[active, j]
+            r = self.tick(t, dt, None if every and j < full else rows[active])
             out.odom[active, j], out.state[active, j] = r.odom, r.state
             out.u[active, j], out.odom_twist[active, j] = r.u, r.odom_twist
             out.timed_out[active, j] = r.timed_out

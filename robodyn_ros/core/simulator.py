@@ -132,6 +132,7 @@ class Stepper:
     def _flags(self) -> None:
         self.limited = bool(np.isfinite(self.lower).any() or np.isfinite(self.upper).any()
                             or np.isfinite(self.rate).any())
+        self.all_rows = np.arange(len(self.x))
         self.noisy_mask = (self.noise_std > 0.0).any(axis=1)
         self.noisy = np.flatnonzero(self.noisy_mask)
         self.uniform = {key: v[0] if len(v) and (v == v[0]).all() else v
@@ -285,7 +286,7 @@ class Stepper:
         every = rows is None
         x = self.x if every else self.x[rows]
         u_prev = self.u if every else self.u[rows]
-        k_rows = np.arange(len(x)) if every else rows
+        k_rows = self.all_rows if every else rows
         if every:
             params = self.uniform
         else:
