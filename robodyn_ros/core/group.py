@@ -27,10 +27,10 @@ from .commands import map_twist, STEERING_INPUTS
 from .errors import CoreError
 from .hold import Holds
 from .limits import limit_twist, validate_limits
-from .models import body_velocity, resolve_params
+from .models import body_velocity, resolve_params, twist_rows
 from .noise import validate_noise_std
 from .odometry import in_odom_rows, measure_rows
-from .simulator import Stepper
+from .simulator import copy_row, delete_row, Stepper
 from .world import gate_steps
 
 __all__ = ['Group', 'GroupTick', 'GroupRun', 'RunError', 'COUNTS', 'TWIST', 'INPUT', 'NEVER']
@@ -154,6 +154,8 @@ class Group:
         self.footprints = bool((self.radius > 0.0).any())
         self.drifting = bool(self.drift.any())
         self.shifted = (self.map_to_odom != 0.0).any(axis=1)
+        self.any_shifted = bool(self.shifted.any())
+        self.all_rows = np.arange(len(self.dt))
         self.any_timed_out = bool(self.timed_out.any())
         self.any_fresh = bool(self.fresh.any())
         self.inputs = bool((self.kind == INPUT).any())
@@ -205,11 +207,7 @@ class Group:
         self.stepper.take(other.stepper, k)
         self.odometer.take(other.odometer, k)
         self.holds.take(other.holds, k)
-        for name in self._ARRAYS:
-            setattr(self, name, np.concatenate((getattr(self, name),
-                                                getattr(other, name)[k:k + 1])))
-        for name in self._LISTS:
-            getattr(self, name).append(getattr(other, name)[k])
+        copy_row(self, other, k, self._ARRAYS, self._LISTS)
         self.handles[-1] = handle
         other._delete(k)
         self._flags()
@@ -223,10 +221,7 @@ class Group:
         self._delete(k)
 
     def _delete(self, k: int) -> None:
-        for name in self._ARRAYS:
-            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
-        for name in self._LISTS:
-            del getattr(self, name)[k]
+        delete_row(self, k, self._ARRAYS, self._LISTS)
         for i, handle in enumerate(self.handles[k:], start=k):
             handle._k = i
         self._flags()
@@ -277,20 +272,21 @@ class Group:
     def step(self, t_ns, dt=None, rows=None) -> _Step:
         """Decide every row's input and step it: the tick up to the footprint gate."""
         index = rows
-        k_rows = np.arange(len(self)) if index is None else index
+        k_rows = self.all_rows if index is None else index
         if dt is None:
             dt = self.uniform_dt if self.uniform_dt is not None else _per_row(self.dt, index)
         t = t_ns * 1e-9 if not isinstance(t_ns, np.ndarray) else t_ns.astype(float) * 1e-9
         values, timed_out = self.holds.current(t, index)
-        if self.any_timed_out or timed_out.any():
+        if self.any_timed_out or np.count_nonzero(timed_out):
             new_timeouts = timed_out & ~_per_row(self.timed_out, index)
-            if new_timeouts.any():
+            if np.count_nonzero(new_timeouts):
                 self.counts[k_rows[new_timeouts], _C['timeouts']] += 1
             if index is None:
                 self.timed_out = timed_out.copy()
             else:
                 self.timed_out[index] = timed_out
-            self.any_timed_out = bool(self.timed_out.any())
+            self.all_rows = np.arange(len(self.dt))
+        self.any_timed_out = bool(self.timed_out.any())
         stepper = self.stepper
         m = self.model.n_inputs
         as_input = (_per_row(self.kind, index) == INPUT) & ~timed_out if self.inputs else None
@@ -355,19 +351,20 @@ class Group:
                        np.full((k_count, t_count, 3), math.nan),
                        np.zeros((k_count, t_count), dtype=bool))
         every = k_count == len(self) and (rows == np.arange(len(self))).all()
+        uniform = bool((dts == dts.flat[0]).all()) if dts.size else True
+        full = int(lengths.min()) if k_count else 0
         for j in range(int(lengths.max()) if k_count else 0):
-            active = np.flatnonzero(j < lengths)
+            active = slice(None) if j < full else np.flatnonzero(j < lengths)
             t = times_ns[active, j]
-            due = np.flatnonzero(next_ns[active] <= t)
-            for i in active[due].tolist():
-                try:
-                    next_ns[i] = feeds[i](int(times_ns[i, j]))
-                except CoreError as err:
-                    raise RunError(str(err), int(times_ns[i, j]), i) from None
-            whole = every and len(active) == k_count
-            dt = dts[active, j]
-            r = self.tick(t, dt if (dt != dt[0]).any() else float(dt[0]),
-                          None if whole else rows[active])
+            due = next_ns[active] <= t
+            if np.count_nonzero(due):
+                for i in np.arange(k_count)[active][due].tolist():
+                    try:
+                        next_ns[i] = feeds[i](int(times_ns[i, j]))
+                    except CoreError as err:
+                        raise RunError(str(err), int(times_ns[i, j]), i) from None
+            dt = float(dts[0, j]) if uniform else dts[active, j]
+            r = self.tick(t, dt, None if every and j < full else rows[active])
             out.odom[active, j], out.state[active, j] = r.odom, r.state
             out.u[active, j], out.odom_twist[active, j] = r.u, r.odom_twist
             out.timed_out[active, j] = r.timed_out
@@ -395,7 +392,7 @@ class Group:
                 blocked[sel] = ~gate_steps(grid, before_xy[sel], after_xy[sel], radius[sel])
             if blocked_by_others is not None:
                 blocked |= blocked_by_others
-            if blocked.any():
+            if np.count_nonzero(blocked):
                 x = x.copy()
                 x[blocked] = st.before[blocked]
                 stepper.x[k_rows[blocked]] = st.before[blocked]
@@ -403,7 +400,7 @@ class Group:
         fresh = _per_row(self.fresh, index).copy()
         clip = st.clipped
         counts = self.counts
-        if clip.any():
+        if np.count_nonzero(clip):
             counts[k_rows, _C['limited_ticks']] += clip
             counts[k_rows, _C['clipped']] += clip & fresh
         if index is None:
@@ -419,11 +416,11 @@ class Group:
         p = stepper.uniform if index is None else \
             {key: v[index] if isinstance(v, np.ndarray) else v
              for key, v in stepper.uniform.items()}
-        twist = np.column_stack(body_velocity(self.model, x, u, p))
+        twist = twist_rows(self.model, x, u, p)
         odom, odom_twist = x, twist
-        if self.drifting or self.shifted.any():
+        if self.drifting or self.any_shifted:
             odom, odom_twist = self._odometry(k_rows, index, x, u, dt, blocked, twist, p)
-        if blocked.any():
+        if st.before is not None and np.count_nonzero(blocked):
             twist = np.where(blocked[:, None], 0.0, twist)
             odom_twist = np.where(blocked[:, None], 0.0, odom_twist)
         return GroupTick(k_rows, x, u, twist, odom, odom_twist, clip, st.timed_out, fresh,
@@ -461,7 +458,7 @@ class Group:
             odom[at] = self.odometer.x[rows]
             sub = {key: v[at] if isinstance(v, np.ndarray) else v for key, v in p.items()}
             odom_twist = twist.copy()
-            odom_twist[at] = np.column_stack(body_velocity(self.model, odom[at], measured, sub))
+            odom_twist[at] = twist_rows(self.model, odom[at], measured, sub)
         return odom, odom_twist
 
 

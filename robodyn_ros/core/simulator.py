@@ -22,7 +22,7 @@ from .limits import limit_input, validate_limits
 from .models import get_model, resolve_params
 from .noise import validate_noise_std
 
-__all__ = ['Stepper', 'Simulator', 'StepResult', 'NS_PER_S',
+__all__ = ['Stepper', 'Simulator', 'StepResult', 'NS_PER_S', 'copy_row', 'delete_row',
            'tick_period_ns', 'float_list']
 
 NS_PER_S = 1_000_000_000
@@ -72,6 +72,22 @@ def tick_period_ns(publish_rate: float) -> int:
     return max(1, round(NS_PER_S / rate))
 
 
+def copy_row(dst, src, k: int, arrays=(), lists=()) -> None:
+    """Append row k of ``src``'s arrays and lists (attribute names) to ``dst``'s."""
+    for name in arrays:
+        setattr(dst, name, np.concatenate((getattr(dst, name), getattr(src, name)[k:k + 1])))
+    for name in lists:
+        getattr(dst, name).append(getattr(src, name)[k])
+
+
+def delete_row(obj, k: int, arrays=(), lists=()) -> None:
+    """Delete row k of ``obj``'s arrays and lists (attribute names)."""
+    for name in arrays:
+        setattr(obj, name, np.delete(getattr(obj, name), k, axis=0))
+    for name in lists:
+        del getattr(obj, name)[k]
+
+
 def _seed(seed):
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
                              or seed < 0):
@@ -116,6 +132,7 @@ class Stepper:
     def _flags(self) -> None:
         self.limited = bool(np.isfinite(self.lower).any() or np.isfinite(self.upper).any()
                             or np.isfinite(self.rate).any())
+        self.all_rows = np.arange(len(self.x))
         self.noisy_mask = (self.noise_std > 0.0).any(axis=1)
         self.noisy = np.flatnonzero(self.noisy_mask)
         self.uniform = {key: v[0] if len(v) and (v == v[0]).all() else v
@@ -155,11 +172,7 @@ class Stepper:
 
     def take(self, other: 'Stepper', k: int) -> int:
         """Move row k of ``other`` (same model and method) here, as it is; return its index."""
-        for name in self._ROWS:
-            setattr(self, name, np.concatenate((getattr(self, name),
-                                                getattr(other, name)[k:k + 1])))
-        for name in self._LISTS:
-            getattr(self, name).append(getattr(other, name)[k])
+        copy_row(self, other, k, self._ROWS, self._LISTS)
         self.params = {key: np.append(v, other.params[key][k]) for key, v in self.params.items()}
         other.remove(k)
         self._flags()
@@ -167,10 +180,7 @@ class Stepper:
 
     def remove(self, k: int) -> None:
         """Delete row k (the rows after it move up by one)."""
-        for name in self._ROWS:
-            setattr(self, name, np.delete(getattr(self, name), k, axis=0))
-        for name in self._LISTS:
-            del getattr(self, name)[k]
+        delete_row(self, k, self._ROWS, self._LISTS)
         self.params = {key: np.delete(v, k) for key, v in self.params.items()}
         self._flags()
 
@@ -276,7 +286,7 @@ class Stepper:
         every = rows is None
         x = self.x if every else self.x[rows]
         u_prev = self.u if every else self.u[rows]
-        k_rows = np.arange(len(x)) if every else rows
+        k_rows = self.all_rows if every else rows
         if every:
             params = self.uniform
         else:
@@ -284,7 +294,7 @@ class Stepper:
                       for key, v in self.uniform.items()}
         x_new, u, clipped, ok = self._try(x, u_prev, u_cmd, dt, params, k_rows, rows)
         refused = ~ok
-        all_moved = not refused.any()
+        all_moved = not np.count_nonzero(refused)
         if all_moved:
             moved = ok
         else:
@@ -351,7 +361,7 @@ class Stepper:
         hi = self.model.heading_index
         if hi is not None:
             theta = x_new[:, hi]
-            if ((theta > math.pi) | (theta <= -math.pi)).any():
+            if np.count_nonzero((theta > math.pi) | (theta <= -math.pi)):
                 with np.errstate(invalid='ignore'):
                     x_new[:, hi] = wrap_angle(theta)
         return x_new, u if u is not u_cmd else u.copy(), clipped, ok
