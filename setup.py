@@ -22,6 +22,7 @@ CONSOLE_SCRIPTS = [
     'regress = robodyn_ros.cli.regress:main',
     'plot = robodyn_ros.cli.plot:main',
     'recover = robodyn_ros.cli.recover:main',
+    'scenario = robodyn_ros.cli.scenario:main',
 ]
 
 
@@ -66,6 +67,7 @@ setup(
     description='Kinematic wheeled-robot simulator for ROS 2 Jazzy',
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={'console_scripts': CONSOLE_SCRIPTS},
+    entry_points={'console_scripts': CONSOLE_SCRIPTS,
+                  'pytest11': ['robodyn_ros = robodyn_ros.testing.plugin']},
     cmdclass={'install_scripts': InstallScripts, 'develop': Develop},
 )

@@ -204,6 +204,10 @@ def run(scenario: Scenario, *, bag: str | pathlib.Path | None = None,
     with Sim(scenario.config, params=scenario.params, lockstep=scenario.lockstep,
              real_time_factor=scenario.real_time_factor, deadline=scenario.deadline,
              domain_id=domain_id) as sim:
+        for name, goals in scenario.goals.items():
+            if goals.points:
+                sim.advertise(f'{name}/{goals.topic}' if name else goals.topic,
+                              message_class(goals.type))
         for proc in scenario.processes:
             sim.start_process(_command(proc['cmd'], scenario.folder),
                               params=proc.get('params'), remaps=proc.get('remaps'),

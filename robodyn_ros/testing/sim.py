@@ -30,6 +30,9 @@ from robodyn_ros.testing.processes import DomainLease, param_text, Process
 NODE = 'robodyn_sim'
 HIDDEN = '_lockstep/'  # prefix of the node's command topics in lockstep
 DEADLINE = 2.0  # [s wall] a lockstep tick waits this long for a command
+#: /diagnostics periods (1 s) a started process is given for the node to match its readers
+#: after the harness saw its endpoints (the node's many endpoints take the longest).
+MATCH_PERIODS = 3
 START_TIMEOUT = 60.0  # [s wall] for the node, a process or an acknowledgement to appear
 TYPES = {'odom': 'nav_msgs/msg/Odometry', 'ground_truth': 'nav_msgs/msg/Odometry',
          'cmd_input_applied': 'std_msgs/msg/Float64MultiArray',
@@ -115,6 +118,8 @@ class Sim:
         self._fresh: dict[str, int] = {}
         self._pending: list[tuple[Any, Any]] = []  # (publisher, message) before the next step
         self._pubs: dict[str, Any] = {}
+        self._relays: dict[str, Any] = {}  # command topic -> the publisher the node reads
+        self._types: dict[str, str] = {}  # message type of each topic the harness publishes
         self.node: Any = None
 
     # -- what the robots are ---------------------------------------------------------------
@@ -263,6 +268,7 @@ class Sim:
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
             relay = self.node.create_publisher(message_class(self._command_type(robot)), hidden,
                                                qos)
+            self._relays[topic] = relay
         else:
             relay = None
 
@@ -271,6 +277,9 @@ class Sim:
             if relay is not None:
                 self._pending.append((relay, data))
         self._subscribe(topic, self._command_type(robot), on_command)
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        self._pubs[self._topic(robot, 'initialpose')] = self.node.create_publisher(
+            PoseWithCovarianceStamped, self._topic(robot, 'initialpose'), 10)
 
     def _on_clock(self, data: bytes) -> None:
         if not self.lockstep:
@@ -319,7 +328,8 @@ class Sim:
         if not proc.running():
             raise RuntimeError(f'{" ".join(map(str, cmd))} exited with {proc.stop()}:\n'
                                f'{proc.output()}')
-        self.sync()
+        for _ in range(MATCH_PERIODS):
+            self.sync()
         return proc
 
     def _graph(self) -> tuple[int, int]:
@@ -329,15 +339,39 @@ class Sim:
 
     # -- driving the run ------------------------------------------------------------------------
     def publish(self, topic: str, msg: Any) -> None:
-        """Publish ``msg`` (reliable); in lockstep it is delivered before the next tick."""
-        if topic not in self._pubs:
-            pub = self._pubs[topic] = self.node.create_publisher(type(msg), topic, 10)
-            self.wait_until(lambda: pub.get_subscription_count() >=
-                            self.node.count_subscribers(topic), START_TIMEOUT,
-                            f'match of the subscribers of {topic}')
+        """
+        Publish ``msg`` (reliable); in lockstep it is delivered before the next tick.
+
+        On a robot's command topic in lockstep it goes to the node directly (and is recorded).
+        """
+        from rclpy.serialization import serialize_message
+        topic = '/' + topic.lstrip('/')
+        self._types[topic] = f'{type(msg).__module__.split(".")[0]}/msg/{type(msg).__name__}'
+        self.records.append((topic, self.now_ns, serialize_message(msg)))
+        if topic in self._relays:
+            self._pending.append((self._relays[topic], msg))
+            return
+        self.advertise(topic, type(msg))
         self._pending.append((self._pubs[topic], msg))
         if not self.lockstep:
             self._flush()
+
+    def advertise(self, topic: str, msg_type: Any) -> None:
+        """
+        Create the publisher of ``topic`` and wait until the node has matched it.
+
+        A message on a publisher the reader has not matched yet arrives seconds late (at the
+        writer's next heartbeat): advertise what a run publishes before it starts, and a
+        started process's own readers match it in the wait of ``start_process``.
+        """
+        topic = '/' + topic.lstrip('/')
+        if topic not in self._pubs:
+            pub = self._pubs[topic] = self.node.create_publisher(msg_type, topic, 10)
+            self.wait_until(lambda: pub.get_subscription_count() >=
+                            self.node.count_subscribers(topic), START_TIMEOUT,
+                            f'match of the subscribers of {topic}')
+            if self.node.count_subscribers(topic):
+                self.sync()
 
     def _flush(self) -> None:
         """
@@ -365,9 +399,9 @@ class Sim:
         waiting = [t for t in ('/' + self.command_topic(r) for r in self.robots)
                    if self.node.count_publishers(t) > (t in self._pubs)]
         self._fresh = {}
+        self.now_ns += self.dt_ns  # what arrives from now on answers this tick
         future = self._step_client.call_async(Trigger.Request())
         self.wait_until(future.done, START_TIMEOUT, 'answer from ~/step')
-        self.now_ns += self.dt_ns
         truths = [self._topic(r, 'ground_truth') for r in self.robots]
         self.wait_until(lambda: all(self._latest.get(t) and header_stamp_ns(self._latest[t])
                                     >= self.now_ns for t in truths), START_TIMEOUT,
@@ -471,8 +505,9 @@ class Sim:
         """Write the recorded messages as a rosbag2 bag (mcap) with simulated timestamps."""
         from robodyn_ros.bag.writer import BagWriter
         types = {'/' + self.command_topic(r): self._command_type(r) for r in self.robots}
+        types.update(self._types)
         with BagWriter(path, overwrite=True) as bag:
-            for topic, t_ns, data in self.records:
+            for topic, t_ns, data in sorted(self.records, key=lambda r: (r[1], r[0])):
                 if not bag.has_topic(topic):
                     bag.add_topic(topic, types.get(topic) or TYPES[topic.rsplit('/', 1)[-1]])
                 bag.write(topic, t_ns, data)
