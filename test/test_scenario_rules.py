@@ -152,3 +152,18 @@ def test_table_and_junit_report_every_check():
     failures = {case.get('name'): case.find('failure') for case in suite.iter('testcase')}
     assert failures['max_path_length'] is None
     assert 'hit the map' in failures['no_collision'].text
+
+
+def test_a_run_against_its_golden_track():
+    from robodyn_ros.testing.golden import against_golden
+    stamps = [k * 50_000_000 for k in range(1, 41)]
+    golden = {s: (0.5 * s * 1e-9, 0.0, 0.0) for s in stamps}
+    run = dict(golden)
+    run[stamps[20]] = (golden[stamps[20]][0], 0.01, 0.02)  # off by 1 cm and 0.02 rad once
+    result = against_golden(run, golden, '/ground_truth', tolerance_position=0.005,
+                            tolerance_heading=0.05)
+    assert result.ticks == 40 and not result.passed
+    assert result.max_position_error == pytest.approx(0.01, abs=1e-12)
+    assert result.max_position_time == pytest.approx(20 * DT, abs=1e-9)
+    assert result.max_heading_error == pytest.approx(0.02, abs=1e-12)
+    assert against_golden(golden, golden, '/ground_truth').passed

@@ -5,7 +5,8 @@ Independent truths: the unicycle's exact arc under a held command (x = v/w sin(w
 (1 - cos(w t))) at t = n dt; a teleport puts the robot at the given pose at rest; the sample
 map's east wall has its inner face at x = 4.8 m (config/sample_map.yaml), so a robot of
 footprint 0.2 m stopped by it stands within one step of x = 4.6 m; two lockstep runs of the
-same scenario record the same messages at the same stamps, byte for byte.
+same scenario record the same messages at the same stamps (the second judged against the
+first as its golden bag with zero tolerance).
 """
 
 import dataclasses
@@ -66,13 +67,16 @@ def messages(path):
 def test_two_lockstep_runs_record_identical_bags(tmp_path):
     short = dataclasses.replace(scenario.load(EXAMPLES / 'three_goals.yaml'), duration=4.0)
     first = scenario.run(short, bag=tmp_path / 'a')
-    second = scenario.run(short, bag=tmp_path / 'b')
+    exact = {'bag': str(tmp_path / 'a'), 'tolerance_position': 0.0, 'tolerance_heading': 0.0}
+    second = scenario.run(dataclasses.replace(short, golden=exact), bag=tmp_path / 'b')
     a, b = messages(tmp_path / 'a'), messages(tmp_path / 'b')
     topics = {topic for topic, _, _ in a}
     assert topics == {'/odom', '/ground_truth', '/cmd_vel', '/goal_pose'}
     assert len([m for m in a if m[0] == '/ground_truth']) == round(4.0 * RATE)
     assert a == b
     assert not first.misses and not second.misses
+    golden = [c for c in second.checks if c.criterion == 'golden']
+    assert [(c.measured, c.passed) for c in golden] == [('0 m, 0 rad', True)]
 
 
 def test_example_scenarios_pass_and_the_overshooting_gain_fails(tmp_path):

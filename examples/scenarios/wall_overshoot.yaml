@@ -9,7 +9,7 @@ params:
   publish_rate: 20.0                # [Hz]
   linear.x.max_acceleration: 0.5    # [m/s^2]
 lockstep: true
-duration: 15.0                      # [s] simulated (the collision comes at about 7 s)
+duration: 10.0                      # [s] simulated (the collision comes at about 7 s)
 pose: [0.0, 0.0, 0.0]
 goals:
   topic: goal_pose

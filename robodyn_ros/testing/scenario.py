@@ -25,7 +25,8 @@ CRITERIA = ('reach_by', 'no_collision', 'min_clearance_map', 'min_clearance_robo
 GOAL_KEYS = ('topic', 'type', 'frame_id', 'tolerance', 'points')
 ROBOT_KEYS = ('pose', 'goals')
 KEYS = ('name', 'config', 'params', 'lockstep', 'real_time_factor', 'deadline', 'duration',
-        'robots', 'processes', 'criteria') + ROBOT_KEYS
+        'robots', 'processes', 'criteria', 'golden') + ROBOT_KEYS
+GOLDEN_KEYS = ('bag', 'tolerance_position', 'tolerance_heading')
 
 
 class ScenarioError(ValueError):
@@ -58,6 +59,7 @@ class Scenario:
     lockstep: bool = True
     real_time_factor: float = 0.0
     deadline: float = DEADLINE
+    golden: Mapping[str, Any] = field(default_factory=dict)  # bag, tolerance_position, ...
 
 
 @dataclass(frozen=True)
@@ -166,6 +168,12 @@ def load(path: str | pathlib.Path) -> Scenario:
         if not isinstance(proc, Mapping) or not proc.get('cmd'):
             raise ScenarioError(f'{path}: processes[{k}] needs cmd: [executable, args...]')
         _unknown(proc, ('cmd', 'params', 'remaps'), f'{path}: processes[{k}]')
+    golden = dict(doc.get('golden') or {})
+    _unknown(golden, GOLDEN_KEYS, f'{path}: golden')
+    if golden and 'bag' not in golden:
+        raise ScenarioError(f'{path}: golden needs bag: the bag of a run to compare with')
+    if golden:
+        golden['bag'] = str(folder / str(golden['bag']))
     config = doc.get('config')
     if config is not None and (folder / str(config)).exists():
         config = str(folder / str(config))
@@ -175,7 +183,7 @@ def load(path: str | pathlib.Path) -> Scenario:
                         duration=float(doc.get('duration', Scenario.duration)),
                         lockstep=bool(doc.get('lockstep', True)),
                         real_time_factor=float(doc.get('real_time_factor', 0.0)),
-                        deadline=float(doc.get('deadline', DEADLINE)))
+                        deadline=float(doc.get('deadline', DEADLINE)), golden=golden)
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f'{path}: {exc}') from None
 
@@ -280,10 +288,30 @@ def judge(outcome: Outcome, sim: Sim, reached: Mapping[str, list[float]]) -> Non
         _limit(checks, criteria, 'max_path_length', name, outcome.metrics[name]['path_length'])
         _limit(checks, criteria, 'max_control_effort', name,
                outcome.metrics[name]['control_effort'])
+        if outcome.scenario.golden:
+            checks.append(_golden(outcome.scenario.golden, sim, name))
     if outcome.misses:
         first = outcome.misses[0]
         checks.append(Check('lockstep', '', f'{len(outcome.misses)} deadline(s) fired', '0',
                             False, f'first at t = {first[0]:.2f} s on {first[1]}'))
+
+
+def _golden(spec: Mapping[str, Any], sim: Sim, robot: str) -> Check:
+    from robodyn_ros.testing.golden import against_golden, golden_track
+    topic = f'/{robot}/ground_truth' if robot else '/ground_truth'
+    if not pathlib.Path(spec['bag']).exists():
+        return Check('golden', robot, 'no bag', spec['bag'], False,
+                     'write one with: scenario FILE --bags DIR')
+    try:
+        result = against_golden(sim.tracks[robot].pose, golden_track(spec['bag'], topic), topic,
+                                tolerance_position=spec.get('tolerance_position'),
+                                tolerance_heading=spec.get('tolerance_heading'))
+    except Exception as exc:  # a bag that cannot be compared: the check fails, saying why
+        return Check('golden', robot, 'not compared', spec['bag'], False, str(exc))
+    return Check('golden', robot, f'{result.max_position_error:.3g} m, '
+                 f'{result.max_heading_error:.3g} rad',
+                 f'<= {result.tolerance_position:.3g} m, {result.tolerance_heading:.3g} rad',
+                 result.passed, result.lines()[1])
 
 
 def _limit(checks: list[Check], criteria: Mapping[str, Any], key: str, robot: str,

@@ -176,12 +176,14 @@ class Sim:
                                 remaps=remaps)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self._domain_id)
-        self.node = Node('robodyn_scenario', context=self.context)
+        self.node = Node('robodyn_scenario', context=self.context, enable_rosout=False,
+                         start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         for robot in self.robots:
             self._subscribe_robot(robot)
-        self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', self._on_clock, record=False)
+        if not self.lockstep:
+            self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', self._on_clock, record=False)
         if self.lockstep:
             from std_srvs.srv import Trigger
             self._step_client = self.node.create_client(Trigger, f'/{NODE}/step')
@@ -234,7 +236,8 @@ class Sim:
             if record:
                 self.records.append((topic, self._stamp(topic, data), data))
             callback(data)
-        self.node.create_subscription(message_class(msgtype), topic, on_message, qos, raw=True)
+        self.node.create_subscription(message_class(msgtype), topic, on_message, qos, raw=True,
+                                      event_callbacks=_NO_EVENTS())
 
     def _stamp(self, topic: str, data: bytes) -> int:
         if topic.endswith(('odom', 'ground_truth')):
@@ -282,9 +285,8 @@ class Sim:
             PoseWithCovarianceStamped, self._topic(robot, 'initialpose'), 10)
 
     def _on_clock(self, data: bytes) -> None:
-        if not self.lockstep:
-            sec, nanosec = struct.unpack_from('<iI', data, 4)
-            self.now_ns = max(self.now_ns, sec * 1_000_000_000 + nanosec)
+        sec, nanosec = struct.unpack_from('<iI', data, 4)
+        self.now_ns = max(self.now_ns, sec * 1_000_000_000 + nanosec)
 
     def wait_until(self, condition: Callable[[], bool], timeout: float, what: str) -> None:
         """Spin the harness until ``condition()`` holds; TimeoutError after ``timeout`` s."""
@@ -518,6 +520,12 @@ def message_class(msgtype: str) -> Any:
     """Return the message class of a type name ``pkg/msg/Name``."""
     package, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def _NO_EVENTS() -> Any:  # noqa: N802 - a constant, made on use (rclpy imported late)
+    """No QoS event handlers: each one costs the executor a walk on every wake-up."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    return SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 def _odometry() -> Any:
