@@ -24,14 +24,14 @@ DT = 0.05  # [s]
 
 
 def wall_grid():
-    """A 4 m x 2 m grid at 0.1 m, origin (0, 0), with its cells x >= 3 m occupied."""
+    """Return a 4 m x 2 m grid at 0.1 m, origin (0, 0), with its cells x >= 3 m occupied."""
     occupied = np.zeros((20, 40), dtype=bool)
     occupied[:, 30:] = True
     return OccupancyGrid(occupied, 0.1)
 
 
 def track(poses, inputs, epochs=None):
-    """A Track with one row per tick k at t = (k + 1) DT."""
+    """Return a Track with one row per tick k at t = (k + 1) DT."""
     out = Track()
     for k, (pose, u) in enumerate(zip(poses, inputs)):
         stamp = round((k + 1) * DT * 1e9)

@@ -19,11 +19,10 @@ from xml.etree import ElementTree
 from geometry_msgs.msg import Twist
 import pytest
 from rclpy.serialization import deserialize_message
-from rosproc import allocate_domain, exe_path, ros_env
-
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.testing import scenario
 from robodyn_ros.testing.sim import message_class
+from rosproc import allocate_domain, exe_path, ros_env
 
 pytestmark = pytest.mark.dds
 

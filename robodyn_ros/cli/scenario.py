@@ -21,7 +21,9 @@ from robodyn_ros.testing import scenario as scenarios
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command line's parser."""
-    parser = argparse.ArgumentParser(prog='scenario', description='Run scenario files: a table of criteria each, JUnit XML, exit 1 on a failure.')
+    parser = argparse.ArgumentParser(
+        prog='scenario', description='Run scenario files: a table of criteria each, JUnit XML, '
+        'exit 1 when a check fails.')
     parser.add_argument('files', nargs='+', type=pathlib.Path, metavar='FILE',
                         help='scenario YAML files')
     parser.add_argument('--junit', type=pathlib.Path, metavar='PATH',

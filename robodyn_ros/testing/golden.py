@@ -34,12 +34,12 @@ class _Replay:
 
     @property
     def state(self) -> np.ndarray:
-        """The run's poses, as the replayed states."""
+        """Return the run's poses, as the replayed states."""
         return self.pose
 
     @property
     def t(self) -> np.ndarray:
-        """Times [s] since the first compared tick."""
+        """Return the times [s] since the first compared tick."""
         return (self.t_ns - self.t_ns[0]) * 1e-9
 
 

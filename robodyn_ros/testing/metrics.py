@@ -73,7 +73,7 @@ def robot_clearance(runs: Mapping[str, Arrays]) -> dict[str, tuple[float, str]]:
 
 
 def control_effort(run: Arrays) -> float:
-    """The integral of the squared applied input, sum |u_k|^2 dt (the model input's units)."""
+    """Return the integral of the squared applied input, sum |u_k|^2 dt (its units)."""
     if len(run.t) < 2:
         return 0.0
     dt = float(np.median(np.diff(run.t)))

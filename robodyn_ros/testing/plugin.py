@@ -18,7 +18,7 @@ def pytest_configure(config):
 
 @pytest.fixture
 def sim(request, tmp_path):
-    """A simulator on simulated time in a ROS domain of its own (``Sim``), started."""
+    """Yield a started simulator on simulated time in a ROS domain of its own (``Sim``)."""
     from robodyn_ros.testing.sim import Sim
     marker = request.node.get_closest_marker('sim')
     args, kwargs = (marker.args, marker.kwargs) if marker else ((), {})

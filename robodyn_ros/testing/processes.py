@@ -110,7 +110,7 @@ class Process:
         return self.proc.poll() is None
 
     def output(self) -> str:
-        """What the process wrote to stdout and stderr so far."""
+        """Return what the process wrote to stdout and stderr so far."""
         self._log.flush()
         return pathlib.Path(self._log.name).read_text(errors='replace')
 

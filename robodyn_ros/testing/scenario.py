@@ -11,14 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 import pathlib
-import sys
 import time
 from typing import Any, Mapping
 
-import yaml
-
 from robodyn_ros.testing import metrics
 from robodyn_ros.testing.sim import DEADLINE, message_class, Sim
+import yaml
 
 CRITERIA = ('reach_by', 'no_collision', 'min_clearance_map', 'min_clearance_robots',
             'max_path_length', 'max_control_effort')
@@ -39,7 +37,7 @@ class Goals:
 
     points: tuple[tuple[float, float], ...] = ()  # [m] map frame
     topic: str = 'goal_pose'
-    type: str = 'geometry_msgs/msg/PoseStamped'
+    type: str = 'geometry_msgs/msg/PoseStamped'  # noqa: A003 - the scenario file's key
     frame_id: str = 'odom'
     tolerance: float = 0.1  # [m]
 
@@ -188,14 +186,6 @@ def load(path: str | pathlib.Path) -> Scenario:
         raise ScenarioError(f'{path}: {exc}') from None
 
 
-def _command(cmd: Any, folder: pathlib.Path) -> list[str]:
-    """The command line: ``python`` / ``python3`` first is this interpreter."""
-    cmd = [str(c) for c in ([cmd] if isinstance(cmd, str) else cmd)]
-    if cmd[0] in ('python', 'python3'):
-        cmd[0] = sys.executable
-    return cmd
-
-
 def _goal_message(goals: Goals, x: float, y: float, sim: Sim) -> Any:
     msg = message_class(goals.type)()
     msg.header.frame_id = goals.frame_id
@@ -217,7 +207,8 @@ def run(scenario: Scenario, *, bag: str | pathlib.Path | None = None,
                 sim.advertise(f'{name}/{goals.topic}' if name else goals.topic,
                               message_class(goals.type))
         for proc in scenario.processes:
-            sim.start_process(_command(proc['cmd'], scenario.folder),
+            cmd = proc['cmd']
+            sim.start_process([cmd] if isinstance(cmd, str) else cmd,
                               params=proc.get('params'), remaps=proc.get('remaps'),
                               cwd=str(scenario.folder))
         reached: dict[str, list[float]] = {name: [] for name in scenario.goals}

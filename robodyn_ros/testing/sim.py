@@ -7,10 +7,9 @@ starts the user's processes in the same domain on sim time.
 
 Lockstep: the node reads each robot's commands from a hidden topic that only this harness
 publishes to; the harness relays what the user's processes publish on the robot's command
-topic and calls ``~/step`` only once every relayed message is acknowledged by the node's
-reader. A tick waits (up to ``deadline`` wall seconds) until each command topic with a
-publisher other than the harness received a message after the previous step; a deadline that
-fires is recorded in ``misses``. Paced: the node runs freely at ``real_time_factor``.
+topic, then calls ``~/step``. A tick waits (up to ``deadline`` wall seconds) until each command
+topic with a publisher received a message after the step request; a deadline that fires is
+recorded in ``misses``. Paced: the node runs freely at ``real_time_factor`` (doc/scenarios.md).
 """
 
 from __future__ import annotations
@@ -21,6 +20,7 @@ import importlib
 import math
 import pathlib
 import struct
+import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
@@ -63,7 +63,7 @@ class Track:
     inputs: dict[int, tuple[tuple[float, ...], int]] = field(default_factory=dict)  # u, epoch
 
     def last(self) -> tuple[float, float, float] | None:
-        """The latest pose (None before the first tick)."""
+        """Return the latest pose (None before the first tick)."""
         return self.pose[max(self.pose)] if self.pose else None
 
 
@@ -124,12 +124,12 @@ class Sim:
 
     # -- what the robots are ---------------------------------------------------------------
     def value(self, robot: str, name: str) -> Any:
-        """Return a robot's parameter value (its own in a fleet, else the node's)."""
+        """Look a robot's parameter up: its own value in a fleet, else the node's."""
         return self.values.get(f'{robot}.{name}', self.values[name]) if robot else \
             self.values[name]
 
     def command_topic(self, robot: str = '') -> str:
-        """The robot's command topic, as its controller publishes it (relative name)."""
+        """Return the robot's command topic, as its controller publishes it (relative name)."""
         kind = 'ackermann_cmd' if self.value(robot, 'command_type') == 'ackermann' else 'cmd_vel'
         return f'{robot}/{kind}' if robot else kind
 
@@ -149,12 +149,12 @@ class Sim:
 
     @property
     def domain_id(self) -> int:
-        """The ROS domain of the run."""
+        """Return the ROS domain of the run."""
         return self._domain_id
 
     @property
     def now(self) -> float:
-        """Simulated time [s] of the last tick."""
+        """Return the simulated time [s] of the last tick."""
         return self.now_ns * 1e-9
 
     # -- start and stop ----------------------------------------------------------------------
@@ -256,8 +256,8 @@ class Sim:
 
         def on_input(data: bytes) -> None:
             row = deserialize_message(data, Float64MultiArray).data
-            track.inputs[round(row[0]) * 1_000_000_000 + round(row[1])] = (tuple(row[3:]),
-                                                                          round(row[2]))
+            stamp = round(row[0]) * 1_000_000_000 + round(row[1])
+            track.inputs[stamp] = (tuple(row[3:]), round(row[2]))
 
         self._subscribe(self._topic(robot, 'cmd_input_applied'), TYPES['cmd_input_applied'],
                         on_input, record=False)
@@ -314,19 +314,22 @@ class Sim:
         Start a process in the run's domain on sim time; it is stopped on ``close``.
 
         Returns once the topics of ``wait_for`` have a publisher each (default: one more
-        publisher on a robot's command topic and one more subscriber on its odometry) and
-        the node has matched the process's readers.
+        publisher on a robot's command topic) and the node has had ``MATCH_PERIODS`` to
+        match the process's readers.
         """
+        cmd = [str(c) for c in cmd]
+        if cmd[0] in ('python', 'python3'):
+            cmd[0] = sys.executable  # the interpreter the harness runs in, with its packages
         proc = Process(cmd, self._domain_id, params=params, remaps=remaps, cwd=cwd)
         self.processes.append(proc)
         graph = self._graph
         if wait_for is None:
             before = graph()
-            ready = lambda: all(a > b for a, b in zip(graph(), before))  # noqa: E731
+            ready = lambda: graph() > before  # noqa: E731
         else:
             ready = lambda: all(self.node.count_publishers(t) for t in wait_for)  # noqa: E731
         self.wait_until(lambda: ready() or not proc.running(), START_TIMEOUT,
-                        f'publisher and subscriber of {cmd[0]}')
+                        f'publisher of {cmd[0]}')
         if not proc.running():
             raise RuntimeError(f'{" ".join(map(str, cmd))} exited with {proc.stop()}:\n'
                                f'{proc.output()}')
@@ -334,10 +337,9 @@ class Sim:
             self.sync()
         return proc
 
-    def _graph(self) -> tuple[int, int]:
-        """Publishers on the robots' command topics and subscribers on their odometry."""
-        return (sum(self.node.count_publishers('/' + self.command_topic(r)) for r in self.robots),
-                sum(self.node.count_subscribers(self._topic(r, 'odom')) for r in self.robots))
+    def _graph(self) -> int:
+        """Count the publishers on the robots' command topics."""
+        return sum(self.node.count_publishers('/' + self.command_topic(r)) for r in self.robots)
 
     # -- driving the run ------------------------------------------------------------------------
     def publish(self, topic: str, msg: Any) -> None:
@@ -469,15 +471,15 @@ class Sim:
 
     # -- what the run gave ------------------------------------------------------------------------
     def odometry(self, robot: str = '') -> Any:
-        """The robot's latest nav_msgs/Odometry (None before the first tick)."""
+        """Return the robot's latest nav_msgs/Odometry (None before the first tick)."""
         return self._message(self._topic(robot, 'odom'))
 
     def ground_truth(self, robot: str = '') -> Any:
-        """The robot's latest true state as nav_msgs/Odometry in the map frame."""
+        """Return the robot's latest true state as nav_msgs/Odometry in the map frame."""
         return self._message(self._topic(robot, 'ground_truth'))
 
     def pose(self, robot: str = '') -> tuple[float, float, float]:
-        """The robot's latest true pose (x, y [m], yaw [rad]); its initial pose before a tick."""
+        """Return the latest true x, y [m], yaw [rad] (the initial ones before a tick)."""
         last = self.tracks[robot].last()
         return last if last is not None else tuple(  # type: ignore[return-value]
             float(self.value(robot, f'initial_pose.{k}')) for k in ('x', 'y', 'yaw'))
@@ -488,12 +490,12 @@ class Sim:
         return None if data is None else deserialize_message(data, _odometry())
 
     def footprint(self, robot: str) -> float:
-        """The robot's footprint radius [m]."""
+        """Return the robot's footprint radius [m]."""
         return float(self.value(robot, 'footprint_radius'))
 
     @functools.cached_property
     def grid(self) -> Any:
-        """The map the node runs in, as a core grid (None without ``map``)."""
+        """Return the node's map as a core OccupancyGrid, or None without a map."""
         from robodyn_ros.maps.loader import load_map
         return load_map(self.values['map'])[0] if self.values['map'] else None
 
