@@ -169,11 +169,12 @@ class Sim:
             self._domain_id = self._lease.domain_id
         params = {**self.params, 'publish_clock': True, 'step_mode': self.lockstep,
                   'real_time_factor': float(self.real_time_factor)}
-        remaps = {self.command_topic(r): HIDDEN + self.command_topic(r)
-                  for r in self.robots} if self.lockstep else {}
+        # Robots added later read their commands directly: no relay, the weaker ordering.
+        self.sim_node_remaps = {self.command_topic(r): HIDDEN + self.command_topic(r)
+                                for r in self.robots} if self.lockstep else {}
         self.sim_node = Process([_sim_node_exe()], self._domain_id, params=params,
                                 params_files=[self.config] if self.config else (),
-                                remaps=remaps)
+                                remaps=self.sim_node_remaps)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self._domain_id)
         self.node = Node('robodyn_scenario', context=self.context, enable_rosout=False,
@@ -266,7 +267,7 @@ class Sim:
                         lambda data: self._latest.__setitem__(u_topic, data))
         topic = '/' + self.command_topic(robot)
         hidden = '/' + HIDDEN + self.command_topic(robot)
-        if self.lockstep:
+        if self.lockstep and self.sim_node_remaps.get(topic[1:]) == hidden[1:]:
             from rclpy.qos import QoSProfile, ReliabilityPolicy
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
             relay = self.node.create_publisher(message_class(self._command_type(robot)), hidden,
@@ -448,7 +449,12 @@ class Sim:
         self._flush()
 
     def add_robot(self, name: str, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> None:
-        """Add a robot to a fleet (the node's ``robots``) at (x, y, yaw) in the map frame."""
+        """
+        Add a robot to a fleet (the node's ``robots``) at (x, y, yaw) in the map frame.
+
+        In lockstep its commands reach the node directly, not through the harness (the node's
+        remappings are fixed at its start): a tick still waits for them.
+        """
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
         request = SetParameters.Request()
