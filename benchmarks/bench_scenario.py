@@ -4,8 +4,8 @@ Wall time of a 60 s scenario in lockstep and paced as fast as possible; the fixt
 Run: ``./robodyn bench bench_scenario [--seconds 60] [--rounds 1]``.
 
 The scenario is examples/scenarios/three_goals.yaml (20 Hz, the go_to_goal controller in a
-process of its own) with its goals repeated so that it runs the full ``--seconds`` of
-simulated time. Rows: ``lockstep`` (each tick waits for the controller's command);
+process of its own) with its goals repeated (back and forth along its own legs) so that it
+runs the full ``--seconds`` of simulated time. Rows: ``lockstep`` (each tick waits for the controller's command);
 ``paced 0`` (``real_time_factor: 0``, the node as fast as it goes, the controller keeping up
 as it can: the criteria then judge a different run); ``start`` is ``Sim.start()`` (sim_node up,
 step service and outputs matched) and ``process`` is ``start_process`` of the controller until
@@ -33,7 +33,9 @@ def load() -> str:
 
 def run(base: scenario.Scenario, seconds: float, lockstep: bool) -> None:
     """Run the scenario for ``seconds`` simulated; print wall time and what it judged."""
-    goals = {name: dataclasses.replace(g, points=g.points * 10) for name, g in base.goals.items()}
+    # back and forth on the scenario's own legs: 1, 2, 3, 2, 1, 2, ...
+    goals = {name: dataclasses.replace(g, points=(g.points + g.points[1:2]) * 10)
+             for name, g in base.goals.items()}
     item = dataclasses.replace(base, duration=seconds, goals=goals, lockstep=lockstep,
                                real_time_factor=0.0)
     outcome = scenario.run(item)
@@ -41,7 +43,8 @@ def run(base: scenario.Scenario, seconds: float, lockstep: bool) -> None:
           f'{outcome.wall_time:6.2f} s wall (x{outcome.sim_time / outcome.wall_time:5.1f}), '
           f'misses {len(outcome.misses)}, '
           f'goals: {[c.measured for c in outcome.checks if c.criterion == "reach_by"]}, '
-          f'path {outcome.metrics[""]["path_length"]:.2f} m, load {load()}', flush=True)
+          f'path {outcome.metrics[""]["path_length"]:.2f} m, '
+          f'collisions {outcome.metrics[""]["collisions"]:g}, load {load()}', flush=True)
 
 
 def startup() -> None:

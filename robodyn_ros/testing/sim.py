@@ -167,7 +167,8 @@ class Sim:
         if self._domain_id is None:
             self._lease = DomainLease()
             self._domain_id = self._lease.domain_id
-        params = {**self.params, 'publish_clock': True, 'step_mode': self.lockstep,
+        params = {'use_sim_time': False, **self.params, 'publish_clock': True,
+                  'step_mode': self.lockstep,
                   'real_time_factor': float(self.real_time_factor)}
         # Robots added later read their commands directly: no relay, the weaker ordering.
         self.sim_node_remaps = {self.command_topic(r): HIDDEN + self.command_topic(r)
@@ -183,16 +184,18 @@ class Sim:
         self.executor.add_node(self.node)
         for robot in self.robots:
             self._subscribe_robot(robot)
-        if not self.lockstep:
-            self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', self._on_clock, record=False)
         if self.lockstep:
             from std_srvs.srv import Trigger
             self._step_client = self.node.create_client(Trigger, f'/{NODE}/step')
-            self.wait_until(self._step_client.service_is_ready, START_TIMEOUT,
-                            'the sim_node step service')
-        topic = self._topic(self.robots[0], 'ground_truth')
-        self.wait_until(lambda: self.node.count_publishers(topic) > 0, START_TIMEOUT,
-                        'the sim_node outputs')
+            ready = self._step_client.service_is_ready
+        else:
+            self._subscribe('/clock', 'rosgraph_msgs/msg/Clock', self._on_clock, record=False)
+            ready = lambda: self.node.count_publishers('/clock') > 0  # noqa: E731
+        self.wait_until(lambda: ready() or not self.sim_node.running(), START_TIMEOUT,
+                        'sim_node')
+        if not self.sim_node.running():
+            raise RuntimeError(f'sim_node exited with {self.sim_node.stop()}:\n'
+                               f'{self.sim_node.output()}')
         self.sync()
         return self
 
