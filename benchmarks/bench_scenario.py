@@ -3,13 +3,14 @@ Wall time of a 60 s scenario in lockstep and paced as fast as possible; the fixt
 
 Run: ``./robodyn bench bench_scenario [--seconds 60] [--rounds 1]``.
 
-The scenario is examples/scenarios/three_goals.yaml (20 Hz, the go_to_goal controller in a
-process of its own) with its goals repeated (back and forth along its own legs) so that it
-runs the full ``--seconds`` of simulated time. Rows: ``lockstep`` (each tick waits for the controller's command);
-``paced 0`` (``real_time_factor: 0``, the node as fast as it goes, the controller keeping up
-as it can: the criteria then judge a different run); ``start`` is ``Sim.start()`` (sim_node up,
-step service and outputs matched) and ``process`` is ``start_process`` of the controller until
-the node has matched its readers. The load average is printed beside each row.
+The scenario is examples/scenarios/three_goals.yaml (the go_to_goal controller in a process
+of its own) with its goals repeated (back and forth along its own legs) so that it runs the
+full ``--seconds`` of simulated time. Rows: ``lockstep`` (each tick waits for the
+controller's command); ``paced 0`` (``real_time_factor: 0``, the node as fast as it goes,
+the controller keeping up as it can: the criteria then judge a different run); ``start`` is
+``Sim.start()`` (sim_node up, its step service matched) and ``process`` is ``start_process``
+of the controller until the node has matched its readers. The load average is printed
+beside each row.
 """
 
 import argparse

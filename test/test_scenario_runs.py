@@ -27,7 +27,7 @@ from rosproc import allocate_domain, exe_path, ros_env
 pytestmark = pytest.mark.dds
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / 'examples' / 'scenarios'
-RATE = 20.0  # [Hz]
+RATE = 10.0  # [Hz] (the example scenarios')
 
 
 @pytest.mark.sim('unicycle', params={'publish_rate': RATE, 'cmd_vel_timeout': 0.0})

@@ -6,7 +6,7 @@ config: unicycle                    # config/unicycle.yaml: |v| <= 0.75 m/s, |om
 params:
   map: ../../config/sample_map.yaml
   footprint_radius: 0.2             # [m]
-  publish_rate: 20.0                # [Hz]
+  publish_rate: 10.0                # [Hz]
   linear.x.max_acceleration: 0.5    # [m/s^2]
 lockstep: true
 duration: 10.0                      # [s] simulated (the collision comes at about 7 s)
