@@ -142,13 +142,18 @@ def test_table_and_junit_report_every_check():
         scenario.Check('no_collision', '', '1 collision(s)', '0', False,
                        "robot '' hit the map at (4.60, -0.10) m, t = 7.10 s"),
         scenario.Check('max_path_length', '', '4.620', '<= 20', True)]
+    outcome.metrics[''] = {'path_length': 4.62, 'collisions': 1.0}
     lines = table(outcome)
     assert lines[0].startswith(f'{loaded.name}: lockstep')
     assert lines[-1] == '  result: FAIL'
     assert any('no_collision' in line and line.rstrip().endswith('FAIL') for line in lines)
     assert any('hit the map at (4.60, -0.10)' in line for line in lines)
+    assert '  metrics: path_length 4.620, collisions 1.000' in lines
     suite = junit([outcome]).getroot().find('testsuite')
     assert suite.get('tests') == '3' and suite.get('failures') == '2'
+    properties = {p.get('name'): p.get('value') for p in suite.iter('property')}
+    assert properties == {'mode': 'lockstep (deadline 2 s)', 'path_length': '4.62',
+                          'collisions': '1'}
     failures = {case.get('name'): case.find('failure') for case in suite.iter('testcase')}
     assert failures['max_path_length'] is None
     assert 'hit the map' in failures['no_collision'].text

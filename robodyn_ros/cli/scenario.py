@@ -45,6 +45,9 @@ def table(outcome: scenarios.Outcome) -> list[str]:
              f'{outcome.wall_time:.2f} s']
     lines += ['  ' + '  '.join(v.ljust(w) for v, w in zip(row, widths)).rstrip() for row in rows]
     lines += [f'    {c.criterion}: {c.detail}' for c in outcome.checks if c.detail]
+    lines += [f'  metrics{f" {name!r}" if name else ""}: ' +
+              ', '.join(f'{key} {value:.3f}' for key, value in values.items())
+              for name, values in outcome.metrics.items()]
     lines.append(f'  result: {"PASS" if outcome.passed else "FAIL"}')
     return lines
 
@@ -57,8 +60,12 @@ def junit(outcomes: Sequence[scenarios.Outcome]) -> ElementTree.ElementTree:
         suite = ElementTree.SubElement(
             root, 'testsuite', name=outcome.scenario.name, tests=str(len(outcome.checks)),
             failures=str(failed), errors='0', time=f'{outcome.wall_time:.3f}')
-        ElementTree.SubElement(ElementTree.SubElement(suite, 'properties'), 'property',
-                               name='mode', value=outcome.mode)
+        properties = ElementTree.SubElement(suite, 'properties')
+        ElementTree.SubElement(properties, 'property', name='mode', value=outcome.mode)
+        for robot, values in outcome.metrics.items():
+            for key, value in values.items():
+                ElementTree.SubElement(properties, 'property', value=f'{value:.6g}',
+                                       name=f'{robot}.{key}' if robot else key)
         for check in outcome.checks:
             name = f'{check.criterion}[{check.robot}]' if check.robot else check.criterion
             case = ElementTree.SubElement(suite, 'testcase', name=name,
