@@ -32,6 +32,8 @@ setup(
             'regress = robodyn_ros.cli.regress:main',
             'plot = robodyn_ros.cli.plot:main',
             'recover = robodyn_ros.cli.recover:main',
+            'scenario = robodyn_ros.cli.scenario:main',
         ],
+        'pytest11': ['robodyn_ros = robodyn_ros.testing.plugin'],
     },
 )
