@@ -1,0 +1,310 @@
+"""
+``view``: the simulation live in Foxglove, served by the Foxglove SDK's WebSocket server.
+
+    view [--ros-args -p host:=127.0.0.1 -p port:=8765 -p view_rate:=10.0]
+
+In the Foxglove app, "Open connection" to ws://127.0.0.1:8765 and import the layout
+config/robodyn.foxglove.json. The view watches the ROS graph (every second) and serves:
+
+- the simulator's topics of the types below as they are (ROS 2 CDR with their message
+  definitions, as foxglove_bridge serves them, so one layout shows a live run and a bag):
+  each topic's newest message at most ``view_rate`` times a second, sent as it arrives;
+  ``map`` and ``/tf_static`` again to every client that subscribes later;
+- ``/scene`` (foxglove.SceneUpdate): every robot (an Odometry topic named ``odom``: ``/odom``,
+  ``/tb0/odom``, ...) as its footprint disc, heading arrow and name at its odometry pose, and
+  its trail;
+- ``/view/tf`` (foxglove.FrameTransforms): ``map -> odom`` as the identity for each odom frame
+  that no /tf message gives a parent (the node's own map -> odom until a teleport in the map
+  frame), so every robot shows in the map frame.
+
+foxglove-sdk is optional (``./robodyn setup`` installs it): without it ``view`` says how to
+install it.
+Exit codes: 0 stopped by a signal, 1 the server cannot listen, 2 bad usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import sys
+import time
+from typing import Any
+
+from robodyn_ros.node.cmdline import init_rclpy, split_ros_args, stop_on_signals
+
+try:
+    import foxglove
+    from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+    from foxglove.messages import (
+        ArrowPrimitive, Color, CylinderPrimitive, FrameTransform, FrameTransforms,
+        LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate,
+        TextPrimitive, Timestamp, Vector3)
+except ImportError:  # optional dependency: main() says how to install it
+    foxglove = None
+
+PROG = 'view'
+INSTALL = 'python3 -m pip install foxglove-sdk==0.30.3'
+#: ROS types served as they are; the topics of the latched ones are resent to late clients.
+FORWARDED = ('nav_msgs/msg/Odometry', 'sensor_msgs/msg/LaserScan', 'nav_msgs/msg/OccupancyGrid',
+             'geometry_msgs/msg/TwistStamped', 'geometry_msgs/msg/PoseStamped',
+             'tf2_msgs/msg/TFMessage')
+LATCHED = ('nav_msgs/msg/OccupancyGrid',)
+#: (name, default, description) of the view's read-only parameters.
+PARAMETERS = (
+    ('host', '127.0.0.1', 'Address the WebSocket server listens on (0.0.0.0: every interface).'),
+    ('port', 8765, 'TCP port of the WebSocket server (0: a free one, printed at start).'),
+    ('view_rate', 10.0, 'Messages per second served of each topic and robot [Hz].'),
+    ('footprint_radius', 0.105, 'Radius [m] of the disc drawn for each robot.'),
+    ('trail_length', 1000, 'Points kept of each robot trail (one per update it moved).'),
+)
+CHUNK = 50  # trail points per scene entity: an update sends the newest chunk only
+PALETTE = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
+           (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5))
+
+
+class _Topic:
+    """A forwarded topic: its SDK channel, its rate gate and its newest message."""
+
+    def __init__(self, name: str, msgtype: str, channel: Any) -> None:
+        self.name, self.msgtype, self.channel = name, msgtype, channel
+        self.latched = msgtype in LATCHED or name.endswith('/tf_static')
+        self.due = 0.0  # [s] monotonic time from which the next message is sent
+        self.kept: dict[bytes, None] = {}  # a latched topic's messages, resent to late clients
+        self.robot: _Robot | None = None
+
+
+class _Robot:
+    """A robot of the scene: its entity id, colour, odom frame and trail."""
+
+    def __init__(self, name: str, index: int) -> None:
+        self.id = name or 'robot'
+        r, g, b = PALETTE[index % len(PALETTE)]
+        self.color = Color(r=r, g=g, b=b, a=1.0)
+        self.disc = Color(r=r, g=g, b=b, a=0.45)
+        self.frame = ''
+        self.stamp = Timestamp(0, 0)
+        self.trail: list[Point3] = []
+        self.last = (math.inf, math.inf)  # (x, y) [m] of the newest trail point
+        self.chunk = 0
+
+
+def gate(due: float, now: float, period: float) -> float | None:
+    """Return the next due time if a message at ``now`` is sent, None if it waits."""
+    if now < due:
+        return None
+    return due + period if now - due < period else now + period
+
+
+class View:
+    """The ROS side: subscriptions, the rate gates, and the scene built from odometry."""
+
+    def __init__(self, node: Any, params: dict[str, Any]) -> None:
+        from rclpy.serialization import deserialize_message
+        self.node, self.params = node, params
+        self.period = 1.0 / params['view_rate']
+        self.deserialize = deserialize_message
+        self.topics: dict[str, _Topic] = {}
+        self.robots: dict[str, _Robot] = {}
+        self.parented: set[str] = set()  # child frames of the /tf messages seen
+        self.map_frame = 'map'
+        self.resend: set[int] = set()  # channel ids a client subscribed to
+        self.scene = SceneUpdateChannel('/scene')
+        self.frames = FrameTransformsChannel('/view/tf')
+        self.classes: dict[str, Any] = {}
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        """SDK thread: a client subscribed; a latched topic is resent at the next tick."""
+        self.resend.add(channel.id)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        """SDK thread: a client unsubscribed (nothing to do)."""
+
+    def message_class(self, msgtype: str) -> Any:
+        """Return the rclpy class of a type (None: its package is not installed)."""
+        if msgtype not in self.classes:
+            package, _, name = msgtype.split('/')
+            try:
+                self.classes[msgtype] = getattr(importlib.import_module(f'{package}.msg'), name)
+            except (ImportError, AttributeError):
+                self.classes[msgtype] = None
+        return self.classes[msgtype]
+
+    def poll_graph(self) -> None:
+        """Subscribe to every new topic of a forwarded type."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from robodyn_ros.bag.typestore import TYPESTORE
+        for name, types in sorted(self.node.get_topic_names_and_types()):
+            msgtype = next((t for t in types if t in FORWARDED), None)
+            cls = self.message_class(msgtype) if msgtype else None
+            if name in self.topics or cls is None:
+                continue
+            definition, _ = TYPESTORE.generate_msgdef(msgtype, ros_version=2)
+            schema = foxglove.Schema(name=msgtype, encoding='ros2msg', data=definition.encode())
+            topic = _Topic(name, msgtype, foxglove.Channel(name, schema=schema,
+                                                           message_encoding='cdr'))
+            if msgtype == 'nav_msgs/msg/Odometry' and name.rsplit('/', 1)[-1] == 'odom':
+                robot = name[1:-len('odom')].strip('/')
+                topic.robot = self.robots[robot] = _Robot(robot, len(self.robots))
+            qos = QoSProfile(depth=1 if not topic.latched else 10)
+            if topic.latched:
+                qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+            else:  # the newest message is all the view sends: never slow the node down
+                qos.reliability = ReliabilityPolicy.BEST_EFFORT
+            self.topics[name] = topic
+            self.node.create_subscription(cls, name, lambda data, t=topic: self.receive(t, data),
+                                          qos, raw=True)
+
+    def receive(self, topic: _Topic, data: bytes) -> None:
+        """Send a message on its channel if its gate is open; a robot's odometry to the scene."""
+        if topic.latched:
+            topic.kept[data] = None
+            topic.channel.log(data)
+            if topic.msgtype in LATCHED:
+                self.map_frame = self.deserialize(data, self.message_class(LATCHED[0])) \
+                    .header.frame_id or self.map_frame
+            else:
+                self.note_parents(topic, data)
+            return
+        due = gate(topic.due, time.monotonic(), self.period)
+        if due is None:
+            return
+        topic.due = due
+        if topic.channel.has_sinks():
+            topic.channel.log(data)
+        if topic.robot is not None:
+            self.update_robot(topic.robot, data)
+        elif topic.msgtype == 'tf2_msgs/msg/TFMessage':
+            self.note_parents(topic, data)
+
+    def note_parents(self, topic: _Topic, data: bytes) -> None:
+        """Remember which frames a /tf message gives a parent."""
+        message = self.deserialize(data, self.message_class(topic.msgtype))
+        self.parented.update(t.child_frame_id.lstrip('/') for t in message.transforms)
+
+    def update_robot(self, robot: _Robot, data: bytes) -> None:
+        """Send a robot's pose, footprint and newest trail chunk as one scene update."""
+        odom = self.deserialize(data, self.message_class('nav_msgs/msg/Odometry'))
+        robot.frame = odom.header.frame_id
+        robot.stamp = Timestamp(odom.header.stamp.sec, odom.header.stamp.nanosec)
+        if not self.scene.has_sinks():
+            return
+        p, q = odom.pose.pose.position, odom.pose.pose.orientation
+        pose = Pose(position=Vector3(x=p.x, y=p.y, z=p.z),
+                    orientation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))
+        radius = self.params['footprint_radius']
+        body = SceneEntity(
+            timestamp=robot.stamp, frame_id=robot.frame, id=robot.id,
+            arrows=[ArrowPrimitive(pose=pose, shaft_length=radius, shaft_diameter=radius / 4,
+                                   head_length=radius / 2, head_diameter=radius / 2,
+                                   color=robot.color)],
+            cylinders=[CylinderPrimitive(pose=pose, size=Vector3(x=2 * radius, y=2 * radius,
+                                                                 z=0.02),
+                                         bottom_scale=1.0, top_scale=1.0, color=robot.disc)],
+            texts=[TextPrimitive(pose=Pose(position=Vector3(x=p.x, y=p.y, z=p.z + 2 * radius)),
+                                 billboard=True, font_size=14.0, scale_invariant=True,
+                                 text=robot.id, color=robot.color)])
+        deletions = []
+        if math.hypot(p.x - robot.last[0], p.y - robot.last[1]) > 1e-3:
+            robot.last = (p.x, p.y)
+            if len(robot.trail) == CHUNK:  # the chunk stays drawn; a new one starts at its end
+                robot.trail, robot.chunk = [robot.trail[-1]], robot.chunk + 1
+                old = robot.chunk - max(1, self.params['trail_length'] // CHUNK)
+                if old >= 0:
+                    deletions.append(SceneEntityDeletion(id=f'{robot.id}/trail/{old}'))
+            robot.trail.append(Point3(x=p.x, y=p.y, z=p.z))
+        line = SceneEntity(timestamp=robot.stamp, frame_id=robot.frame,
+                           id=f'{robot.id}/trail/{robot.chunk}',
+                           lines=[LinePrimitive(thickness=0.02, points=robot.trail,
+                                                color=robot.color)])
+        self.scene.log(SceneUpdate(deletions=deletions, entities=[body, line]))
+
+    def tick(self) -> None:
+        """Resend latched topics to new subscribers; map -> odom for unparented odom frames."""
+        for topic in self.topics.values():
+            if topic.latched and topic.channel.id() in self.resend:
+                self.resend.discard(topic.channel.id())
+                for data in topic.kept:
+                    topic.channel.log(data)
+        identity = [FrameTransform(timestamp=robot.stamp, parent_frame_id=self.map_frame,
+                                   child_frame_id=robot.frame, translation=Vector3(),
+                                   rotation=Quaternion(w=1.0))
+                    for robot in self.robots.values()
+                    if robot.frame and robot.frame.lstrip('/') not in self.parented
+                    and robot.frame != self.map_frame]
+        if identity and self.frames.has_sinks():
+            self.frames.log(FrameTransforms(transforms=identity))
+
+
+def read_parameters(node: Any) -> dict[str, Any]:
+    """Declare the view's parameters; return their values (ValueError naming a bad one)."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.exceptions import InvalidParameterTypeException
+    try:
+        values = {name: node.declare_parameter(
+            name, default, ParameterDescriptor(description=text, read_only=True)).value
+            for name, default, text in PARAMETERS}
+    except InvalidParameterTypeException as err:
+        raise ValueError(str(err)) from None
+    if not 0 <= values['port'] <= 65535:
+        raise ValueError(f"parameter 'port': {values['port']} is not in 0..65535")
+    for name in ('view_rate', 'footprint_radius'):
+        if not (math.isfinite(values[name]) and values[name] > 0.0):
+            raise ValueError(f"parameter '{name}': {values[name]} must be finite and > 0")
+    if values['trail_length'] < 2:
+        raise ValueError(f"parameter 'trail_length': {values['trail_length']} must be >= 2")
+    return values
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: ``view [--ros-args ...]``."""
+    stop = stop_on_signals()
+    argv, ros_args = split_ros_args(list(sys.argv[1:] if args is None else args))
+    argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip(),
+                            epilog='Parameters: ' + ', '.join(p[0] for p in PARAMETERS)
+                            ).parse_args(argv)
+    if foxglove is None:
+        print(f'{PROG}: error: the Foxglove SDK is not installed; install it with: {INSTALL}',
+              file=sys.stderr)
+        return 2
+    reason = init_rclpy([PROG] + ros_args)
+    if reason is not None:
+        print(f'{PROG}: error: invalid --ros-args: {reason}', file=sys.stderr)
+        return 2
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    node = rclpy.create_node('robodyn_view')
+    executor = SingleThreadedExecutor()
+    server = None
+    try:
+        params = read_parameters(node)
+        view = View(node, params)
+        try:
+            server = foxglove.start_server(name='robodyn_ros', host=params['host'],
+                                           port=params['port'], server_listener=view)
+        except RuntimeError as err:
+            print(f"{PROG}: error: cannot listen on {params['host']}:{params['port']}: {err}",
+                  file=sys.stderr)
+            return 1
+        print(f"{PROG}: serving ws://{params['host']}:{server.port} (open it in Foxglove; "
+              'layout config/robodyn.foxglove.json)', file=sys.stderr, flush=True)
+        executor.add_node(node)
+        node.create_timer(view.period, view.tick)
+        node.create_timer(1.0, view.poll_graph)
+        view.poll_graph()
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except ValueError as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return 2
+    finally:
+        if server is not None:
+            server.stop()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
