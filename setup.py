@@ -22,6 +22,7 @@ CONSOLE_SCRIPTS = [
     'regress = robodyn_ros.cli.regress:main',
     'plot = robodyn_ros.cli.plot:main',
     'recover = robodyn_ros.cli.recover:main',
+    'view = robodyn_ros.cli.view:main',
 ]
 
 
@@ -56,7 +57,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.pgm')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.pgm')
+         + glob('config/*.rviz') + glob('config/*.json')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
