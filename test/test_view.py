@@ -8,6 +8,7 @@ id, log time, payload). The scene's protobuf is read by a wire-format reader wri
 the field numbers of the published foxglove schemas; the forwarded ROS messages by rclpy.
 """
 
+import contextlib
 import json
 import re
 import struct
@@ -73,12 +74,17 @@ def scene_poses(payload):
     return poses
 
 
+def connect(clients, port, **options):
+    """Open a connection in the ExitStack ``clients`` (closed without waiting for the view)."""
+    return clients.enter_context(websockets_sync.connect(
+        f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL], close_timeout=0.1, **options))
+
+
 class Client:
     """A Foxglove WebSocket client: the advertised channels, subscriptions, message frames."""
 
-    def __init__(self, port, **options):
-        self.ws = websockets_sync.connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL],
-                                          **options)
+    def __init__(self, clients, port, **options):
+        self.ws = connect(clients, port, **options)
         self.channels = {}  # topic -> advertised channel
         self.topics = {}  # subscription id -> topic
         self.received = {}  # topic -> [payload]
@@ -111,31 +117,31 @@ class Client:
 
 @pytest.fixture(scope='module')
 def scene(tmp_path_factory):
-    """The node in the room, the view beside it on a free port: (probe, port, view)."""
+    """The node in the room, the view beside it on a free port: (probe, port, view, clients)."""
     map_yaml = scenes.write_room_map(tmp_path_factory.mktemp('room'))
-    with rosproc.sim_session({'map': map_yaml, 'cmd_vel_timeout': 0.0}) as (_, probe), \
+    with contextlib.ExitStack() as clients, rosproc.sim_session({'map': map_yaml, 'cmd_vel_timeout': 0.0}) as (_, probe), \
             rosproc.RosProcess(probe.context.get_domain_id(), rosproc.exe_path('view'),
                                params={'port': 0}) as view:
         view.wait_for_output('serving ws://')
         port = int(re.search(r'serving ws://127\.0\.0\.1:(\d+)', view.output()).group(1))
-        yield probe, port, view
+        yield probe, port, view, clients
 
 
 def test_view_serves_the_run_to_every_client(scene):
-    probe, port, view = scene
-    client = Client(port)
+    probe, port, view, clients = scene
+    client = Client(clients, port)
     client.read(rosproc.DEADLINE, lambda: {'/odom', '/scan', '/map', '/scene', '/tf'}
                <= set(client.channels))
     assert client.channels['/odom']['schemaEncoding'] == 'ros2msg'
     assert client.channels['/scene']['schemaName'] == 'foxglove.SceneUpdate'
     client.subscribe('/odom', '/scan', '/map', '/scene')
-    others = [Client(port) for _ in range(4)]  # 5 clients at once
-    garbage = websockets_sync.connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL])
+    others = [Client(clients, port) for _ in range(4)]  # 5 clients at once
+    garbage = connect(clients, port)
     for frame in (b'\x02\xff\x00', '{not json', json.dumps({'op': 'subscribe'}),
                   json.dumps({'op': 'subscribe', 'subscriptions': [{'id': 0, 'channelId': 9999}]}),
                   json.dumps({'op': 'nonsense'})):
         garbage.send(frame)
-    stuck = Client(port, max_queue=1)  # subscribes to everything, then never reads
+    stuck = Client(clients, port, max_queue=1)  # subscribes to everything, then never reads
     stuck.read(rosproc.DEADLINE, lambda: '/scan' in stuck.channels)
     stuck.subscribe(*stuck.channels)
     for other in others:
@@ -174,12 +180,10 @@ def test_view_serves_the_run_to_every_client(scene):
     for other in others:
         assert any(scene_poses(p) for p in other.received['/scene'])
 
-    late = Client(port)  # after the map was published: it still gets it
+    late = Client(clients, port)  # after the map was published: it still gets it
     late.read(rosproc.DEADLINE, lambda: '/map' in late.channels)
     late.subscribe('/map')
     late.read(rosproc.DEADLINE, lambda: '/map' in late.received)
     assert late.received['/map'][0] == client.received['/map'][0]
     assert view.returncode is None, view.output()
-    for ws in [client.ws, garbage, stuck.ws, late.ws] + [o.ws for o in others]:
-        ws.close()
     assert view.stop() == 0, view.output()
