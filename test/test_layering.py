@@ -11,6 +11,7 @@ Import layering, read from the source with ast (see doc/ARCHITECTURE.md).
 - ``robodyn_ros.cdr_patch`` (the sentinel-patching template node and bag output share) is the
   one module outside the layers that bag and node may import; it imports the standard library
   only.
+- foxglove (the optional Foxglove SDK) is imported by cli/view.py only.
 - Importing robodyn_ros.core in a fresh interpreter loads no ROS or bag module, and no scipy.
 """
 
@@ -159,6 +160,13 @@ def test_only_bag_imports_rosbags():
             if name.split('.')[0] == 'rosbags':
                 bad.append(f'{path.relative_to(PACKAGE.parent)}:{line}: {name}')
     assert not bad, 'only robodyn_ros/bag may import rosbags:\n' + '\n'.join(bad)
+
+
+def test_only_the_view_imports_foxglove():
+    """The Foxglove SDK is the live view's optional dependency: no other module loads it."""
+    users = sorted(str(path.relative_to(PACKAGE.parent)) for path in PACKAGE.rglob('*.py')
+                   if any(name.split('.')[0] == 'foxglove' for name, _ in imports_of(path)))
+    assert users == ['robodyn_ros/cli/view.py']
 
 
 def test_the_checker_sees_forbidden_imports(tmp_path, monkeypatch):

@@ -27,7 +27,7 @@ from rosproc import allocate_domain, Probe, ros_env
 from signal_trials import mask_blocks_stop_signals, SIGNALS, startup_masks, startup_signals
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
-EXECUTABLES = ('sim_node', 'drive', 'record', 'replay', 'regress', 'plot')
+EXECUTABLES = ('sim_node', 'drive', 'record', 'replay', 'regress', 'plot', 'view')
 
 
 def package_files() -> list[str]:
@@ -114,9 +114,10 @@ TEST_IMPORTS = {
     'PIL': 'python3-pil', 'matplotlib': 'python3-matplotlib', 'numpy': 'python3-numpy',
     'pytest': 'python3-pytest',
     'rosbags': 'python3-rosbags', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
-    'mcap': None, 'mcap_ros2': None,
+    'websockets': 'python3-websockets',
+    'mcap': None, 'mcap_ros2': None, 'foxglove': None,
 }
-PIP_NAMES = {'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support'}
+PIP_NAMES = {'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support', 'foxglove': 'foxglove-sdk'}
 
 
 def _test_imports() -> set[str]:
@@ -189,6 +190,8 @@ def test_colcon_install_layout(workspace):
     assert {p.name for p in (share / 'config').glob('*.yaml')} >= {
         'diff_drive.yaml', 'unicycle.yaml', 'bicycle.yaml'}
     assert (share / 'launch' / 'sim.launch.py').is_file()
+    assert (share / 'config' / 'robodyn.rviz').is_file()
+    assert (share / 'config' / 'robodyn.foxglove.json').is_file()
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
             / 'robodyn_ros').is_file()
 

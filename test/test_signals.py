@@ -92,7 +92,7 @@ def test_installed_launchers_block_the_stop_signals_only():
     for exe in ('sim_node', 'drive', 'record'):
         first = pathlib.Path(exe_path(exe)).read_text().split('\n', 1)[0]
         assert first.startswith('#!/usr/bin/env -S --block-signal=INT,TERM,HUP '), first
-    for exe in ('replay', 'regress', 'plot', 'recover'):
+    for exe in ('replay', 'regress', 'plot', 'recover', 'view'):
         first = pathlib.Path(exe_path(exe)).read_text().split('\n', 1)[0]
         assert '--block-signal' not in first and first.startswith('#!'), first
 

@@ -3,8 +3,10 @@
 
     plot BAG -o out.png [--params-file config/x.yaml] [--command cmd_vel]
 
-Four panels: the XY path (recorded and replayed), heading and speed against time, and the
-position and heading error against time with both tolerances. A bag of commands without
+Four panels: the scene (the map, every robot's trail, footprint and newest laser scan, at
+the end of the run or ``--at`` seconds into it) with the recorded and replayed paths, heading
+and speed against time, and the position and heading error against time with both
+tolerances. A bag of commands without
 odometry draws the replayed trajectory alone; a bag without a command topic (such as the
 output of ``replay -o``) draws its odometry against its own twist (``--odometry-only``). A
 fleet bag draws every robot (or those of ``--robot NAME``) in one figure: every path, and each
@@ -20,14 +22,19 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 import sys
+from typing import Any
+
+import math
 
 import matplotlib
 import numpy as np
 
 from robodyn_ros.bag.compare import compare, errors
 from robodyn_ros.bag.errors import TopicNotFoundError
+from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.replay import ReplayResult
-from robodyn_ros.bag.topics import relative_name
+from robodyn_ros.bag.scans import load_scans
+from robodyn_ros.bag.topics import find, relative_name
 from robodyn_ros.cli.common import (
     add_replay_arguments, CliError, EXIT_FAIL, EXIT_OK, RobotReplay, run_main, run_replays)
 
@@ -44,7 +51,91 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('-o', '--output', required=True, metavar='PNG',
                         help='image to write (format from the suffix: png, svg, pdf)')
     parser.add_argument('--dpi', type=int, default=110)
+    parser.add_argument('--at', type=float, metavar='SECONDS',
+                        help='draw the scene at this time into the run (default: its end)')
     return parser
+
+
+OCCUPANCY_GRID = 'nav_msgs/msg/OccupancyGrid'
+
+
+def bag_map(reader: BagReader) -> tuple[np.ndarray, float, tuple] | None:
+    """Return the bag's last recorded map as (cell values, resolution, origin), or None."""
+    info = find(reader, 'map')
+    if info is None or info.msgtype != OCCUPANCY_GRID:
+        return None
+    data = None
+    for _, _, data in reader.messages([info.name]):
+        pass
+    msg = reader.decode(OCCUPANCY_GRID, data)
+    q = msg.info.origin.orientation
+    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    values = np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+    origin = (msg.info.origin.position.x, msg.info.origin.position.y, yaw)
+    return values, float(msg.info.resolution), origin
+
+
+def load_scene(path: str, runs: Sequence[RobotReplay]) -> tuple[Any, dict[str, Any]]:
+    """Return the map (a replay's grid, else the bag's ``map``) and each robot's scans."""
+    with BagReader(path) as reader:
+        grid = next((run.grid for run in runs if run.grid is not None), None)
+        if grid is not None:
+            values = np.where(grid.occupied, 100, 0).astype(np.int8)
+            if grid.unknown is not None:
+                values[grid.unknown] = -1
+            grid = values, grid.resolution, tuple(grid.origin)
+        else:
+            grid = bag_map(reader)
+        return grid, {run.robot: load_scans(reader, run.robot) for run in runs}
+
+
+def draw_scene(ax: plt.Axes, runs: Sequence[RobotReplay], scene: tuple[Any, dict[str, Any]],
+               at: float | None) -> None:
+    """Draw the map, then each robot's trail, footprint and newest scan at ``at`` [s]."""
+    grid, scans = scene
+    if grid is not None:
+        values, resolution, (x0, y0, yaw) = grid
+        shade = np.where(values < 0, 0.5, values / 100.0)  # unknown grey, occupied black
+        image = ax.imshow(shade, cmap='Greys', vmin=0.0, vmax=1.0, origin='lower',
+                          extent=(x0, x0 + values.shape[1] * resolution, y0,
+                                  y0 + values.shape[0] * resolution), zorder=0)
+        image.set_transform(matplotlib.transforms.Affine2D().rotate_around(x0, y0, yaw)
+                            + ax.transData)
+    for k, run in enumerate(runs):
+        result, color = run.result, f'C{k % 10}'
+        if not len(result.t_ns):
+            continue
+        pose = (result.truth if result.truth is not None else result.pose)[:, :3]
+        end = len(pose) if at is None else int(np.searchsorted(result.t, at, 'right'))
+        end = max(end, 1)
+        x, y, theta = pose[end - 1]
+        ax.plot(pose[:end, 0], pose[:end, 1], color=color, lw=1.5, alpha=0.8)
+        radius = result.spec.footprint_radius or 0.1
+        ax.add_patch(matplotlib.patches.Circle((x, y), radius, color=color, alpha=0.35,
+                                               zorder=3))
+        ax.arrow(x, y, radius * math.cos(theta), radius * math.sin(theta), color=color,
+                 width=radius / 8, length_includes_head=True, zorder=4)
+        recorded = scans.get(run.robot)
+        if recorded is not None and len(recorded.stamps):
+            newest = int(np.searchsorted(recorded.stamps, result.t_ns[end - 1], 'right')) - 1
+            if newest >= 0:
+                _draw_scan(ax, recorded.messages[newest], pose, result.t_ns,
+                           recorded.stamps[newest], run, color)
+
+
+def _draw_scan(ax: plt.Axes, msg: Any, pose: np.ndarray, t_ns: np.ndarray, stamp: int,
+               run: RobotReplay, color: str) -> None:
+    """Draw one scan's returns in the map frame, from the robot's pose at its stamp."""
+    laser = run.config.world.laser if run.config is not None else None
+    mx, my, myaw = laser.mount if laser is not None else (0.0, 0.0, 0.0)
+    x, y, theta = pose[min(int(np.searchsorted(t_ns, stamp)), len(pose) - 1)]
+    ranges = np.asarray(msg.ranges, dtype=float)
+    angles = theta + myaw + msg.angle_min + msg.angle_increment * np.arange(len(ranges))
+    seen = np.isfinite(ranges) & (ranges >= msg.range_min) & (ranges <= msg.range_max)
+    sx = x + mx * math.cos(theta) - my * math.sin(theta)
+    sy = y + mx * math.sin(theta) + my * math.cos(theta)
+    ax.scatter(sx + ranges[seen] * np.cos(angles[seen]), sy + ranges[seen] * np.sin(angles[seen]),
+               s=3, color=color, marker='.', zorder=2)
 
 
 def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str) -> None:
@@ -233,6 +324,11 @@ def main(argv: list[str] | None = None) -> int:
             title = (f'{args.bag}: {what} replayed through {result.spec.model} '
                      f'({result.spec.method}, {1.0 / result.dt:g} Hz)')
             fig = draw(result, title)
+        scene = fig.axes[0]
+        draw_scene(scene, runs, load_scene(args.bag, runs), args.at)
+        when = 'the end' if args.at is None else f't = {args.at:g} s'
+        scene.set_title(f'scene at {when}: map, trails, footprints, scans (thick: recorded, '
+                        'dashed: replayed)', fontsize='medium')
         try:
             fig.savefig(args.output, dpi=args.dpi)
         except (OSError, ValueError) as err:
