@@ -88,6 +88,7 @@ class Client:
         self.channels = {}  # topic -> advertised channel
         self.topics = {}  # subscription id -> topic
         self.received = {}  # topic -> [payload]
+        self.arrived = {}  # topic -> [wall-clock time [s] of each payload's arrival]
 
     def read(self, seconds, until=None):
         """Take frames for up to ``seconds`` (or until ``until()`` holds)."""
@@ -104,6 +105,7 @@ class Client:
             elif frame[0] == 1:  # MessageData
                 (sub,) = struct.unpack_from('<I', frame, 1)
                 self.received.setdefault(self.topics[sub], []).append(frame[13:])
+                self.arrived.setdefault(self.topics[sub], []).append(time.time())
 
     def subscribe(self, *topics):
         """Subscribe to the named channels."""
