@@ -12,7 +12,8 @@ config/robodyn.foxglove.json. The view watches the ROS graph (every second) and 
   ``map`` and ``/tf_static`` again to every client that subscribes later;
 - ``/scene`` (foxglove.SceneUpdate): every robot (an Odometry topic named ``odom``: ``/odom``,
   ``/tb0/odom``, ...) as its footprint disc, heading arrow and name at its odometry pose, and
-  its trail;
+  its trail; the pose comes with the node's /tf (odom -> base, the same values as odom) where
+  it publishes one, so a fleet's scene costs one message per update;
 - ``/view/tf`` (foxglove.FrameTransforms): ``map -> odom`` as the identity for each odom frame
   that no /tf message gives a parent (the node's own map -> odom until a teleport in the map
   frame), so every robot shows in the map frame.
@@ -50,6 +51,7 @@ FORWARDED = ('nav_msgs/msg/Odometry', 'sensor_msgs/msg/LaserScan', 'nav_msgs/msg
              'geometry_msgs/msg/TwistStamped', 'geometry_msgs/msg/PoseStamped',
              'tf2_msgs/msg/TFMessage')
 LATCHED = ('nav_msgs/msg/OccupancyGrid',)
+ODOMETRY, TF = 'nav_msgs/msg/Odometry', 'tf2_msgs/msg/TFMessage'
 #: (name, default, description) of the view's read-only parameters.
 PARAMETERS = (
     ('host', '127.0.0.1', 'Address the WebSocket server listens on (0.0.0.0: every interface).'),
@@ -64,25 +66,28 @@ PALETTE = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15
 
 
 class _Topic:
-    """A forwarded topic: its SDK channel, its rate gate and its newest message."""
+    """A forwarded topic: its SDK channel, ROS subscription, rate gate and latched messages."""
 
     def __init__(self, name: str, msgtype: str, channel: Any) -> None:
         self.name, self.msgtype, self.channel = name, msgtype, channel
         self.latched = msgtype in LATCHED or name.endswith('/tf_static')
+        self.tf = msgtype == TF and not self.latched
+        self.subscription: Any = None
         self.due = 0.0  # [s] monotonic time from which the next message is sent
         self.kept: dict[bytes, None] = {}  # a latched topic's messages, resent to late clients
         self.robot: _Robot | None = None
 
 
 class _Robot:
-    """A robot of the scene: its entity id, colour, odom frame and trail."""
+    """A robot of the scene: its entity id, colour, frames and trail."""
 
     def __init__(self, name: str, index: int) -> None:
         self.id = name or 'robot'
         r, g, b = PALETTE[index % len(PALETTE)]
         self.color = Color(r=r, g=g, b=b, a=1.0)
         self.disc = Color(r=r, g=g, b=b, a=0.45)
-        self.frame = ''
+        self.frame = ''  # odom frame ('' until its first odometry message)
+        self.via_tf = False  # its pose comes with /tf (odom -> base), not from odom
         self.stamp = Timestamp(0, 0)
         self.trail: list[Point3] = []
         self.last = (math.inf, math.inf)  # (x, y) [m] of the newest trail point
@@ -97,28 +102,39 @@ def gate(due: float, now: float, period: float) -> float | None:
 
 
 class View:
-    """The ROS side: subscriptions, the rate gates, and the scene built from odometry."""
+    """
+    The ROS side: subscriptions, rate gates, and the scene.
+
+    A topic is subscribed while a client subscribes to its channel, and always where the view
+    itself needs it: latched topics, /tf, and a robot's odometry until its frames are known
+    and while its pose does not come with /tf.
+    """
 
     def __init__(self, node: Any, params: dict[str, Any]) -> None:
+        """Take the node to subscribe with and the parameter values."""
         from rclpy.serialization import deserialize_message
         self.node, self.params = node, params
         self.period = 1.0 / params['view_rate']
         self.deserialize = deserialize_message
         self.topics: dict[str, _Topic] = {}
-        self.robots: dict[str, _Robot] = {}
+        self.robots: dict[tuple[str, str], _Robot] = {}  # (odom frame, base frame) -> robot
+        self.robot_count = 0
         self.parented: set[str] = set()  # child frames of the /tf messages seen
         self.map_frame = 'map'
-        self.resend: set[int] = set()  # channel ids a client subscribed to
+        self.clients: dict[int, int] = {}  # channel id -> subscribed clients (SDK thread)
+        self.resend: set[int] = set()  # latched channels a client subscribed to
         self.scene = SceneUpdateChannel('/scene')
         self.frames = FrameTransformsChannel('/view/tf')
         self.classes: dict[str, Any] = {}
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        """SDK thread: a client subscribed; a latched topic is resent at the next tick."""
+        """SDK thread: a client subscribed; the next tick subscribes / resends."""
+        self.clients[channel.id] = self.clients.get(channel.id, 0) + 1
         self.resend.add(channel.id)
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
-        """SDK thread: a client unsubscribed (nothing to do)."""
+        """SDK thread: a client unsubscribed or left."""
+        self.clients[channel.id] = max(0, self.clients.get(channel.id, 0) - 1)
 
     def message_class(self, msgtype: str) -> Any:
         """Return the rclpy class of a type (None: its package is not installed)."""
@@ -131,32 +147,46 @@ class View:
         return self.classes[msgtype]
 
     def poll_graph(self) -> None:
-        """Subscribe to every new topic of a forwarded type."""
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        """Make a channel for every new topic of a forwarded type."""
         from robodyn_ros.bag.typestore import TYPESTORE
         for name, types in sorted(self.node.get_topic_names_and_types()):
             msgtype = next((t for t in types if t in FORWARDED), None)
-            cls = self.message_class(msgtype) if msgtype else None
-            if name in self.topics or cls is None:
+            if name in self.topics or msgtype is None or self.message_class(msgtype) is None:
                 continue
             definition, _ = TYPESTORE.generate_msgdef(msgtype, ros_version=2)
             schema = foxglove.Schema(name=msgtype, encoding='ros2msg', data=definition.encode())
             topic = _Topic(name, msgtype, foxglove.Channel(name, schema=schema,
                                                            message_encoding='cdr'))
-            if msgtype == 'nav_msgs/msg/Odometry' and name.rsplit('/', 1)[-1] == 'odom':
-                robot = name[1:-len('odom')].strip('/')
-                topic.robot = self.robots[robot] = _Robot(robot, len(self.robots))
-            qos = QoSProfile(depth=1 if not topic.latched else 10)
+            if msgtype == ODOMETRY and name.rsplit('/', 1)[-1] == 'odom':
+                topic.robot = _Robot(name[1:-len('odom')].strip('/'), self.robot_count)
+                self.robot_count += 1
+            self.topics[name] = topic
+        self.update_subscriptions()
+
+    def update_subscriptions(self) -> None:
+        """Subscribe to the topics wanted now; drop the others."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        for topic in self.topics.values():
+            robot = topic.robot
+            wanted = (topic.latched or topic.tf or self.clients.get(topic.channel.id(), 0) > 0
+                      or (robot is not None and not robot.via_tf))
+            if wanted == (topic.subscription is not None):
+                continue
+            if not wanted:
+                self.node.destroy_subscription(topic.subscription)
+                topic.subscription = None
+                continue
+            qos = QoSProfile(depth=10 if topic.latched else 1)
             if topic.latched:
                 qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
             else:  # the newest message is all the view sends: never slow the node down
                 qos.reliability = ReliabilityPolicy.BEST_EFFORT
-            self.topics[name] = topic
-            self.node.create_subscription(cls, name, lambda data, t=topic: self.receive(t, data),
-                                          qos, raw=True)
+            topic.subscription = self.node.create_subscription(
+                self.message_class(topic.msgtype), topic.name,
+                lambda data, t=topic: self.receive(t, data), qos, raw=True)
 
     def receive(self, topic: _Topic, data: bytes) -> None:
-        """Send a message on its channel if its gate is open; a robot's odometry to the scene."""
+        """Send a message on its channel if its gate is open; poses to the scene."""
         if topic.latched:
             topic.kept[data] = None
             topic.channel.log(data)
@@ -164,7 +194,7 @@ class View:
                 self.map_frame = self.deserialize(data, self.message_class(LATCHED[0])) \
                     .header.frame_id or self.map_frame
             else:
-                self.note_parents(topic, data)
+                self.from_tf(topic, data)
             return
         due = gate(topic.due, time.monotonic(), self.period)
         if due is None:
@@ -172,55 +202,68 @@ class View:
         topic.due = due
         if topic.channel.has_sinks():
             topic.channel.log(data)
-        if topic.robot is not None:
-            self.update_robot(topic.robot, data)
-        elif topic.msgtype == 'tf2_msgs/msg/TFMessage':
-            self.note_parents(topic, data)
+        robot = topic.robot
+        if robot is not None and not robot.via_tf:
+            odom = self.deserialize(data, self.message_class(ODOMETRY))
+            if not robot.frame:
+                robot.frame = odom.header.frame_id
+                self.robots[robot.frame.lstrip('/'), odom.child_frame_id.lstrip('/')] = robot
+            pose = odom.pose.pose
+            self.send_scene([(robot, odom.header.stamp, pose.position, pose.orientation)])
+        elif topic.tf:
+            self.from_tf(topic, data)
 
-    def note_parents(self, topic: _Topic, data: bytes) -> None:
-        """Remember which frames a /tf message gives a parent."""
-        message = self.deserialize(data, self.message_class(topic.msgtype))
-        self.parented.update(t.child_frame_id.lstrip('/') for t in message.transforms)
+    def from_tf(self, topic: _Topic, data: bytes) -> None:
+        """Note which frames a /tf message gives a parent; send the robots' poses in it."""
+        poses = []
+        for t in self.deserialize(data, self.message_class(topic.msgtype)).transforms:
+            child = t.child_frame_id.lstrip('/')
+            self.parented.add(child)
+            robot = self.robots.get((t.header.frame_id.lstrip('/'), child))
+            if robot is not None and not topic.latched:
+                robot.via_tf = True
+                poses.append((robot, t.header.stamp, t.transform.translation,
+                              t.transform.rotation))
+        self.send_scene(poses)
 
-    def update_robot(self, robot: _Robot, data: bytes) -> None:
-        """Send a robot's pose, footprint and newest trail chunk as one scene update."""
-        odom = self.deserialize(data, self.message_class('nav_msgs/msg/Odometry'))
-        robot.frame = odom.header.frame_id
-        robot.stamp = Timestamp(odom.header.stamp.sec, odom.header.stamp.nanosec)
-        if not self.scene.has_sinks():
+    def send_scene(self, poses: list[tuple[_Robot, Any, Any, Any]]) -> None:
+        """Send each robot's footprint, heading, name and newest trail chunk in one update."""
+        if not poses or not self.scene.has_sinks():
             return
-        p, q = odom.pose.pose.position, odom.pose.pose.orientation
-        pose = Pose(position=Vector3(x=p.x, y=p.y, z=p.z),
-                    orientation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))
         radius = self.params['footprint_radius']
-        body = SceneEntity(
-            timestamp=robot.stamp, frame_id=robot.frame, id=robot.id,
-            arrows=[ArrowPrimitive(pose=pose, shaft_length=radius, shaft_diameter=radius / 4,
-                                   head_length=radius / 2, head_diameter=radius / 2,
-                                   color=robot.color)],
-            cylinders=[CylinderPrimitive(pose=pose, size=Vector3(x=2 * radius, y=2 * radius,
-                                                                 z=0.02),
-                                         bottom_scale=1.0, top_scale=1.0, color=robot.disc)],
-            texts=[TextPrimitive(pose=Pose(position=Vector3(x=p.x, y=p.y, z=p.z + 2 * radius)),
-                                 billboard=True, font_size=14.0, scale_invariant=True,
-                                 text=robot.id, color=robot.color)])
-        deletions = []
-        if math.hypot(p.x - robot.last[0], p.y - robot.last[1]) > 1e-3:
-            robot.last = (p.x, p.y)
-            if len(robot.trail) == CHUNK:  # the chunk stays drawn; a new one starts at its end
-                robot.trail, robot.chunk = [robot.trail[-1]], robot.chunk + 1
-                old = robot.chunk - max(1, self.params['trail_length'] // CHUNK)
-                if old >= 0:
-                    deletions.append(SceneEntityDeletion(id=f'{robot.id}/trail/{old}'))
-            robot.trail.append(Point3(x=p.x, y=p.y, z=p.z))
-        line = SceneEntity(timestamp=robot.stamp, frame_id=robot.frame,
-                           id=f'{robot.id}/trail/{robot.chunk}',
-                           lines=[LinePrimitive(thickness=0.02, points=robot.trail,
-                                                color=robot.color)])
-        self.scene.log(SceneUpdate(deletions=deletions, entities=[body, line]))
+        entities, deletions = [], []
+        for robot, stamp, p, q in poses:  # ROS stamp, position and orientation
+            robot.stamp = Timestamp(stamp.sec, stamp.nanosec)
+            pose = Pose(position=Vector3(x=p.x, y=p.y, z=p.z),
+                        orientation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))
+            entities.append(SceneEntity(
+                timestamp=robot.stamp, frame_id=robot.frame, id=robot.id,
+                arrows=[ArrowPrimitive(pose=pose, shaft_length=radius,
+                                       shaft_diameter=radius / 4, head_length=radius / 2,
+                                       head_diameter=radius / 2, color=robot.color)],
+                cylinders=[CylinderPrimitive(pose=pose, size=Vector3(x=2 * radius,
+                                                                     y=2 * radius, z=0.02),
+                                             bottom_scale=1.0, top_scale=1.0, color=robot.disc)],
+                texts=[TextPrimitive(pose=Pose(position=Vector3(x=p.x, y=p.y,
+                                                                z=p.z + 2 * radius)),
+                                     billboard=True, font_size=14.0, scale_invariant=True,
+                                     text=robot.id, color=robot.color)]))
+            if math.hypot(p.x - robot.last[0], p.y - robot.last[1]) > 1e-3:
+                robot.last = (p.x, p.y)
+                if len(robot.trail) == CHUNK:  # the chunk stays drawn; a new one starts
+                    robot.trail, robot.chunk = [robot.trail[-1]], robot.chunk + 1
+                    old = robot.chunk - max(1, self.params['trail_length'] // CHUNK)
+                    if old >= 0:
+                        deletions.append(SceneEntityDeletion(id=f'{robot.id}/trail/{old}'))
+                robot.trail.append(Point3(x=p.x, y=p.y, z=p.z))
+            entities.append(SceneEntity(
+                timestamp=robot.stamp, frame_id=robot.frame, id=f'{robot.id}/trail/{robot.chunk}',
+                lines=[LinePrimitive(thickness=0.02, points=robot.trail, color=robot.color)]))
+        self.scene.log(SceneUpdate(deletions=deletions, entities=entities))
 
     def tick(self) -> None:
-        """Resend latched topics to new subscribers; map -> odom for unparented odom frames."""
+        """Follow the clients' subscriptions; resend latched topics; unparented map -> odom."""
+        self.update_subscriptions()
         for topic in self.topics.values():
             if topic.latched and topic.channel.id() in self.resend:
                 self.resend.discard(topic.channel.id())
@@ -230,7 +273,7 @@ class View:
                                    child_frame_id=robot.frame, translation=Vector3(),
                                    rotation=Quaternion(w=1.0))
                     for robot in self.robots.values()
-                    if robot.frame and robot.frame.lstrip('/') not in self.parented
+                    if robot.frame.lstrip('/') not in self.parented
                     and robot.frame != self.map_frame]
         if identity and self.frames.has_sinks():
             self.frames.log(FrameTransforms(transforms=identity))
