@@ -119,9 +119,10 @@ class Client:
 
 @pytest.fixture(scope='module')
 def scene(tmp_path_factory):
-    """The node in the room, the view beside it on a free port: (probe, port, view, clients)."""
+    """Run the node in the room, the view beside it on a free port: (probe, port, view, ...)."""
     map_yaml = scenes.write_room_map(tmp_path_factory.mktemp('room'))
-    with contextlib.ExitStack() as clients, rosproc.sim_session({'map': map_yaml, 'cmd_vel_timeout': 0.0}) as (_, probe), \
+    with contextlib.ExitStack() as clients, \
+            rosproc.sim_session({'map': map_yaml, 'cmd_vel_timeout': 0.0}) as (_, probe), \
             rosproc.RosProcess(probe.context.get_domain_id(), rosproc.exe_path('view'),
                                params={'port': 0}) as view:
         view.wait_for_output('serving ws://')
@@ -132,8 +133,8 @@ def scene(tmp_path_factory):
 def test_view_serves_the_run_to_every_client(scene):
     probe, port, view, clients = scene
     client = Client(clients, port)
-    client.read(rosproc.DEADLINE, lambda: {'/odom', '/scan', '/map', '/scene', '/tf'}
-               <= set(client.channels))
+    wanted = {'/odom', '/scan', '/map', '/scene', '/tf'}
+    client.read(rosproc.DEADLINE, lambda: wanted <= set(client.channels))
     assert client.channels['/odom']['schemaEncoding'] == 'ros2msg'
     assert client.channels['/scene']['schemaName'] == 'foxglove.SceneUpdate'
     client.subscribe('/odom', '/scan', '/map', '/scene')

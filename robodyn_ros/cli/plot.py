@@ -21,10 +21,9 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+import math
 import sys
 from typing import Any
-
-import math
 
 import matplotlib
 import numpy as np
