@@ -315,37 +315,42 @@ def main(args: list[str] | None = None) -> int:
         print(f'{PROG}: error: invalid --ros-args: {reason}', file=sys.stderr)
         return 2
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     node = rclpy.create_node('robodyn_view')
-    executor = SingleThreadedExecutor()
-    server = None
     try:
-        params = read_parameters(node)
-        view = View(node, params)
-        try:
-            server = foxglove.start_server(name='robodyn_ros', host=params['host'],
-                                           port=params['port'], server_listener=view)
-        except RuntimeError as err:
-            print(f"{PROG}: error: cannot listen on {params['host']}:{params['port']}: {err}",
-                  file=sys.stderr)
-            return 1
-        print(f"{PROG}: serving ws://{params['host']}:{server.port} (open it in Foxglove; "
-              'layout config/robodyn.foxglove.json)', file=sys.stderr, flush=True)
-        executor.add_node(node)
-        node.create_timer(view.period, view.tick)
-        node.create_timer(1.0, view.poll_graph)
-        view.poll_graph()
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
+        return serve(node, stop)
     except ValueError as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
         return 2
     finally:
-        if server is not None:
-            server.stop()
-        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def serve(node: Any, stop: Any) -> int:
+    """Start the WebSocket server, spin the view until a stop request; return the exit code."""
+    from rclpy.executors import SingleThreadedExecutor
+    params = read_parameters(node)
+    view = View(node, params)
+    try:
+        server = foxglove.start_server(name='robodyn_ros', host=params['host'],
+                                       port=params['port'], server_listener=view)
+    except RuntimeError as err:
+        print(f"{PROG}: error: cannot listen on {params['host']}:{params['port']}: {err}",
+              file=sys.stderr)
+        return 1
+    print(f"{PROG}: serving ws://{params['host']}:{server.port} (open it in Foxglove; "
+          'layout config/robodyn.foxglove.json)', file=sys.stderr, flush=True)
+    node.create_timer(view.period, view.tick)
+    node.create_timer(1.0, view.poll_graph)
+    view.poll_graph()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        server.stop()
+        executor.shutdown()
     return 0
 
 
