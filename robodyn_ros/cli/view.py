@@ -284,16 +284,19 @@ def read_parameters(node: Any) -> dict[str, Any]:
     from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import InvalidParameterTypeException
     try:
-        values = {name: node.declare_parameter(
-            name, default, ParameterDescriptor(description=text, read_only=True)).value
+        values = {name: node.declare_parameter(name, default, ParameterDescriptor(
+            description=text, read_only=True, dynamic_typing=isinstance(default, float))).value
             for name, default, text in PARAMETERS}
     except InvalidParameterTypeException as err:
         raise ValueError(str(err)) from None
     if not 0 <= values['port'] <= 65535:
         raise ValueError(f"parameter 'port': {values['port']} is not in 0..65535")
-    for name in ('view_rate', 'footprint_radius'):
-        if not (math.isfinite(values[name]) and values[name] > 0.0):
-            raise ValueError(f"parameter '{name}': {values[name]} must be finite and > 0")
+    for name in ('view_rate', 'footprint_radius'):  # 20 or 20.0
+        value = values[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"parameter '{name}': {value!r} must be a finite number > 0")
+        values[name] = float(value)
     if values['trail_length'] < 2:
         raise ValueError(f"parameter 'trail_length': {values['trail_length']} must be >= 2")
     return values
