@@ -28,6 +28,7 @@ websockets_sync = rosproc.import_optional('websockets.sync.client', 'websockets'
 rosproc.import_optional('foxglove', 'foxglove-sdk')
 SUBPROTOCOL = 'foxglove.sdk.v1'
 V, W = 0.3, 0.6  # [m/s], [rad/s]: the driven arc
+RADIUS = 0.2  # [m] the node's footprint, which the view asks it for
 
 
 def varint(data, i):
@@ -58,6 +59,12 @@ def fields(data):
             value, i = data[i:i + 4], i + 4
         out.setdefault(key >> 3, []).append(value)
     return out
+
+
+def footprints(payload):
+    """Return the diameters [m] of a foxglove.SceneUpdate's cylinders (robot footprints)."""
+    return [fields(fields(cylinder)[2][0])[1][0] for entity in fields(payload).get(2, [])
+            for cylinder in fields(entity).get(10, [])]  # entities; cylinders; size; size.x
 
 
 def scene_poses(payload):
@@ -122,7 +129,8 @@ def scene(tmp_path_factory):
     """Run the node in the room, the view beside it on a free port: (probe, port, view, ...)."""
     map_yaml = scenes.write_room_map(tmp_path_factory.mktemp('room'))
     with contextlib.ExitStack() as clients, \
-            rosproc.sim_session({'map': map_yaml, 'cmd_vel_timeout': 0.0}) as (_, probe), \
+            rosproc.sim_session({'map': map_yaml, 'cmd_vel_timeout': 0.0,
+                                 'footprint_radius': RADIUS}) as (_, probe), \
             rosproc.RosProcess(probe.context.get_domain_id(), rosproc.exe_path('view'),
                                params={'port': 0}) as view:
         view.wait_for_output('serving ws://')
@@ -170,6 +178,7 @@ def test_view_serves_the_run_to_every_client(scene):
     error = max(np.hypot(a[0] - b[0], a[1] - b[1]) for a, b in matched)
     assert error <= 1e-9
     assert max(abs(y) for (_, y), _ in matched) > 0.05  # an arc, not a line
+    assert footprints(client.received['/scene'][-1]) == [2 * RADIUS]
     forwarded = [deserialize_message(p, Odometry) for p in client.received['/odom']]
     assert all(truth[stamp_nanoseconds(m.header.stamp)] == (m.pose.pose.position.x,
                                                             m.pose.pose.position.y)

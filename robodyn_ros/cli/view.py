@@ -11,7 +11,8 @@ config/robodyn.foxglove.json. The view watches the ROS graph (every second) and 
   each topic's newest message at most ``view_rate`` times a second, sent as it arrives;
   ``map`` and ``/tf_static`` again to every client that subscribes later;
 - ``/scene`` (foxglove.SceneUpdate): every robot (an Odometry topic named ``odom``: ``/odom``,
-  ``/tb0/odom``, ...) as its footprint disc, heading arrow and name at its odometry pose, and
+  ``/tb0/odom``, ...) as its footprint disc (the node's ``footprint_radius`` for it, asked
+  once; the view's own where it has none), heading arrow and name at its odometry pose, and
   its trail; the pose comes with the node's /tf (odom -> base, the same values as odom) where
   it publishes one, so a fleet's scene costs one message per update;
 - ``/view/tf`` (foxglove.FrameTransforms): ``map -> odom`` as the identity for each odom frame
@@ -57,7 +58,8 @@ PARAMETERS = (
     ('host', '127.0.0.1', 'Address the WebSocket server listens on (0.0.0.0: every interface).'),
     ('port', 8765, 'TCP port of the WebSocket server (0: a free one, printed at start).'),
     ('view_rate', 10.0, 'Messages per second served of each topic and robot [Hz].'),
-    ('footprint_radius', 0.105, 'Radius [m] of the disc drawn for each robot.'),
+    ('footprint_radius', 0.105, 'Radius [m] of the disc drawn for a robot whose node has no '
+     'footprint_radius for it.'),
     ('trail_length', 1000, 'Points kept of each robot trail (one per update it moved).'),
 )
 CHUNK = 50  # trail points per scene entity: an update sends the newest chunk only
@@ -86,6 +88,8 @@ class _Robot:
         r, g, b = PALETTE[index % len(PALETTE)]
         self.color = Color(r=r, g=g, b=b, a=1.0)
         self.disc = Color(r=r, g=g, b=b, a=0.45)
+        self.radius = 0.0  # [m] the node's footprint_radius for it (0: none or not known)
+        self.asking: Any = None  # the pending parameter request for it
         self.frame = ''  # odom frame ('' until its first odometry message)
         self.via_tf = False  # its pose comes with /tf (odom -> base), not from odom
         self.stamp = Timestamp(0, 0)
@@ -161,7 +165,35 @@ class View:
                 topic.robot = _Robot(name[1:-len('odom')].strip('/'), self.robot_count)
                 self.robot_count += 1
             self.topics[name] = topic
+        for topic in self.topics.values():
+            if topic.robot is not None and not topic.robot.radius and topic.robot.asking is None:
+                self.ask_footprint(topic)
         self.update_subscriptions()
+
+    def ask_footprint(self, topic: _Topic) -> None:
+        """Ask the node publishing a robot's odometry for its footprint_radius (no wait)."""
+        from rcl_interfaces.srv import GetParameters
+        publishers = self.node.get_publishers_info_by_topic(topic.name)
+        if not publishers:
+            return
+        namespace = publishers[0].node_namespace.rstrip('/')
+        client = self.node.create_client(
+            GetParameters, f'{namespace}/{publishers[0].node_name}/get_parameters')
+        if not client.service_is_ready():
+            self.node.destroy_client(client)
+            return
+        prefix = topic.name[:-len('odom')].rstrip('/')  # a fleet robot's name in its node
+        name = prefix[len(namespace):].strip('/') if prefix.startswith(namespace) else ''
+        names = ['footprint_radius'] + ([f'{name}.footprint_radius'] if name else [])
+        robot = topic.robot
+
+        def answered(future: Any) -> None:
+            values = [v.double_value for v in (future.result().values if future.result()
+                                               else []) if v.type == 3]  # PARAMETER_DOUBLE
+            robot.radius = values[-1] if values else 0.0
+            self.node.destroy_client(client)
+        robot.asking = client.call_async(GetParameters.Request(names=names))
+        robot.asking.add_done_callback(answered)
 
     def update_subscriptions(self) -> None:
         """Subscribe to the topics wanted now; drop the others."""
@@ -230,9 +262,9 @@ class View:
         """Send each robot's footprint, heading, name and newest trail chunk in one update."""
         if not poses or not self.scene.has_sinks():
             return
-        radius = self.params['footprint_radius']
         entities, deletions = [], []
         for robot, stamp, p, q in poses:  # ROS stamp, position and orientation
+            radius = robot.radius or self.params['footprint_radius']
             robot.stamp = Timestamp(stamp.sec, stamp.nanosec)
             pose = Pose(position=Vector3(x=p.x, y=p.y, z=p.z),
                         orientation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))
