@@ -47,12 +47,11 @@ except ImportError:  # optional dependency: main() says how to install it
 
 PROG = 'view'
 INSTALL = 'python3 -m pip install foxglove-sdk==0.30.3'
-#: ROS types served as they are; the topics of the latched ones are resent to late clients.
-FORWARDED = ('nav_msgs/msg/Odometry', 'sensor_msgs/msg/LaserScan', 'nav_msgs/msg/OccupancyGrid',
-             'geometry_msgs/msg/TwistStamped', 'geometry_msgs/msg/PoseStamped',
-             'tf2_msgs/msg/TFMessage')
-LATCHED = ('nav_msgs/msg/OccupancyGrid',)
 ODOMETRY, TF = 'nav_msgs/msg/Odometry', 'tf2_msgs/msg/TFMessage'
+GRID = 'nav_msgs/msg/OccupancyGrid'
+#: ROS types served as they are (a map and /tf_static are latched: resent to late clients).
+FORWARDED = (ODOMETRY, TF, GRID, 'sensor_msgs/msg/LaserScan', 'geometry_msgs/msg/TwistStamped',
+             'geometry_msgs/msg/PoseStamped')
 #: (name, default, description) of the view's read-only parameters.
 PARAMETERS = (
     ('host', '127.0.0.1', 'Address the WebSocket server listens on (0.0.0.0: every interface).'),
@@ -72,7 +71,7 @@ class _Topic:
 
     def __init__(self, name: str, msgtype: str, channel: Any) -> None:
         self.name, self.msgtype, self.channel = name, msgtype, channel
-        self.latched = msgtype in LATCHED or name.endswith('/tf_static')
+        self.latched = msgtype == GRID or name.endswith('/tf_static')
         self.tf = msgtype == TF and not self.latched
         self.subscription: Any = None
         self.due = 0.0  # [s] monotonic time from which the next message is sent
@@ -219,11 +218,13 @@ class View:
 
     def receive(self, topic: _Topic, data: bytes) -> None:
         """Send a message on its channel if its gate is open; poses to the scene."""
-        if topic.latched:
+        if topic.latched:  # the newest map; the static transforms of up to 16 publishers
             topic.kept[data] = None
+            if len(topic.kept) > (1 if topic.msgtype == GRID else 16):
+                del topic.kept[next(iter(topic.kept))]
             topic.channel.log(data)
-            if topic.msgtype in LATCHED:
-                self.map_frame = self.deserialize(data, self.message_class(LATCHED[0])) \
+            if topic.msgtype == GRID:
+                self.map_frame = self.deserialize(data, self.message_class(GRID)) \
                     .header.frame_id or self.map_frame
             else:
                 self.from_tf(topic, data)
