@@ -87,8 +87,11 @@ class _Robot:
         r, g, b = PALETTE[index % len(PALETTE)]
         self.color = Color(r=r, g=g, b=b, a=1.0)
         self.disc = Color(r=r, g=g, b=b, a=0.45)
-        self.radius = 0.0  # [m] the node's footprint_radius for it (0: none or not known)
-        self.asking: Any = None  # the pending parameter request for it
+        self.own: float | None = None  # [m] its own footprint_radius in a fleet node
+        self.node = ''  # the get_parameters service of the node that publishes its odometry
+        self.asked = -math.inf  # [s] monotonic time of the last request
+        self.keys: set[str] = {''}  # the parameter names asked for it, and those answered
+        self.answers: set[str] = set()
         self.frame = ''  # odom frame ('' until its first odometry message)
         self.via_tf = False  # its pose comes with /tf (odom -> base), not from odom
         self.stamp = Timestamp(0, 0)
@@ -129,6 +132,8 @@ class View:
         self.scene = SceneUpdateChannel('/scene')
         self.frames = FrameTransformsChannel('/view/tf')
         self.classes: dict[str, Any] = {}
+        self.parameter_clients: dict[str, Any] = {}  # get_parameters service -> client
+        self.node_radius: dict[str, float] = {}  # get_parameters service -> footprint_radius
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         """SDK thread: a client subscribed; the next tick subscribes / resends."""
@@ -164,35 +169,44 @@ class View:
                 topic.robot = _Robot(name[1:-len('odom')].strip('/'), self.robot_count)
                 self.robot_count += 1
             self.topics[name] = topic
-        for topic in self.topics.values():
-            if topic.robot is not None and not topic.robot.radius and topic.robot.asking is None:
-                self.ask_footprint(topic)
+        self.ask_footprints()
         self.update_subscriptions()
 
-    def ask_footprint(self, topic: _Topic) -> None:
-        """Ask the node publishing a robot's odometry for its footprint_radius (no wait)."""
+    def ask_footprints(self) -> None:
+        """Ask the node publishing each robot's odometry for its footprint_radius (no wait)."""
         from rcl_interfaces.srv import GetParameters
-        publishers = self.node.get_publishers_info_by_topic(topic.name)
-        if not publishers:
-            return
-        namespace = publishers[0].node_namespace.rstrip('/')
-        client = self.node.create_client(
-            GetParameters, f'{namespace}/{publishers[0].node_name}/get_parameters')
-        if not client.service_is_ready():
-            self.node.destroy_client(client)
-            return
-        prefix = topic.name[:-len('odom')].rstrip('/')  # a fleet robot's name in its node
-        name = prefix[len(namespace):].strip('/') if prefix.startswith(namespace) else ''
-        names = ['footprint_radius'] + ([f'{name}.footprint_radius'] if name else [])
-        robot = topic.robot
+        for topic in self.topics.values():
+            robot = topic.robot
+            publishers = self.node.get_publishers_info_by_topic(topic.name) if robot else []
+            if not publishers or robot.keys == robot.answers \
+                    or time.monotonic() - robot.asked < 2.0:  # unanswered: asked again
+                continue
+            namespace = publishers[0].node_namespace.rstrip('/')
+            robot.node = f'{namespace}/{publishers[0].node_name}/get_parameters'
+            if robot.node not in self.parameter_clients:  # one per node, kept: no churn
+                self.parameter_clients[robot.node] = self.node.create_client(GetParameters,
+                                                                             robot.node)
+            client = self.parameter_clients[robot.node]
+            if not client.service_is_ready():
+                continue
+            robot.asked = time.monotonic()
+            prefix = topic.name[:-len('odom')].rstrip('/')  # a fleet robot's name in its node
+            name = prefix[len(namespace):].strip('/') if prefix.startswith(namespace) else ''
+            robot.keys = {'footprint_radius'} | ({f'{name}.footprint_radius'} if name else set())
+            # One name a request: a request naming an undeclared parameter gets no values.
+            for key in robot.keys - robot.answers:
+                client.call_async(GetParameters.Request(names=[key])).add_done_callback(
+                    lambda future, key=key, robot=robot: self.answered(future, key, robot))
 
-        def answered(future: Any) -> None:
-            values = [v.double_value for v in (future.result().values if future.result()
-                                               else []) if v.type == 3]  # PARAMETER_DOUBLE
-            robot.radius = values[-1] if values else 0.0
-            self.node.destroy_client(client)
-        robot.asking = client.call_async(GetParameters.Request(names=names))
-        robot.asking.add_done_callback(answered)
+    def answered(self, future: Any, key: str, robot: _Robot) -> None:
+        """Keep a node's footprint_radius, or a fleet robot's own."""
+        values = future.result().values if future.result() else []
+        robot.answers.add(key)
+        if values and values[0].type == 3:  # PARAMETER_DOUBLE
+            if key == 'footprint_radius':
+                self.node_radius[robot.node] = values[0].double_value
+            else:
+                robot.own = values[0].double_value
 
     def update_subscriptions(self) -> None:
         """Subscribe to the topics wanted now; drop the others."""
@@ -265,7 +279,8 @@ class View:
             return
         entities, deletions = [], []
         for robot, stamp, p, q in poses:  # ROS stamp, position and orientation
-            radius = robot.radius or self.params['footprint_radius']
+            radius = (robot.own if robot.own is not None else self.node_radius.get(robot.node)) \
+                or self.params['footprint_radius']
             robot.stamp = Timestamp(stamp.sec, stamp.nanosec)
             pose = Pose(position=Vector3(x=p.x, y=p.y, z=p.z),
                         orientation=Quaternion(x=q.x, y=q.y, z=q.z, w=q.w))
