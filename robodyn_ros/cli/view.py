@@ -95,9 +95,10 @@ class _Robot:
         self.frame = ''  # odom frame ('' until its first odometry message)
         self.via_tf = False  # its pose comes with /tf (odom -> base), not from odom
         self.stamp = Timestamp(0, 0)
-        self.trail: list[Point3] = []
+        self.chunks: dict[int, list[Point3]] = {0: []}  # the trail's kept chunks, by number
         self.last = (math.inf, math.inf)  # (x, y) [m] of the newest trail point
-        self.chunk = 0
+        self.chunk = 0  # the newest chunk's number
+        self.whole_trail = False  # the next update sends every kept chunk (a new client)
 
 
 def gate(due: float, now: float, period: float) -> float | None:
@@ -298,20 +299,28 @@ class View:
                                      text=robot.id, color=robot.color)]))
             if math.hypot(p.x - robot.last[0], p.y - robot.last[1]) > 1e-3:
                 robot.last = (p.x, p.y)
-                if len(robot.trail) == CHUNK:  # the chunk stays drawn; a new one starts
-                    robot.trail, robot.chunk = [robot.trail[-1]], robot.chunk + 1
+                if len(robot.chunks[robot.chunk]) == CHUNK:  # it stays drawn; a new one starts
+                    robot.chunk += 1
+                    robot.chunks[robot.chunk] = [robot.chunks[robot.chunk - 1][-1]]
                     old = robot.chunk - max(1, self.params['trail_length'] // CHUNK)
-                    if old >= 0:
+                    if robot.chunks.pop(old, None) is not None:
                         deletions.append(SceneEntityDeletion(id=f'{robot.id}/trail/{old}'))
-                robot.trail.append(Point3(x=p.x, y=p.y, z=p.z))
-            entities.append(SceneEntity(
-                timestamp=robot.stamp, frame_id=robot.frame, id=f'{robot.id}/trail/{robot.chunk}',
-                lines=[LinePrimitive(thickness=0.02, points=robot.trail, color=robot.color)]))
+                robot.chunks[robot.chunk].append(Point3(x=p.x, y=p.y, z=p.z))
+            entities += [SceneEntity(timestamp=robot.stamp, frame_id=robot.frame,
+                                     id=f'{robot.id}/trail/{k}', lines=[LinePrimitive(
+                                         thickness=0.02, points=points, color=robot.color)])
+                         for k, points in robot.chunks.items()
+                         if robot.whole_trail or k == robot.chunk]
+            robot.whole_trail = False
         self.scene.log(SceneUpdate(deletions=deletions, entities=entities))
 
     def tick(self) -> None:
         """Follow the clients' subscriptions; resend latched topics; unparented map -> odom."""
         self.update_subscriptions()
+        if self.scene.id() in self.resend:  # a new client of the scene gets whole trails
+            self.resend.discard(self.scene.id())
+            for robot in self.robots.values():
+                robot.whole_trail = True
         for topic in self.topics.values():
             if topic.latched and topic.channel.id() in self.resend:
                 self.resend.discard(topic.channel.id())
