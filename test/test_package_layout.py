@@ -116,8 +116,11 @@ TEST_IMPORTS = {
     'rosbags': 'python3-rosbags', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
     'websockets': 'python3-websockets',
     'mcap': None, 'mcap_ros2': None, 'foxglove': None,
+    'jupytext': None, 'nbclient': None, 'nbformat': None, 'jupyter_client': None,
 }
-PIP_NAMES = {'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support', 'foxglove': 'foxglove-sdk'}
+PIP_NAMES = {'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support', 'foxglove': 'foxglove-sdk',
+             'jupytext': 'jupytext', 'nbclient': 'nbclient', 'nbformat': 'nbformat',
+             'jupyter_client': 'jupyter-client'}
 
 
 def _test_imports() -> set[str]:
