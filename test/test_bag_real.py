@@ -16,7 +16,7 @@ from closed_forms import arc
 import numpy as np
 import pytest
 from robodyn_ros.bag import BagReader, BagWriter, TopicNotFoundError
-from robodyn_ros.bag.compare import compare, FLOOR, quantisation_tolerance
+from robodyn_ros.bag.compare import compare, FLOOR, PATH_SHARE, quantisation_tolerance
 from robodyn_ros.bag.errors import ReplayError
 from robodyn_ros.bag.qos import RELIABLE_10
 from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec
@@ -175,16 +175,15 @@ def test_odometry_only_checks_a_recording_against_its_own_twist(tmp_path):
         rec = load_odometry(reader)
     result = replay(rec, spec)
     comparison = compare(result)
-    # The interval into message 100 is driven by the mean twist (0.65, 0.05), so the twist
-    # changes by (0.15, 0.15) twice: on the first sub-steps of intervals 100 and 101.
-    assert comparison.passed and 0.0 < comparison.max_position_error
-    path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(
-        np.array([r[2:4] for r in rows[1:]]), axis=0).T))])
-    remaining = path[-1] - path
-    bound = sum(0.15 * substep(stamps, i) * (1.0 + remaining[i - 1]) for i in (100, 101))
-    assert comparison.tolerance_position == pytest.approx(bound + FLOOR, rel=1e-9)
-    assert comparison.tolerance_heading == pytest.approx(
-        0.15 * (substep(stamps, 100) + substep(stamps, 101)) + FLOOR, rel=1e-9)
+    # Each interval is driven by the twist of the message it ends at: the end rule, exact.
+    assert rec.hold_rule == 'end' and comparison.consistency.rule == 'end'
+    assert comparison.passed and comparison.max_position_error < 1e-9
+    path = np.sum(np.hypot(*np.diff(np.array([r[2:4] for r in rows]), axis=0).T))
+    turned = 0.2 * (stamps[99] - stamps[0]) * 1e-9 + 0.1 * (stamps[-1] - stamps[99]) * 1e-9
+    assert comparison.tolerance_position == pytest.approx(PATH_SHARE * path, rel=1e-6)
+    assert comparison.tolerance_heading == pytest.approx(PATH_SHARE * turned, rel=1e-6)
+    assert comparison.consistency.gaps == [pytest.approx(((stamps[149] - stamps[0]) * 1e-9,
+                                                          1.76), abs=1e-9)]
     assert 'odometry only' in comparison.tolerance_source
     run = _run('robodyn_ros.cli.regress', tmp_path / 'odom_only', '--odometry-only',
                '-p', 'model:=unicycle')
@@ -282,7 +281,7 @@ def test_small_cli_items(tmp_path):
 @pytest.mark.parametrize('name', ['bicycle_circle', 'diff_drive_figure_eight',
                                   'diff_drive_wheel_speeds', 'unicycle_limits'])
 def test_golden_recordings_are_consistent_odometry(name):
-    """Real sim_node recordings pass the odometry-only check, each within its own bound."""
+    """Real sim_node recordings pass the odometry-only check: the end rule, within its bound."""
     bag = REPO / 'test' / 'data' / name
     with BagReader(bag) as reader:
         spec, _ = load_spec(None, (), reader.custom_data[EMBEDDED_PARAMS_KEY])
@@ -290,4 +289,5 @@ def test_golden_recordings_are_consistent_odometry(name):
     spec = odometry_spec(spec)
     comparison = compare(replay(rec, spec))
     assert comparison.passed, comparison.lines()
-    assert 0.0 < comparison.max_position_error < comparison.tolerance_position
+    # sim_node publishes the twist it drove the tick into: the end rule.
+    assert rec.hold_rule == 'end'

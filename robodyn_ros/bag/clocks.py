@@ -36,9 +36,15 @@ class ClockCheck:
     offset: float  # [s] median odometry receive time - stamp
     spread: float  # [s] max - min of that offset over the bag (drift and latency jitter)
     stamps_mapped: bool = False  # stamped commands' stamps were in the recorder's clock
+    commands: bool = True  # False: odometry only, no receive time is used
 
     def line(self) -> str:
         """Return one line saying which clocks the bag uses."""
+        if not self.commands:
+            clock = 'another clock than' if self.aligned else 'one clock with'
+            return (f'clocks: odometry only, stepped on its stamps (stamped in {clock} the '
+                    f'recorder: received {_seconds(self.offset)} after its stamps, spread '
+                    f'{_seconds(self.spread)}); no receive time is used')
         if not self.aligned:
             return (f'clocks: commands and odometry in one clock (odometry received '
                     f'{self.offset * 1e3:.3g} ms after its stamps)')
@@ -46,6 +52,11 @@ class ClockCheck:
                 f'- stamp = {self.offset:.6g} s, spread {self.spread:.3g} s); command '
                 'receive times aligned to the odometry stamps through that offset'
                 + (', their stamps too' if self.stamps_mapped else ''))
+
+
+def _seconds(value: float) -> str:
+    """Return a duration in ms below 1 s, else in s."""
+    return f'{value * 1e3:.3g} ms' if abs(value) < 1.0 else f'{value:.6g} s'
 
 
 class ClockMismatch(ValueError):

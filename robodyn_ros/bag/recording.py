@@ -17,7 +17,7 @@ from itertools import repeat
 
 import numpy as np
 
-from robodyn_ros.bag import clocks
+from robodyn_ros.bag import clocks, consistency
 from robodyn_ros.bag.decode import decode, Decoded
 from robodyn_ros.bag.errors import BagFormatError, ReplayError
 from robodyn_ros.bag.reader import BagReader
@@ -60,6 +60,8 @@ class Recording:
     clock: clocks.ClockCheck = field(default_factory=lambda: clocks.ClockCheck(False, 0.0, 0.0))
     notes: list[str] = field(default_factory=list)  # how topics were chosen, for the user
     robot: str = ''  # whose topics were read ('' for the single node)
+    hold_rule: str = ''  # odometry only: the twist held over each interval (bag.consistency)
+    hold_source: str = ''  # how that rule was chosen
 
 
 def load_recording(reader: BagReader, *, command_topic: str | None = None,
@@ -216,16 +218,18 @@ def assemble(raw: Decoded, src: Sources, clock: clocks.ClockCheck) -> Recording:
     return rec
 
 
-def load_odometry(reader: BagReader, *, odom_topic: str = 'odom',
-                  robot: str = '') -> Recording:
+def load_odometry(reader: BagReader, *, odom_topic: str = 'odom', robot: str = '',
+                  hold: str | None = None) -> Recording:
     """
     Decode an odometry stream as a recording that its own body twist drives (odometry only).
 
-    Each interval between two odometry stamps is driven by the mean of the body twists
-    (linear.x, angular.z) at its two ends, received just after the interval's first stamp.
+    Each interval between two odometry stamps is driven by the body twist (linear.x,
+    angular.z) of ``hold`` (``bag.consistency.HOLD_RULES``; None: the rule the poses follow,
+    ``consistency.detect``), received just after the interval's first stamp.
 
     :param robot: Whose odometry ('' the single node's, else ``<robot>/odom_topic``).
     :raises TopicNotFoundError: no such topic; :raises BagFormatError: fewer than 2 messages.
+    :raises ReplayError: an unknown hold rule.
     """
     info = reader.topic(topic_name(odom_topic, robot), (ODOMETRY,))
     raw = Decoded()
@@ -238,12 +242,23 @@ def load_odometry(reader: BagReader, *, odom_topic: str = 'odom',
     order = np.argsort(np.array(raw.odom_ns, dtype=np.int64), kind='stable')
     stamps = np.array(raw.odom_ns, dtype=np.int64)[order]
     odom = np.array(raw.odom, dtype=float)[order]
-    mean = 0.5 * (odom[:-1, 3:] + odom[1:, 3:])
+    if hold is None:
+        hold, sums = consistency.detect(stamps, odom[:, :3], odom[:, 3:])
+        source = 'detected; summed one-interval residual ' + ', '.join(
+            f'{rule} {value:.3e} m' for rule, value in sums.items())
+    elif hold not in consistency.HOLD_RULES:
+        raise ReplayError(f'unknown hold rule {hold!r}; expected one of '
+                          f'{", ".join(consistency.HOLD_RULES)}')
+    else:
+        source = 'given'
+    twist = consistency.held(odom[:, 3:], hold)
+    receive = np.array(raw.odom_receive, dtype=np.int64)[order]
     return Recording(
         command_topic=info.name, command_kind='odometry', command_ns=stamps[:-1] + 1,
-        command=mean, accept_ns=np.full(len(mean), AT_TICK, dtype=np.int64),
+        command=twist, accept_ns=np.full(len(twist), AT_TICK, dtype=np.int64),
         odom_topic=info.name, odom_ns=stamps, odom_pose=odom[:, :3], odom_twist=odom[:, 3:],
-        robot=robot.strip('/'))
+        clock=replace(clocks.check(receive, stamps), commands=False), robot=robot.strip('/'),
+        hold_rule=hold, hold_source=source)
 
 
 def odometry_spec(spec: RobotSpec) -> RobotSpec:

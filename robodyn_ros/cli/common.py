@@ -282,9 +282,14 @@ def add_output_arguments(parser: argparse.ArgumentParser, output_help: str,
                         help='replace the output bag if it exists')
 
 
-def add_replay_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the bag, parameter and topic options every replaying executable takes."""
-    parser.add_argument('bag', help='bag directory, or a lone .mcap / .db3 file')
+def add_replay_arguments(parser: argparse.ArgumentParser, many: bool = False) -> None:
+    """Add the bag (``many``: bags), parameter and topic options every replaying tool takes."""
+    if many:
+        parser.add_argument('bags', nargs='+', metavar='BAG',
+                            help='bag directories, lone .mcap / .db3 files, or folders '
+                                 'searched recursively for bags')
+    else:
+        parser.add_argument('bag', help='bag directory, or a lone .mcap / .db3 file')
     parser.add_argument('--params-file', '--params', dest='params_file', metavar='YAML',
                         help='sim_node parameter file the bag was recorded with (default: the '
                              'one embedded in the bag, else the parameter defaults)')
@@ -536,7 +541,8 @@ def _load_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, la
     if getattr(args, 'odometry_only', False):
         if args.command:
             raise CliError('--odometry-only replays no command topic; drop --command')
-        rec = load_odometry(reader, odom_topic=args.odom, robot=robot)
+        rec = load_odometry(reader, odom_topic=args.odom, robot=robot,
+                            hold=getattr(args, 'hold_rule', None))
         spec = odometry_spec(spec)
         grid = None
     else:

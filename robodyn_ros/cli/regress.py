@@ -1,14 +1,22 @@
 """
-``regress``: replay a bag offline and check it reproduces the recorded odometry.
+``regress``: replay bags offline and check each reproduces its recorded odometry.
 
-    regress BAG [--params-file config/diff_drive.yaml] [--command cmd_vel]
+    regress BAG [BAG ...] [--params-file config/diff_drive.yaml] [--command cmd_vel]
+            [--odometry-only [--hold-rule end]] [--max-gap S] [--junit-xml FILE] [--shard K/N]
 
 Prints max and RMS position error and max heading error, with where along the run they
-occur; exit 0 within tolerance, 1 outside, 2 on a bad bag or bad parameters (or fewer than
-two ticks to compare). Tolerances: 1e-9 m / rad replaying ``cmd_vel_applied``; for raw
-commands the one-step quantisation bound of doc/bags.md, and for ``--odometry-only`` (the
-odometry's own twist through the model, any recording with odometry) its one-interval bound,
-each computed per bag from the changes and the recorded spacing, unless given.
+occur, the recorded odometry's hold rule, gaps and jumps (``bag.consistency``); exit 0 within
+tolerance, 1 outside (or a jump, or a gap over ``--max-gap``), 2 on a bad bag or bad
+parameters (or fewer than two ticks to compare). Tolerances: 1e-9 m / rad replaying
+``cmd_vel_applied``; for raw commands the one-step quantisation bound of doc/bags.md, and for
+``--odometry-only`` (the odometry's own twist through the model, any recording with odometry)
+a share of the path plus the bag's own residual spread and its gaps (``bag.compare``), each
+computed per bag, unless given.
+
+Several bags, or folders (searched recursively): each is judged on its own, a failing bag's
+report is printed, then one table; exit 2 if any bag cannot be read (named on stderr), else 1
+if any fails. ``--junit-xml FILE`` writes one testcase per bag and robot; ``--shard K/N``
+takes a stable 1/N of the bags (by a hash of each path), for a CI matrix.
 
 A fleet bag (a node's ``robots``): every robot (or those chosen with ``--robot NAME``) is
 replayed through its own namespace and parameters and reported on its own; exit 1 if any
@@ -23,26 +31,49 @@ travelled-distance drift over time and their random-walk rates; exit 1 only when
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator, Sequence
+import copy
+from dataclasses import dataclass, field
+import hashlib
+import os
+from pathlib import Path
 import sys
+import time
+from xml.etree import ElementTree
 
-from robodyn_ros.bag.compare import compare
+from robodyn_ros.bag.compare import compare, Comparison
+from robodyn_ros.bag.consistency import HOLD_RULES
 from robodyn_ros.bag.drift import GROUND_TRUTH_TOPIC, load_drift
+from robodyn_ros.bag.errors import BagError
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.cli.common import (
-    add_replay_arguments, CliError, describe, EXIT_FAIL, EXIT_OK, fleet_summary, run_main,
-    run_replays)
+    add_replay_arguments, CliError, describe, EXIT_ERROR, EXIT_FAIL, EXIT_OK, fleet_summary,
+    RobotReplay, run_main, run_replays)
+from robodyn_ros.core import CoreError
+from robodyn_ros.node.params import ParamError
 
 PROG = 'regress'
+BAG_FILES = ('.mcap', '.db3')
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0].strip())
-    add_replay_arguments(parser)
+    add_replay_arguments(parser, many=True)
     parser.add_argument('--tolerance-position', type=float, metavar='M',
                         help='position tolerance [m] (default: see above)')
     parser.add_argument('--tolerance-heading', type=float, metavar='RAD',
                         help='heading tolerance [rad] (default: see above)')
+    parser.add_argument('--hold-rule', choices=HOLD_RULES,
+                        help='--odometry-only: the twist held over each interval (default: '
+                             'detected per bag from its poses; pin it in a CI corpus)')
+    parser.add_argument('--max-gap', type=float, metavar='S',
+                        help='longest interval between odometry stamps that passes [s] '
+                             '(default: 100 median spacings of each bag)')
+    parser.add_argument('--junit-xml', metavar='FILE',
+                        help='write a JUnit XML report: one testcase per bag and robot')
+    parser.add_argument('--shard', metavar='K/N', type=parse_shard,
+                        help='judge only shard K of N (1 <= K <= N) of the bags')
     parser.add_argument('--drift', action='store_true',
                         help='compare the recorded odometry (--odom) with the recorded ground '
                              'truth instead of replaying: its drift over time')
@@ -51,10 +82,177 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parse_shard(text: str) -> tuple[int, int]:
+    """Return (K, N) of ``K/N``."""
+    k, sep, n = text.partition('/')
+    try:
+        shard = int(k), int(n)
+    except ValueError:
+        shard = 0, 0
+    if not sep or not 1 <= shard[0] <= shard[1]:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected K/N with 1 <= K <= N')
+    return shard
+
+
+def find_bags(paths: Sequence[str]) -> list[str]:
+    """
+    Return the bags of the given paths: a bag itself, or every bag found under a folder.
+
+    A directory with ``metadata.yaml`` is a bag (not searched further); elsewhere each
+    ``.mcap`` / ``.db3`` file is one. A path that does not exist is kept (it fails to open).
+
+    :raises CliError: a folder holds no bag.
+    """
+    bags = []
+    for path in paths:
+        if not os.path.isdir(path) or os.path.exists(os.path.join(path, 'metadata.yaml')):
+            bags.append(path)
+            continue
+        found = []
+        for root, dirs, files in os.walk(path):
+            if 'metadata.yaml' in files:
+                found.append(root)
+                dirs.clear()
+                continue
+            dirs.sort()
+            found += [os.path.join(root, f) for f in sorted(files) if f.endswith(BAG_FILES)]
+        if not found:
+            raise CliError(f'{path}: no bag found in it (a bag is a directory with '
+                           'metadata.yaml, or a .mcap / .db3 file)')
+        bags += found
+    return list(dict.fromkeys(bags))
+
+
+def in_shard(bag: str, shard: tuple[int, int] | None) -> bool:
+    """Whether a bag is in shard K of N: a hash of its path, the same on every machine."""
+    if shard is None:
+        return True
+    digest = hashlib.sha256(Path(bag).as_posix().encode()).digest()
+    return int.from_bytes(digest[:8], 'big') % shard[1] == shard[0] - 1
+
+
+def replay_bags(args: argparse.Namespace, bags: Sequence[str]) -> Iterator[tuple[
+        argparse.Namespace, list[RobotReplay] | None, str, float]]:
+    """
+    Replay each bag as ``args`` says: (its arguments, robots' replays or None, error, seconds).
+
+    The one place bags are replayed, one after the other; each bag's arguments are ``args``
+    with its ``bag`` and what ``run_replays`` sets (``params_source``).
+    """
+    for bag in bags:
+        one = copy.copy(args)
+        one.bag = bag
+        start = time.perf_counter()
+        try:
+            yield one, run_replays(one, label=PROG), '', time.perf_counter() - start
+        except (BagError, CliError, ParamError, CoreError) as err:
+            yield one, None, str(err), time.perf_counter() - start
+
+
+@dataclass
+class Verdict:
+    """One bag's, or one robot's of a fleet bag, verdict and its report."""
+
+    bag: str
+    robot: str = ''
+    comparison: Comparison | None = None
+    error: str = ''
+    seconds: float = 0.0
+    lines: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        """Return the bag, and the robot of a fleet bag."""
+        return f'{self.bag} robot {self.robot}' if self.robot else self.bag
+
+    @property
+    def result(self) -> str:
+        """Return PASS, FAIL or ERROR."""
+        return 'ERROR' if self.comparison is None else self.comparison.verdict
+
+
+def judge_bag(args: argparse.Namespace, runs: list[RobotReplay],
+              seconds: float) -> list[Verdict]:
+    """Return the verdict of each robot of one replayed bag (``args.bag``), with its report."""
+    bag = args.bag
+    verdicts = []
+    for run in runs:
+        result = run.result
+        comparison = compare(result, tolerance_position=args.tolerance_position,
+                             tolerance_heading=args.tolerance_heading, max_gap=args.max_gap)
+        lines = [f'== robot {run.robot}: {comparison.verdict}'] if run.robot else []
+        where = f'{bag} robot {run.robot}' if run.robot else bag
+        lines.append(f'{where}: {result.recording.command_topic} through '
+                     f'{result.spec.model} ({result.spec.method}) at {1.0 / result.dt:g} Hz, '
+                     f'start from {result.start}, parameters from {args.params_source}')
+        lines += describe(result) + [result.events_line()]
+        if result.collisions_line() is not None:
+            lines.append(result.collisions_line())
+        lines += comparison.lines()
+        verdicts.append(Verdict(bag, run.robot, comparison, '', seconds / len(runs), lines))
+    if runs[0].robot:
+        verdicts[-1].lines += fleet_summary(runs, [v.comparison for v in verdicts])
+    return verdicts
+
+
+def table(verdicts: Sequence[Verdict]) -> list[str]:
+    """Return the closing table of many bags: one row per bag and robot, then the result."""
+    rows = [('bag', 'robot', 'rule', 'max position [m]', 'rms [m]', 'tolerance [m]',
+             'max heading [rad]', 'tolerance [rad]', 'gaps', 'jumps', 'result')]
+    for v in verdicts:
+        c = v.comparison
+        if c is None:
+            rows.append((v.bag, v.robot or '-', *['-'] * 8, 'ERROR'))
+            continue
+        check = c.consistency
+        rows.append((v.bag, v.robot or '-', check.rule if check else '-',
+                     f'{c.max_position_error:.3e}', f'{c.rms_position_error:.3e}',
+                     f'{c.tolerance_position:.3e}', f'{c.max_heading_error:.3e}',
+                     f'{c.tolerance_heading:.3e}', str(len(check.gaps)) if check else '-',
+                     str(len(check.jumps)) if check else '-', c.verdict))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = ['  '.join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows]
+    counts = {key: sum(v.result == key for v in verdicts) for key in ('PASS', 'FAIL', 'ERROR')}
+    bags = len({v.bag for v in verdicts})
+    lines.append(f'{bags} bag(s), {len(verdicts)} verdict(s): {counts["PASS"]} passed, '
+                 f'{counts["FAIL"]} failed, {counts["ERROR"]} could not be read')
+    worst = 'ERROR' if counts['ERROR'] else 'FAIL' if counts['FAIL'] else 'PASS'
+    return lines + [f'result: {worst}']
+
+
+def write_junit(path: str, verdicts: Sequence[Verdict]) -> None:
+    """Write the verdicts as JUnit XML (one testcase per bag and robot)."""
+    failures = sum(v.result == 'FAIL' for v in verdicts)
+    errors = sum(v.result == 'ERROR' for v in verdicts)
+    seconds = f'{sum(v.seconds for v in verdicts):.3f}'
+    counts = {'tests': str(len(verdicts)), 'failures': str(failures), 'errors': str(errors),
+              'time': seconds}
+    suites = ElementTree.Element('testsuites', name=PROG, **counts)
+    suite = ElementTree.SubElement(suites, 'testsuite', name=PROG, skipped='0', **counts)
+    for v in verdicts:
+        case = ElementTree.SubElement(suite, 'testcase', classname=PROG, name=v.name,
+                                      file=v.bag, time=f'{v.seconds:.3f}')
+        if v.result == 'ERROR':
+            ElementTree.SubElement(case, 'error', message=v.error, type='BagError').text = \
+                v.error
+        elif v.result == 'FAIL':
+            ElementTree.SubElement(case, 'failure', type='regression', message=', '.join(
+                v.comparison.failures)).text = '\n'.join(v.lines)
+        ElementTree.SubElement(case, 'system-out').text = '\n'.join(v.lines)
+    ElementTree.indent(suites)
+    try:
+        ElementTree.ElementTree(suites).write(path, encoding='utf-8', xml_declaration=True)
+    except OSError as err:
+        raise CliError(f'{path}: cannot write the JUnit report: {err.strerror}') from None
+
+
 def drift_report(args: argparse.Namespace) -> int:
     """Print the odometry's drift from the ground truth; exit 1 past a given tolerance."""
     if args.command or args.odometry_only:
         raise CliError('--drift replays nothing; drop --command / --odometry-only')
+    if len(args.bags) > 1:
+        raise CliError('--drift measures one bag')
+    args.bag = args.bags[0]
     robots = getattr(args, 'robots', None) or []
     if len(robots) > 1:
         raise CliError('--drift measures one robot; give one --robot NAME')
@@ -78,30 +276,43 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         if args.drift:
             return drift_report(args)
-        runs = run_replays(args, label=PROG)
-        comparisons = []
-        for run in runs:
-            result = run.result
-            comparison = compare(result, tolerance_position=args.tolerance_position,
-                                 tolerance_heading=args.tolerance_heading)
-            if run.robot:
-                print(f'== robot {run.robot}: {comparison.verdict}')
-            where = f'{args.bag} robot {run.robot}' if run.robot else f'{args.bag}'
-            print(f'{where}: {result.recording.command_topic} through '
-                  f'{result.spec.model} ({result.spec.method}) at {1.0 / result.dt:g} Hz, '
-                  f'start from {result.start}, parameters from {args.params_source}')
-            for line in describe(result):
-                print(line)
-            print(result.events_line())
-            if result.collisions_line() is not None:
-                print(result.collisions_line())
-            for line in comparison.lines():
-                print(line)
-            comparisons.append(comparison)
-        if runs[0].robot:
-            for line in fleet_summary(runs, comparisons):
-                print(line)
-        return EXIT_OK if all(c.passed for c in comparisons) else EXIT_FAIL
+        if args.hold_rule and not args.odometry_only:
+            raise CliError('--hold-rule is for --odometry-only replays; add --odometry-only')
+        if args.max_gap is not None and not args.max_gap > 0.0:
+            raise CliError(f'--max-gap must be > 0 s, got {args.max_gap:g}')
+        bags = find_bags(args.bags)
+        single = len(bags) == 1 and bags[0] in args.bags and args.shard is None
+        bags = [bag for bag in bags if in_shard(bag, args.shard)]
+        verdicts = []
+        for one, runs, error, seconds in replay_bags(args, bags):
+            bag = one.bag
+            if runs is None:
+                if single:
+                    raise CliError(error)
+                print(f'{PROG}: error: {bag}: {error}', file=sys.stderr)
+                verdicts.append(Verdict(bag, error=error, seconds=seconds))
+                continue
+            try:
+                judged = judge_bag(one, runs, seconds)
+            except BagError as err:
+                if single:
+                    raise
+                print(f'{PROG}: error: {bag}: {err}', file=sys.stderr)
+                verdicts.append(Verdict(bag, error=str(err), seconds=seconds))
+                continue
+            for verdict in judged:
+                if single or verdict.result != 'PASS':
+                    print('\n'.join(verdict.lines))
+            verdicts += judged
+        if not single:
+            shard = f' (shard {args.shard[0]}/{args.shard[1]})' if args.shard else ''
+            print(f'== {len(bags)} bag(s){shard}')
+            print('\n'.join(table(verdicts)))
+        if args.junit_xml:
+            write_junit(args.junit_xml, verdicts)
+        if any(v.result == 'ERROR' for v in verdicts):
+            return EXIT_ERROR
+        return EXIT_OK if all(v.result == 'PASS' for v in verdicts) else EXIT_FAIL
 
     return run_main(PROG, body)
 
