@@ -24,16 +24,16 @@ SEEDS = range(5)
 
 def wheel_plan(seed, seconds=20.0):
     """
-    Return piecewise-constant wheel speeds: (start [s], right, left [rad/s]) every 1-2 s.
+    Return piecewise-constant wheel speeds: (start [ns], right, left [rad/s]) every 1-2 s.
 
     Body twists of v 0.2..0.6 m/s, omega -0.5..0.5 rad/s (the inverse of ``body``).
     """
     rng = random.Random(seed)
-    plan, t = [], 0.0
-    while t < seconds:
+    plan, t = [], 0
+    while t < seconds * 1e9:
         v, w = rng.uniform(0.2, 0.6), rng.uniform(-0.5, 0.5)
         plan.append((t, (v + w * SEPARATION / 2) / RADIUS, (v - w * SEPARATION / 2) / RADIUS))
-        t += rng.randint(10, 20) / 10.0  # on the commands' 0.1 s grid
+        t += rng.randint(10, 20) * 100_000_000  # on the commands' 0.1 s grid
     return plan
 
 
@@ -57,8 +57,7 @@ def odometry(seed, rule='end', seconds=20.0, radius=RADIUS, jitter=0.0):
         stamps.append(stamps[-1] + int(PERIOD * (1.0 + jitter * rng.uniform(-1.0, 1.0))))
     twist = []
     for s in stamps:
-        t = (s - T0) * 1e-9
-        right, left = [(r, le) for start, r, le in plan if start < t or start == 0.0][-1]
+        right, left = [(r, le) for start, r, le in plan if start < s - T0 or start == 0][-1]
         twist.append(body(right, left, radius))
     rows, pose = [], (0.0, 0.0, 0.0)
     for k, s in enumerate(stamps):
@@ -69,8 +68,7 @@ def odometry(seed, rule='end', seconds=20.0, radius=RADIUS, jitter=0.0):
         rows.append((s, *pose, *twist[k]))
     commands = []  # every 0.1 s, half a period before a tick (a controller's rate)
     for k in range(int(seconds * 10) + 1):
-        t = k * 0.1
-        right, left = [(r, le) for start, r, le in plan if start <= t][-1]
+        right, left = [(r, le) for start, r, le in plan if start <= k * 100_000_000][-1]
         commands.append((T0 + k * 100_000_000 - PERIOD // 2, [left, right]))
     return rows, commands
 

@@ -478,11 +478,19 @@ class BagReader:
         """
         Deserialise CDR bytes of a Jazzy message type into a rosbags message object.
 
+        Fast DDS (what rosbag2 and ``record`` store) may end a message with 4 bytes of padding
+        past what rosbags allows (a JointState with an empty ``effort``); they are dropped.
+
         :raises BagFormatError: The bytes do not decode as ``msgtype``.
 
         """
         try:
-            return TYPESTORE.deserialize_cdr(data, msgtype)
+            try:
+                return TYPESTORE.deserialize_cdr(data, msgtype)
+            except Exception as err:  # noqa: B902 - rosbags' SerdeError
+                if 'size mismatch' not in str(err) or len(data) < 8:
+                    raise
+                return TYPESTORE.deserialize_cdr(data[:-4], msgtype)
         except KeyError:
             raise TopicTypeError(f'{self.path}: message type {msgtype} is unknown') from None
         except Exception as err:  # noqa: B902 - the generated deserialisers raise many kinds

@@ -6,6 +6,9 @@ imports its module: a signal at any moment from the process start to its exit, d
 imports too, ends the run with exit 0 and no traceback.
 """
 
+import os
+import sys
+
 from robodyn_ros.node.cmdline import run_main
 
 
@@ -20,5 +23,16 @@ def drive() -> None:
 
 
 def record() -> None:
-    """Run ``robodyn_ros.cli.record.main``."""
-    run_main('robodyn_ros.cli.record')
+    """
+    Run ``robodyn_ros.cli.record.main``; then exit without the interpreter's teardown.
+
+    ``main`` has closed the bag and shut rclpy down when it returns; the teardown (module
+    finalisers, middleware threads) only delays the exit a supervisor waits for.
+    """
+    try:
+        run_main('robodyn_ros.cli.record')
+    except SystemExit as done:
+        code = done.code if isinstance(done.code, int) else (0 if done.code is None else 1)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)

@@ -23,9 +23,10 @@ local if all are). ``--discovery-timeout`` (default 5 s) only warns about topics
 have no publisher by then; they stay watched.
 
 Stopping: Ctrl-C, SIGTERM or SIGHUP (any number, at any moment: exit 0), the end of
-``--duration`` or ``--max-messages``. Messages already delivered are drained, then the bag is
-closed (index and metadata written), so every message received before the signal is in the bag
-and the bag opens. Crash safety: what is received reaches the disk at least every 0.5 s
+``--duration`` or ``--max-messages``. What DDS received up to the stop is taken from each
+subscription's queue (whatever arrives later is not written, so publishers that keep sending
+do not hold it up), then the bag is closed (index and metadata written), so every message
+received before the signal is in the bag and the bag opens. Crash safety: what is received reaches the disk at least every 0.5 s
 (``bag.plugins``) and metadata.yaml is written at open, so after a SIGKILL of the recorder only
 the last second is missing; ``recover`` rebuilds a readable bag from the rest. An existing bag
 is never overwritten unless ``--overwrite`` (then it is replaced only once the new bag is
@@ -74,7 +75,7 @@ FLEET_SHARED = ('/tf', '/tf_static', 'map')
 ROBOT_QUIET = ('scan', 'ground_truth')
 FLEET_NODE = 'robodyn_sim'
 GRAPH_POLL = 0.1  # [s]
-DRAIN_LIMIT = 2.0  # [s] at most spent taking already delivered messages after a stop
+DRAIN_LIMIT = 0.2  # [s] at most spent taking already delivered messages after a stop
 QUEUE_DEPTH = 1000  # deep subscriber queues: a burst is buffered, not dropped
 
 
@@ -118,6 +119,7 @@ class _Topic:
     name: str
     msgtype: str | None = None
     subscription: Any = None
+    cls: Any = None  # the message class it is taken as
     count: int = 0
     ignored: bool = False
     warned: bool = False
@@ -139,6 +141,8 @@ class Recorder(Node):
         self.total = 0
         self.error: str | None = None
         self.stop_requested = False
+        self.cutoff_ns: int | None = None  # receive time after which nothing is written
+        self.after_cutoff = 0
         self.last_message = time.monotonic()
         for name, msgtype in hints.items():
             self._subscribe(self.topics[name], msgtype, None)
@@ -188,6 +192,7 @@ class Recorder(Node):
             if all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered):
                 qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
         topic.msgtype = msgtype
+        topic.cls = cls
 
         def callback(data: bytes, info: dict[str, int]) -> None:
             self._on_message(topic, data, info)
@@ -212,6 +217,26 @@ class Recorder(Node):
                 return
             self._on_message(topic, taken[0], taken[1])
 
+    def drain(self) -> bool:
+        """
+        Take what every subscription holds that was received by ``cutoff_ns``; True if any.
+
+        Without the executor: each queue is taken until it is empty or brings a message
+        received after the cut-off (discarded), so publishers that keep sending do not hold
+        the stop up.
+        """
+        before = self.total
+        for topic in self.topics.values():
+            if topic.subscription is None:
+                continue
+            handle = topic.subscription.handle
+            while self.error is None and not topic.ignored:
+                with handle:
+                    taken = handle.take_message(topic.cls, True)
+                if taken is None or not self._on_message(topic, taken[0], taken[1]):
+                    break
+        return self.total > before
+
     def flush(self) -> None:
         """Put what was received on disk once the writer's flush interval has passed."""
         if self.error is None:
@@ -221,16 +246,21 @@ class Recorder(Node):
                 self.error = str(err)
                 self.stop_requested = True
 
-    def _on_message(self, topic: _Topic, data: bytes, info: dict[str, int]) -> None:
+    def _on_message(self, topic: _Topic, data: bytes, info: dict[str, int]) -> bool:
+        """Write one message; False when it was received after ``cutoff_ns`` (not written)."""
         if self.error is not None or self.stop_requested and self.max_messages is not None \
                 and self.total >= self.max_messages:
-            return
+            return True
         if topic.ignored:
-            return
+            return True
+        received = int(info.get('received_timestamp') or 0) or time.time_ns()
+        if self.cutoff_ns is not None and received > self.cutoff_ns:
+            self.after_cutoff += 1
+            return False
         if self.use_sim_time:  # the /clock time at receipt, as rosbag2's --use-sim-time
             stamp = self.get_clock().now().nanoseconds
         else:
-            stamp = int(info.get('received_timestamp') or 0) or time.time_ns()
+            stamp = received
         try:
             if not self.writer.has_topic(topic.name):
                 if not self.writer.knows_type(topic.msgtype or ''):
@@ -238,7 +268,7 @@ class Recorder(Node):
                     self.get_logger().warning(
                         f'{topic.name}: type {topic.msgtype} has no Jazzy definition here; '
                         'not recorded')
-                    return
+                    return True
                 offered = [qos_spec(i.qos_profile)
                            for i in self.get_publishers_info_by_topic(topic.name)]
                 self.writer.add_topic(topic.name, topic.msgtype or '', qos=offered)
@@ -247,12 +277,13 @@ class Recorder(Node):
         except BagError as err:
             self.error = str(err)
             self.stop_requested = True
-            return
+            return True
         topic.count += 1
         self.total += 1
         self.last_message = time.monotonic()
         if self.max_messages is not None and self.total >= self.max_messages:
             self.stop_requested = True
+        return True
 
 
 def _parse_hints(items: list[str], topics: list[str],
@@ -506,14 +537,13 @@ def _record_until_stopped(opts: argparse.Namespace, recorder: 'Recorder',
                           file=sys.stderr)
         executor.spin_once(timeout_sec=0.02)
         recorder.flush()
-    # Drain what DDS already delivered (stops when a short spin brings nothing new).
+    # Take what DDS delivered up to now, nothing received later (bounded by DRAIN_LIMIT).
+    recorder.cutoff_ns = time.time_ns()
     drain_end = time.monotonic() + DRAIN_LIMIT
     while recorder.error is None and time.monotonic() < drain_end:
         if opts.max_messages is not None and recorder.total >= opts.max_messages:
             break
-        before = recorder.total
-        executor.spin_once(timeout_sec=0.05)
-        if recorder.total == before:
+        if not recorder.drain():
             break
 
 
