@@ -1,7 +1,8 @@
 """
-How fast ``record`` stops after SIGINT / SIGTERM / SIGHUP beside a 50 Hz sim_node, and what
-it keeps: the time from the signal to its exit, and the odometry ticks missing between the
-first recorded one and the signal (every tick received before the signal must be there).
+Time ``record``'s stop after SIGINT / SIGTERM / SIGHUP beside a 50 Hz sim_node.
+
+From the signal to its exit, and the odometry ticks missing between the first recorded one
+and the signal (every tick received before the signal must be there).
 
     ./robodyn bench bench_record_stop [--trials 5] [--domain 140]
 """

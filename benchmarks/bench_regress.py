@@ -1,6 +1,5 @@
 """
-regress on a seeded corpus: the share of faulty bags caught and of clean ones passed by the
-defaults, and the time for many long bags.
+Judge a seeded corpus with regress: faulty bags caught, clean ones passed, time for long bags.
 
     python benchmarks/bench_regress.py corpus [--seeds 20] [DIR]
     python benchmarks/bench_regress.py long [--bags 100] [--minutes 10] [DIR]

@@ -1,9 +1,9 @@
 """
 regress --drift on recordings made here (real DDS): the odometry against the ground truth.
 
-sim_node steps on request (step_mode), diff_drive straight ahead, while ``record`` keeps odom
-and ground_truth. With encoder noise on, the drift's random-walk rates are what the noise
-parameters give in closed form (per tick of dt: heading increment variance
+sim_node steps on request (step_mode), diff_drive straight ahead, while the recorder (in the
+test, on the probe's executor) keeps odom and ground_truth. With encoder noise on, the drift's
+random-walk rates are what the noise parameters give in closed form (per tick of dt: heading increment variance
 2 (r / b)^2 sigma^2 dt, distance increment variance r^2 sigma^2 dt / 2, so the rates are
 sqrt(2) r sigma / b rad / sqrt(s) and r sigma / sqrt(2) m / sqrt(s)); with it off the
 odometry is the truth bit for bit: zero drift.
@@ -13,49 +13,64 @@ import math
 import subprocess
 
 from geometry_msgs.msg import Twist
-from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from robodyn_ros.bag import BagReader
+from robodyn_ros.bag import BagReader, BagWriter
 from robodyn_ros.bag.drift import load_drift
-from rosproc import deliver, exe_path, NODE_NAME, RosProcess, sim_session
+from robodyn_ros.cli.record import Recorder
+from rosproc import deliver, exe_path, NODE_NAME, sim_session
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.dds
 R, B, V, DT = 0.033, 0.16, 0.3, 0.02  # [m], [m], [m/s], [s]
-STEP = 5  # ticks per step request (below the recorder's queue depth of 10)
+STEP = 5  # ticks per step request (below the node's keep-last-10 publisher queues)
+TOPICS = {'/odom': 'nav_msgs/msg/Odometry', '/ground_truth': 'nav_msgs/msg/Odometry'}
 
 
 def record_straight_run(bag, batches, sigma):
     """
     Record ``batches`` x 50 stepped ticks of diff_drive at V, encoder noise ``sigma``.
 
-    Stepped STEP ticks per request, each received before the next: a burst of 50 at once
-    overflowed the recorder's keep-last-10 queues (it lost up to half the ticks).
+    The recorder runs in the test (``cli.record.Recorder`` on the probe's executor), so each
+    step request waits until the recorder has every tick so far: a late DDS match only
+    delays the start (the first ticks are stepped again until the recorder has one), and no
+    tick is stepped while STEP others are still on their way to it.
     """
     stepped = {'model': 'diff_drive', 'publish_clock': True, 'step_mode': True,
                'cmd_vel_timeout': 0.0, 'publish_joint_states': False, 'publish_scan': False}
     noise = {'odom_noise.wheel_speed_std': sigma, 'odom_noise.seed': 7}
     with sim_session({**stepped, **noise, 'step_count': STEP}, ready_topic=None) as (node, probe):
-        odom = probe.subscribe('/odom', Odometry)
         probe.wait_until(lambda: probe.node.count_publishers('/odom') > 0, 15.0,
                          'the node to start', detail=node.output)
-        with RosProcess(probe.context.get_domain_id(), exe_path('record'),
-                        args=['-o', str(bag), 'odom', 'ground_truth']) as rec:
-            rec.wait_for_output('recording')
-            probe.wait_until(lambda: probe.node.count_subscribers('/odom') > 1
-                             and probe.node.count_subscribers('/ground_truth') > 0, 10.0,
-                             'the recorder on odom and ground_truth')
+        writer = BagWriter(bag)
+        writer.open()
+        recorder = Recorder(writer, list(TOPICS), TOPICS, max_messages=None,
+                            context=probe.context)
+        probe.executor.add_node(recorder)
+        counts = [recorder.topics[name] for name in TOPICS]
+        try:
             probe.wait_for_subscriber('cmd_vel', Twist)
             pub = probe.publisher('cmd_vel', Twist)
             msg = Twist()
             msg.linear.x = V
             pub.publish(msg)
             deliver(pub)
+            step = '/' + NODE_NAME + '/step'
+            while min(t.count for t in counts) == 0:  # until the recorder has matched both
+                assert probe.call(Trigger, step, Trigger.Request()).success
+                try:
+                    probe.wait_until(lambda: min(t.count for t in counts) > 0, 2.0)
+                except TimeoutError:
+                    continue  # not matched yet: those ticks are not recorded; step again
+            first = max(t.count for t in counts)
             for k in range(1, batches * 50 // STEP + 1):
-                assert probe.call(Trigger, f'/{NODE_NAME}/step', Trigger.Request()).success
-                probe.wait_until(lambda: len(odom) >= STEP * k, 10.0, f'request {k}')
-            assert rec.stop() == 0, rec.output()
+                assert probe.call(Trigger, step, Trigger.Request()).success
+                probe.wait_until(lambda: min(t.count for t in counts) >= first + STEP * k,
+                                 10.0, f'request {k} at the recorder')
+        finally:
+            probe.executor.remove_node(recorder)
+            recorder.destroy_node()
+            writer.close()
 
 
 def _regress(*args):

@@ -504,3 +504,24 @@ def test_lone_mcap_without_definitions(tmp_path):
         values = [(t, reader.decode(info.msgtype, d).angular.z)
                   for _, t, d in reader.messages(['/cmd_vel'])]
     assert values == [(100 + i, -0.5 * i) for i in range(7)]
+
+
+def test_fast_dds_joint_states_keep_their_bytes_and_decode(tmp_path):
+    """rmw_fastrtps' JointState bytes (4 past what rosbags takes) are stored and decoded."""
+    from rosbags.serde import SerdeError
+    from robodyn_ros.bag.typestore import TYPESTORE
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=['wheel_left_joint', 'wheel_right_joint'], position=[0.1, 0.2],
+                     velocity=[1.0, 2.0])
+    data = serialize_message(msg)  # what the rmw delivers and rosbag2 stores
+    with pytest.raises(SerdeError, match='size mismatch'):
+        TYPESTORE.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
+    with BagWriter(tmp_path / 'js') as writer:
+        writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        writer.write('/joint_states', 1, data)
+    with BagReader(tmp_path / 'js') as reader:
+        (_, _, stored), = reader.messages(['/joint_states'])
+        decoded = reader.decode('sensor_msgs/msg/JointState', stored)
+    assert stored == bytes(data)  # parity: the bytes as delivered
+    assert decoded.name == msg.name and list(decoded.position) == [0.1, 0.2]
+    assert list(decoded.velocity) == [1.0, 2.0] and len(decoded.effort) == 0

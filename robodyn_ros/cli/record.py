@@ -26,8 +26,8 @@ Stopping: Ctrl-C, SIGTERM or SIGHUP (any number, at any moment: exit 0), the end
 ``--duration`` or ``--max-messages``. What DDS received up to the stop is taken from each
 subscription's queue (whatever arrives later is not written, so publishers that keep sending
 do not hold it up), then the bag is closed (index and metadata written), so every message
-received before the signal is in the bag and the bag opens. Crash safety: what is received reaches the disk at least every 0.5 s
-(``bag.plugins``) and metadata.yaml is written at open, so after a SIGKILL of the recorder only
+received before the signal is in the bag and the bag opens. Crash safety: what is received
+reaches the disk at least every 0.5 s (``bag.plugins``) and metadata.yaml is written at open, so after a SIGKILL of the recorder only
 the last second is missing; ``recover`` rebuilds a readable bag from the rest. An existing bag
 is never overwritten unless ``--overwrite`` (then it is replaced only once the new bag is
 closed).
@@ -129,10 +129,11 @@ class Recorder(Node):
     """Subscribes raw to the chosen topics and writes every message into a ``BagWriter``."""
 
     def __init__(self, writer: BagWriter, topics: list[str], hints: dict[str, str], *,
-                 max_messages: int | None, use_sim_time: bool = False) -> None:
+                 max_messages: int | None, use_sim_time: bool = False,
+                 context: Any = None) -> None:
         """Create subscriptions for the hinted topics; the rest wait for the graph."""
         overrides = [Parameter('use_sim_time', value=True)] if use_sim_time else []
-        super().__init__('robodyn_record', parameter_overrides=overrides)
+        super().__init__('robodyn_record', parameter_overrides=overrides, context=context)
         self.use_sim_time = use_sim_time
         self._polls = 0
         self.writer = writer
