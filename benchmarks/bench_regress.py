@@ -11,6 +11,7 @@ messages); each category is one ``regress`` run over its folder, its table count
 import argparse
 from pathlib import Path
 import random
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -73,11 +74,14 @@ def corpus(root, seeds):
         print(f'{label}: {right} / {count} = {right / count:.1%}')
 
 
-def long_bags(root, bags, minutes):
+def long_bags(root, bags, minutes, distinct=10):
     """Write ``bags`` bags of ``minutes`` minutes at 50 Hz; time one regress over them."""
     for seed in range(bags):
-        rows, _ = odometry(seed, 'end', seconds=60.0 * minutes, jitter=0.2)
-        write_bag(root / f'long{seed:03d}', odom=rows)
+        if seed < distinct:  # then copies of those (a bag is judged the same either way)
+            rows, _ = odometry(seed, 'end', seconds=60.0 * minutes, jitter=0.2)
+            write_bag(root / f'long{seed:03d}', odom=rows)
+        else:
+            shutil.copytree(root / f'long{seed % distinct:03d}', root / f'long{seed:03d}')
     seconds, code, passed, failed = regress(root, ODOMETRY_ONLY)
     print(f'{bags} bags of {minutes} min at 50 Hz ({len(rows)} odometry messages each): '
           f'regress --odometry-only in {seconds:.1f} s ({seconds / bags:.2f} s per bag), '

@@ -128,8 +128,9 @@ def test_record_sim_node_and_regress(tmp_path):
     # The recorder heard the warm-up too, so its reader was matched before the run began.
     assert commands[0] == 0.0 and commands.count(1.0) == 30, commands
     # The raw commands replayed in-process, as regress does, against the node's record.
-    result = run_replay(regress.build_parser().parse_args([str(bag), '--command', 'cmd_vel']),
-                        label='regress')
+    args = regress.build_parser().parse_args([str(bag), '--command', 'cmd_vel'])
+    args.bag, = args.bags  # one bag, as regress.replay_bags gives each
+    result = run_replay(args, label='regress')
     # From the first compared tick whose input the recorder has (it may have matched
     # cmd_input_applied a few ticks after odom) to the last (stopped between a tick's odom
     # and its cmd_input_applied), every tick and its input.

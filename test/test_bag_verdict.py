@@ -42,7 +42,7 @@ def body(right, left, radius=RADIUS):
     return radius * (right + left) / 2.0, radius * (right - left) / SEPARATION
 
 
-def odometry(seed, rule='end', seconds=20.0, radius=RADIUS, jitter=0.0):
+def odometry(seed, rule='end', seconds=20.0, radius=RADIUS, jitter=0.0, period=PERIOD):
     """
     Return odometry rows (stamp, x, y, yaw, v, w) of a wheel plan, and the plan's commands.
 
@@ -54,7 +54,7 @@ def odometry(seed, rule='end', seconds=20.0, radius=RADIUS, jitter=0.0):
     plan = wheel_plan(seed, seconds)
     stamps = [T0]
     while stamps[-1] < T0 + seconds * 1e9:
-        stamps.append(stamps[-1] + int(PERIOD * (1.0 + jitter * rng.uniform(-1.0, 1.0))))
+        stamps.append(stamps[-1] + int(period * (1.0 + jitter * rng.uniform(-1.0, 1.0))))
     twist = []
     for s in stamps:
         right, left = [(r, le) for start, r, le in plan if start < s - T0 or start == 0][-1]
@@ -151,6 +151,21 @@ def test_a_real_gap_passes_and_one_over_max_gap_fails(tmp_path, capsys):
         write_bag(tmp_path / f'long{seed}', odom=gapped(rows, k, 2.5))
         code, out = run(capsys, tmp_path / f'long{seed}', '--odometry-only')
         assert code == 1 and 'gap(s) over 2.000 s' in out, out
+
+
+def test_a_nav2_like_odometry_passes_and_its_faults_fail(tmp_path, capsys):
+    """Odometry every 36 ms +-20 % with a genuine 1.76 s gap; speed x1.05, a 0.5 m jump."""
+    for seed in SEEDS[:2]:
+        rows, _ = odometry(seed, 'end', seconds=30.0, jitter=0.2, period=36_000_000)
+        rows = gapped(rows, len(rows) // 2, 1.76)
+        faults = {'clean': (rows, 0), 'speed': (scaled(rows, 1.05), 1),
+                  'jump': (jumped(rows, len(rows) // 4, 0.5), 1)}
+        for name, (bag, expected) in faults.items():
+            write_bag(tmp_path / f'{name}{seed}', odom=bag)
+            code, out = run(capsys, tmp_path / f'{name}{seed}', '--odometry-only')
+            assert code == expected, f'{name}:\n{out}'
+        assert 'gaps: 1: 1.7' in out or 'gaps: 1: 1.8' in out
+        assert 'max gap 3.5' in out or 'max gap 3.6' in out
 
 
 FAULTS = {
