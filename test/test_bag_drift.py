@@ -3,10 +3,10 @@ regress --drift on recordings made here (real DDS): the odometry against the gro
 
 sim_node steps on request (step_mode), diff_drive straight ahead, while the recorder (in the
 test, on the probe's executor) keeps odom and ground_truth. With encoder noise on, the drift's
-random-walk rates are what the noise parameters give in closed form (per tick of dt: heading increment variance
-2 (r / b)^2 sigma^2 dt, distance increment variance r^2 sigma^2 dt / 2, so the rates are
-sqrt(2) r sigma / b rad / sqrt(s) and r sigma / sqrt(2) m / sqrt(s)); with it off the
-odometry is the truth bit for bit: zero drift.
+random-walk rates are what the noise parameters give in closed form (per tick of dt: heading
+increment variance 2 (r / b)^2 sigma^2 dt, distance increment variance r^2 sigma^2 dt / 2, so
+the rates are sqrt(2) r sigma / b rad / sqrt(s) and r sigma / sqrt(2) m / sqrt(s)); with it
+off the odometry is the truth bit for bit: zero drift.
 """
 
 import math

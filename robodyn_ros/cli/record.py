@@ -27,10 +27,10 @@ Stopping: Ctrl-C, SIGTERM or SIGHUP (any number, at any moment: exit 0), the end
 subscription's queue (whatever arrives later is not written, so publishers that keep sending
 do not hold it up), then the bag is closed (index and metadata written), so every message
 received before the signal is in the bag and the bag opens. Crash safety: what is received
-reaches the disk at least every 0.5 s (``bag.plugins``) and metadata.yaml is written at open, so after a SIGKILL of the recorder only
-the last second is missing; ``recover`` rebuilds a readable bag from the rest. An existing bag
-is never overwritten unless ``--overwrite`` (then it is replaced only once the new bag is
-closed).
+reaches the disk at least every 0.5 s (``bag.plugins``) and metadata.yaml is written at open,
+so after a SIGKILL of the recorder only the last second is missing; ``recover`` rebuilds a
+readable bag from the rest. An existing bag is never overwritten unless ``--overwrite`` (then
+it is replaced only once the new bag is closed).
 With ``--use-sim-time`` each message is stamped with the /clock time at receipt instead (as
 rosbag2's option), so a faster-than-real-time sim_node's raw commands replay against its
 simulated tick stamps.
