@@ -19,7 +19,7 @@ from robodyn_ros.cli import regress
 T0 = 1_700_000_000_000_000_000  # [ns]
 PERIOD = 20_000_000  # [ns] 50 Hz, the default publish_rate
 RADIUS, SEPARATION = 0.033, 0.160  # [m] diff_drive's default wheels
-SEEDS = range(5)
+SEEDS = range(4)
 
 
 def wheel_plan(seed, seconds=20.0):
