@@ -14,7 +14,8 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.duration import Duration
-from robodyn_ros.bag import BagReader
+from robodyn_ros.bag import BagReader, BagWriter
+from robodyn_ros.cli.record import Recorder
 import rosproc
 
 N = 300
@@ -99,6 +100,40 @@ def test_record_round_trip(tmp_path, storage, sig):
                      make_reader(stream).iter_messages()]
         assert all(before <= p <= log <= after for p, log in times), times[:3]
         assert sum(p < log for p, log in times) == len(times)
+
+
+@pytest.mark.dds
+def test_the_stop_takes_what_arrived_before_it_and_nothing_after(tmp_path):
+    """
+    The recorder's drain at a stop writes every queued message received up to the stop only.
+
+    The recorder runs in the test and is not spun: what the probe sends waits in its queue, as
+    it does when a signal ends the spin. Acknowledged means in that queue.
+    """
+    with rosproc.allocate_domain() as lease, rosproc.Probe(lease.domain_id) as probe:
+        writer = BagWriter(tmp_path / 'bag')
+        writer.open()
+        recorder = Recorder(writer, ['/odom'], {'/odom': 'nav_msgs/msg/Odometry'},
+                            max_messages=None, context=probe.context)
+        try:
+            probe.wait_for_subscriber('/odom', Odometry)
+            pub = probe.publisher('/odom', Odometry, rosproc.COLLECT)
+            for i in range(N):
+                pub.publish(_odom(i))
+            assert pub.wait_for_all_acked(Duration(seconds=10.0))
+            recorder.cutoff_ns = time.time_ns()  # the stop
+            for i in range(N, N + 20):  # a publisher that keeps sending
+                pub.publish(_odom(i))
+            assert pub.wait_for_all_acked(Duration(seconds=10.0))
+            assert recorder.drain() and not recorder.drain()
+        finally:
+            recorder.destroy_node()
+            writer.close()
+    assert recorder.after_cutoff >= 1
+    with BagReader(tmp_path / 'bag') as reader:
+        seconds = [reader.decode('nav_msgs/msg/Odometry', data).header.stamp.sec
+                   for _, _, data in reader.messages(['/odom'])]
+    assert seconds == [1000 + i for i in range(N)]
 
 
 @pytest.mark.dds
