@@ -13,7 +13,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.pgm')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.pgm')
+         + glob('config/*.rviz') + glob('config/*.json')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
@@ -32,6 +33,9 @@ setup(
             'regress = robodyn_ros.cli.regress:main',
             'plot = robodyn_ros.cli.plot:main',
             'recover = robodyn_ros.cli.recover:main',
+            'scenario = robodyn_ros.cli.scenario:main',
+            'view = robodyn_ros.cli.view:main',
         ],
+        'pytest11': ['robodyn_ros = robodyn_ros.testing.plugin'],
     },
 )

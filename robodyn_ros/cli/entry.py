@@ -8,6 +8,9 @@ the run with exit 0 and no traceback. One before it meets Python's defaults, as 
 executable (KeyboardInterrupt, or killed by SIGTERM / SIGHUP).
 """
 
+import os
+import sys
+
 from robodyn_ros.node.cmdline import run_main
 
 
@@ -22,5 +25,16 @@ def drive() -> None:
 
 
 def record() -> None:
-    """Run ``robodyn_ros.cli.record.main``."""
-    run_main('robodyn_ros.cli.record')
+    """
+    Run ``robodyn_ros.cli.record.main``; then exit without the interpreter's teardown.
+
+    ``main`` has closed the bag and shut rclpy down when it returns; the teardown (module
+    finalisers, middleware threads) only delays the exit a supervisor waits for.
+    """
+    try:
+        run_main('robodyn_ros.cli.record')
+    except SystemExit as done:
+        code = done.code if isinstance(done.code, int) else (0 if done.code is None else 1)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
