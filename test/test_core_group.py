@@ -13,7 +13,7 @@ from closed_forms import arc
 import numpy as np
 import pytest
 from robodyn_ros.core import FleetEngine, Group, RobotSpec, TickEngine
-from robodyn_ros.core.group import NEVER
+from robodyn_ros.core.group import INPUT, NEVER, NON_FINITE, STALE
 
 
 def test_rows_with_their_own_time_lines_steps_and_ends_tick_as_each_robot_alone():
@@ -147,3 +147,50 @@ def test_a_fleet_robot_agrees_with_the_robot_alone_over_ten_thousand_ticks():
                     1e-12 * max(turned[name], 1.0), name
     assert min(path.values()) > 20.0 and min(turned.values()) > 20.0
     assert all(e.counts.timeouts >= 5 for e in alone.values())
+
+
+def test_offers_to_many_rows_at_once_follow_the_single_robots_rules():
+    # Group.offer: a NaN row refused, a stale stamp refused, the others held at
+    # min(stamp, now); counts as each robot alone counts them (offer_input one by one).
+    spec = RobotSpec(model='unicycle', cmd_vel_timeout=0.5)
+    group = Group('unicycle', 'exact')
+    handles = [TickEngine(spec) for _ in range(4)]
+    for handle in handles:
+        handle.move_to(group)
+    alone = [TickEngine(spec) for _ in range(4)]
+    now = 10 ** 10
+    values = np.array([[0.5, 0.1], [math.nan, 0.0], [0.2, 0.3], [0.4, -0.2]])
+    stamps = np.array([0, 0, now - 6 * 10 ** 8, now - 10 ** 8])
+    codes = group.offer(np.arange(4), INPUT, values, now, stamps)
+    assert codes.tolist() == [0, NON_FINITE, STALE, 0]
+    kinds = [alone[k].offer_input(values[k], now, int(stamps[k])) for k in range(4)]
+    assert [None if r is None else r.kind for r in kinds] == [None, 'non_finite', 'stale', None]
+    for handle, engine in zip(handles, alone):
+        assert handle.counts == engine.counts and handle.fresh == engine.fresh
+    out = group.tick(now + 20_000_000)
+    for k, engine in enumerate(alone):
+        want = engine.tick(now + 20_000_000)
+        assert out.u[k].tolist() == want.u_applied and bool(out.fresh[k]) == want.fresh
+    # The command stamped 0.1 s before now times out 0.5 s after its stamp, not after now.
+    late = now + 4 * 10 ** 8 + 20_000_000
+    assert group.tick(late).timed_out.tolist() == [False, False, False, True]
+
+
+def test_a_run_fed_by_one_function_for_all_due_rows():
+    group = Group('diff_drive', 'exact')
+    handles = [TickEngine(RobotSpec(model='diff_drive', cmd_vel_timeout=0.0)) for _ in range(3)]
+    for handle in handles:
+        handle.move_to(group)
+    times = np.arange(1, 51)[None, :] * np.array([[10 ** 7], [2 * 10 ** 7], [5 * 10 ** 7]])
+    dts = times[:, :1] * 1e-9 * np.ones((1, 50))
+    seen = []
+
+    def feed(due, t_ns):
+        seen.append(due.tolist())
+        group.offer(due, INPUT, np.tile([6.0, 5.0], (len(due), 1)), t_ns)
+        return np.full(len(due), NEVER)
+    out = group.run(times, dts, lengths=np.array([50, 20, 50]), next_ns=[0, 0, 0], feed=feed)
+    assert seen == [[0, 1, 2]]
+    assert np.isnan(out.state[1, 20:]).all() and not np.isnan(out.state[2]).any()
+    assert [h.counts.steps for h in handles] == [50, 20, 50]
+    assert (out.u[0] == [6.0, 5.0]).all()

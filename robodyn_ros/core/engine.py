@@ -38,7 +38,7 @@ import numpy as np
 from .commands import COMMAND_BOUND, map_twist, wheel_speeds_to_input
 from .errors import CoreError
 from .frames import compose_pose, invert_pose
-from .group import COUNTS, Group, INPUT, NEVER, RunError, TWIST
+from .group import COUNTS, Group, INPUT, NEVER, NON_FINITE, RunError, STALE, stale, TWIST
 from .limits import InputLimits, TwistLimits
 from .odometry import validate_encoder_noise
 from .simulator import Simulator, tick_period_ns
@@ -186,12 +186,8 @@ class EngineRun(NamedTuple):
 
 
 def stamp_is_stale(stamp_ns: int, now_ns: int, timeout: float) -> bool:
-    """
-    Whether a command stamped ``stamp_ns`` is too old to accept at ``now_ns`` (both [ns]).
-
-    Older than ``timeout`` [s] (> 0; 0 disables the rule); a zero stamp is never stale.
-    """
-    return stamp_ns != 0 and timeout > 0.0 and (now_ns - stamp_ns) * 1e-9 > timeout
+    """Whether a command stamped ``stamp_ns`` is too old at ``now_ns`` (``group.stale``)."""
+    return bool(stale(stamp_ns, now_ns, timeout))
 
 
 class TickEngine:
@@ -402,23 +398,13 @@ class TickEngine:
 
     def _offer(self, kind: int, values: tuple[float, ...], now_ns: int,
                stamp_ns: int) -> Refusal | None:
-        if not all(map(math.isfinite, values)):
-            return self._refuse('non_finite', f'a NaN or Inf value: {list(values)}')
         g, k = self._group, self._k
-        t_ns = now_ns
-        if stamp_ns:
-            timeout = float(g.holds.timeout[k])
-            if stamp_is_stale(stamp_ns, now_ns, timeout):
-                self.count('stale')
-                return self._refuse('stale', f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago, '
-                                    f'older than cmd_vel_timeout ({timeout:g} s)')
-            t_ns = min(stamp_ns, now_ns)
-        g.holds.hold(k, values, t_ns * 1e-9)
-        g.kind[k] = kind
-        g.inputs = g.inputs or kind == INPUT
-        g.fresh[k] = True
-        g.any_fresh = True
-        self.count('accepted')
+        code = g.offer([k], kind, [values], now_ns, stamp_ns)[0]
+        if code == NON_FINITE:
+            return Refusal('non_finite', f'a NaN or Inf value: {list(values)}')
+        if code == STALE:
+            return Refusal('stale', f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago, older '
+                           f'than cmd_vel_timeout ({float(g.holds.timeout[k]):g} s)')
         return None
 
     # --- the tick ----------------------------------------------------------------------------

@@ -33,10 +33,14 @@ from .odometry import in_odom_rows, measure_rows
 from .simulator import copy_row, delete_row, Stepper
 from .world import gate_steps
 
-__all__ = ['Group', 'GroupTick', 'GroupRun', 'RunError', 'COUNTS', 'TWIST', 'INPUT', 'NEVER']
+__all__ = ['Group', 'GroupTick', 'GroupRun', 'RunError', 'COUNTS', 'TWIST', 'INPUT', 'NEVER',
+           'NON_FINITE', 'STALE', 'stale']
 
 TWIST, INPUT = 1, 2
 """Kinds of held command (0: none)."""
+
+NON_FINITE, STALE = 1, 2
+"""``Group.offer``'s codes of a refused command (0: held)."""
 
 COUNTS = ('accepted', 'rejected', 'stale', 'clipped', 'limited_ticks', 'timeouts', 'steps',
           'collisions')
@@ -247,6 +251,40 @@ class Group:
         self.map_to_odom[k] = pose
         self._flags()
 
+    # --- commands ---------------------------------------------------------------------------
+
+    def offer(self, rows, kind: int, values, now_ns, stamp_ns=None) -> np.ndarray:
+        """
+        Offer one command to each of ``rows`` (K,), taken at the ticks ``now_ns`` [ns].
+
+        :param kind: ``TWIST`` (values (K, 2): linear.x, angular.z) or ``INPUT`` (K, m).
+        :param stamp_ns: (K,) the commands' own stamps [ns] (0 or None: accepted at now).
+        :returns: (K,) codes: 0 held, ``NON_FINITE`` or ``STALE`` (``stale``: older than the
+            row's cmd_vel_timeout); counted accepted, rejected and stale per row.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        values = np.asarray(values, dtype=float).reshape(len(rows), -1)
+        now = np.broadcast_to(np.asarray(now_ns, dtype=np.int64), rows.shape)
+        stamp = np.zeros(rows.shape, dtype=np.int64) if stamp_ns is None else \
+            np.broadcast_to(np.asarray(stamp_ns, dtype=np.int64), rows.shape)
+        codes = np.where(np.isfinite(values).all(axis=1), 0, NON_FINITE).astype(np.int8)
+        old = (codes == 0) & stale(stamp, now, self.holds.timeout[rows])
+        codes[old] = STALE
+        ok = codes == 0
+        counts = self.counts
+        counts[rows, _C['accepted']] += ok
+        counts[rows, _C['rejected']] += ~ok
+        counts[rows, _C['stale']] += old
+        if np.count_nonzero(ok):
+            held = rows[ok]
+            t = np.where(stamp != 0, np.minimum(stamp, now), now)[ok]
+            self.holds.hold(held, values[ok], t * 1e-9)
+            self.kind[held] = kind
+            self.fresh[held] = True
+            self.any_fresh = True
+            self.inputs = self.inputs or kind == INPUT
+        return codes
+
     # --- the tick ----------------------------------------------------------------------------
 
     def tick(self, t_ns, dt=None, rows=None, blocked_by_others=None) -> GroupTick:
@@ -309,7 +347,8 @@ class Group:
         return _Step(k_rows, index, dt, before, clipped | twist_clipped, timed_out, refused,
                      reasons)
 
-    def run(self, times_ns, dts, lengths=None, feeds=None, next_ns=None, rows=None) -> GroupRun:
+    def run(self, times_ns, dts, lengths=None, feeds=None, next_ns=None, rows=None,
+            feed=None) -> GroupRun:
         """
         Tick K rows through their own recordings, each masked once it ends.
 
@@ -323,6 +362,9 @@ class Group:
         :param times_ns: (K, T) int [ns]; :param dts: (K, T) [s].
         :param lengths: (K,) steps per row (default T each).
         :param rows: (K,) the group rows (default all, K = len(self)).
+        :param feed: instead of ``feeds``, one ``feed(due (D,), t_ns (D,)) -> next_ns (D,)``
+            per step for all due recordings (``due`` indexes the K), which may offer them
+            together (``offer``).
         :raises RunError: a feed's offer failed (its ``t_ns`` and ``row``).
         """
         times_ns = np.asarray(times_ns, dtype=np.int64)
@@ -345,7 +387,13 @@ class Group:
             active = slice(None) if j < full else np.flatnonzero(j < lengths)
             t = times_ns[active, j]
             due = next_ns[active] <= t
-            if np.count_nonzero(due):
+            if np.count_nonzero(due) and feed is not None:
+                at = np.arange(k_count)[active][due]
+                try:
+                    next_ns[at] = feed(at, times_ns[at, j])
+                except CoreError as err:
+                    raise RunError(str(err), int(times_ns[at[0], j]), int(at[0])) from None
+            elif np.count_nonzero(due):
                 for i in np.arange(k_count)[active][due].tolist():
                     try:
                         next_ns[i] = feeds[i](int(times_ns[i, j]))
@@ -463,3 +511,13 @@ def check_steering(steering_input: str) -> None:
     if steering_input not in STEERING_INPUTS:
         raise CoreError(f'unknown steering_input {steering_input!r}; expected one of '
                         f'{", ".join(STEERING_INPUTS)}')
+
+
+def stale(stamp_ns, now_ns, timeout):
+    """
+    Whether a command stamped ``stamp_ns`` is too old to accept at ``now_ns`` (both [ns]).
+
+    Older than ``timeout`` [s] (> 0; 0 disables the rule); a zero stamp is never stale.
+    Ints and floats, or arrays (elementwise).
+    """
+    return (stamp_ns != 0) & (timeout > 0.0) & ((now_ns - stamp_ns) * 1e-9 > timeout)

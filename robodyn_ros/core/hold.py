@@ -66,14 +66,16 @@ class Holds:
         delete_row(self, k, self._ROWS)
         self._arm()
 
-    def hold(self, k: int, u, t: float) -> None:
-        """Hold the finite values ``u`` on row k from time t [s]."""
-        self.values[k] = 0.0
-        self.values[k, :len(u)] = u
-        self.t[k] = t
-        self.expired[k] = math.nan
-        self.has[k] = True
-        self.armed[k] = self.timeout[k] if self.timeout[k] > 0.0 else math.inf
+    def hold(self, rows, values, t) -> None:
+        """Hold finite ``values`` (K, w), w <= m, on ``rows`` (K,) from times t [s] (K,)."""
+        values = np.asarray(values, dtype=float).reshape(len(rows), -1)
+        self.values[rows] = 0.0
+        self.values[rows, :values.shape[1]] = values
+        self.t[rows] = t
+        self.expired[rows] = math.nan
+        self.has[rows] = True
+        timeout = self.timeout[rows]
+        self.armed[rows] = np.where(timeout > 0.0, timeout, math.inf)
 
     def set_timeout(self, k: int, timeout: float) -> None:
         """Change row k's timeout (a fired timeout stays fired)."""
@@ -143,7 +145,7 @@ class CommandHold:
         self._len = len(u)
         if len(u) > self._holds.values.shape[1]:
             self._holds.values = np.zeros((1, len(u)))
-        self._holds.hold(0, u, t)
+        self._holds.hold([0], [u], [t])
 
     def current(self, t: float):
         """Return (u, timed_out) at time t [s], u a new array (zero before any command)."""
