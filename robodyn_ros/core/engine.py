@@ -30,15 +30,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-import math
 from typing import NamedTuple
 
 import numpy as np
 
-from .commands import COMMAND_BOUND, map_twist, wheel_speeds_to_input
+from .commands import COMMAND_BOUND, wheel_speeds_to_input
 from .errors import CoreError
 from .frames import compose_pose, invert_pose
-from .group import COUNTS, Group, INPUT, NEVER, NON_FINITE, RunError, STALE, stale, TWIST
+from .group import COUNTS, Group, INPUT, NEVER, OUT_OF_RANGE, RunError, STALE, stale, TWIST, \
+    UNMAPPABLE
 from .limits import InputLimits, TwistLimits
 from .odometry import validate_encoder_noise
 from .simulator import Simulator, tick_period_ns
@@ -343,26 +343,7 @@ class TickEngine:
         :param stamp_ns: the command's own stamp [ns]; 0: unstamped, accepted at ``now_ns``.
         :returns: None if accepted, else the Refusal.
         """
-        values = (float(linear_x), float(angular_z))
-        refusal = self._check_command(values)
-        if refusal is not None:
-            return refusal
-        g, k = self._group, self._k
-        u = map_twist(g.model, np.array(values[:1]), np.array(values[1:]),
-                      g.stepper.row_params(k), g.stepper.x[k:k + 1], g.stepper.u[k:k + 1],
-                      g.angle[k:k + 1], float(g.dt[k]))[0].tolist()
-        if not all(math.isfinite(c) for c in u):
-            return self._refuse('non_finite', f'maps to a non-finite input {u}: {list(values)}')
-        return self._offer(TWIST, values, now_ns, stamp_ns)
-
-    def _check_command(self, values: tuple[float, ...]) -> Refusal | None:
-        """Refuse a command with a NaN / Inf value or one beyond ``COMMAND_BOUND``."""
-        if not all(math.isfinite(v) for v in values):
-            return self._refuse('non_finite', f'a NaN or Inf value: {list(values)}')
-        if not all(abs(v) <= COMMAND_BOUND for v in values):
-            return self._refuse('out_of_range', f'a value beyond the sanity bound '
-                                f'{COMMAND_BOUND:g} (SI units): {list(values)}')
-        return None
+        return self._offer(TWIST, (float(linear_x), float(angular_z)), now_ns, stamp_ns, True)
 
     def offer_input(self, u: Sequence[float], now_ns: int, stamp_ns: int = 0) -> Refusal | None:
         """Offer a model input (held as it is, limited by the input limits at each tick)."""
@@ -376,8 +357,7 @@ class TickEngine:
     def offer_ackermann(self, speed: float, steering_angle: float, now_ns: int,
                         stamp_ns: int = 0) -> Refusal | None:
         """Offer an Ackermann command as the bicycle input (v, phi), checked as a command."""
-        values = (float(speed), float(steering_angle))
-        return self._check_command(values) or self._offer(INPUT, values, now_ns, stamp_ns)
+        return self._offer(INPUT, (float(speed), float(steering_angle)), now_ns, stamp_ns, True)
 
     def offer_wheel_speeds(self, left: float, right: float, now_ns: int) -> Refusal | None:
         """
@@ -386,26 +366,29 @@ class TickEngine:
         :raises CoreError: the model is not diff_drive.
         """
         left, right = float(left), float(right)
-        refusal = self._check_command((left, right))
-        if refusal is not None:
-            return refusal
-        u = wheel_speeds_to_input(self.model, left, right, self.params)
-        return self._offer(INPUT, (float(u[0]), float(u[1])), now_ns, 0)
+        if self.model.name != 'diff_drive':
+            wheel_speeds_to_input(self.model, left, right, self.params)  # raises, naming it
+        return self._offer(INPUT, (right, left), now_ns, 0, True)
 
     def _refuse(self, kind: str, text: str) -> Refusal:
         self.count('rejected')
         return Refusal(kind, text)
 
-    def _offer(self, kind: int, values: tuple[float, ...], now_ns: int,
-               stamp_ns: int) -> Refusal | None:
+    def _offer(self, kind: int, values: tuple[float, ...], now_ns: int, stamp_ns: int,
+               bounded: bool = False) -> Refusal | None:
         g, k = self._group, self._k
-        code = g.offer([k], kind, [values], now_ns, stamp_ns)[0]
-        if code == NON_FINITE:
-            return Refusal('non_finite', f'a NaN or Inf value: {list(values)}')
+        code = g.offer([k], kind, [values], now_ns, stamp_ns, bounded)[0]
+        if code == 0:
+            return None
         if code == STALE:
             return Refusal('stale', f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago, older '
                            f'than cmd_vel_timeout ({float(g.holds.timeout[k]):g} s)')
-        return None
+        if code == OUT_OF_RANGE:
+            return Refusal('out_of_range', f'a value beyond the sanity bound '
+                           f'{COMMAND_BOUND:g} (SI units): {list(values)}')
+        if code == UNMAPPABLE:
+            return Refusal('non_finite', f'maps to a non-finite input: {list(values)}')
+        return Refusal('non_finite', f'a NaN or Inf value: {list(values)}')
 
     # --- the tick ----------------------------------------------------------------------------
 

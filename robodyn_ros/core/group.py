@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .commands import map_twist, STEERING_INPUTS
+from .commands import COMMAND_BOUND, map_twist, STEERING_INPUTS
 from .errors import CoreError
 from .hold import Holds
 from .limits import limit_twist, validate_limits
@@ -34,12 +34,12 @@ from .simulator import copy_row, delete_row, Stepper
 from .world import gate_steps
 
 __all__ = ['Group', 'GroupTick', 'GroupRun', 'RunError', 'COUNTS', 'TWIST', 'INPUT', 'NEVER',
-           'NON_FINITE', 'STALE', 'stale']
+           'NON_FINITE', 'STALE', 'OUT_OF_RANGE', 'UNMAPPABLE', 'stale']
 
 TWIST, INPUT = 1, 2
 """Kinds of held command (0: none)."""
 
-NON_FINITE, STALE = 1, 2
+NON_FINITE, STALE, OUT_OF_RANGE, UNMAPPABLE = 1, 2, 3, 4
 """``Group.offer``'s codes of a refused command (0: held)."""
 
 COUNTS = ('accepted', 'rejected', 'stale', 'clipped', 'limited_ticks', 'timeouts', 'steps',
@@ -253,14 +253,18 @@ class Group:
 
     # --- commands ---------------------------------------------------------------------------
 
-    def offer(self, rows, kind: int, values, now_ns, stamp_ns=None) -> np.ndarray:
+    def offer(self, rows, kind: int, values, now_ns, stamp_ns=None,
+              bounded: bool = False) -> np.ndarray:
         """
         Offer one command to each of ``rows`` (K,), taken at the ticks ``now_ns`` [ns].
 
         :param kind: ``TWIST`` (values (K, 2): linear.x, angular.z) or ``INPUT`` (K, m).
         :param stamp_ns: (K,) the commands' own stamps [ns] (0 or None: accepted at now).
-        :returns: (K,) codes: 0 held, ``NON_FINITE`` or ``STALE`` (``stale``: older than the
-            row's cmd_vel_timeout); counted accepted, rejected and stale per row.
+        :param bounded: refuse a value beyond ``commands.COMMAND_BOUND`` (a command from a
+            user: twist, Ackermann, wheel speeds), not only a non-finite one.
+        :returns: (K,) codes: 0 held, ``NON_FINITE``, ``OUT_OF_RANGE``, ``UNMAPPABLE`` (a twist
+            whose mapped input is not finite) or ``STALE`` (``stale``: older than the row's
+            cmd_vel_timeout); counted accepted, rejected and stale per row.
         """
         rows = np.asarray(rows, dtype=np.int64)
         values = np.asarray(values, dtype=float).reshape(len(rows), -1)
@@ -268,6 +272,13 @@ class Group:
         stamp = np.zeros(rows.shape, dtype=np.int64) if stamp_ns is None else \
             np.broadcast_to(np.asarray(stamp_ns, dtype=np.int64), rows.shape)
         codes = np.where(np.isfinite(values).all(axis=1), 0, NON_FINITE).astype(np.int8)
+        if bounded:
+            codes[(codes == 0) & (np.abs(values) > COMMAND_BOUND).any(axis=1)] = OUT_OF_RANGE
+        if kind == TWIST and np.count_nonzero(codes == 0):
+            p = {key: v[rows] for key, v in self.stepper.params.items()}
+            u = map_twist(self.model, values[:, 0], values[:, 1], p, self.stepper.x[rows],
+                          self.stepper.u[rows], self.angle[rows], self.dt[rows])
+            codes[(codes == 0) & ~np.isfinite(u).all(axis=1)] = UNMAPPABLE
         old = (codes == 0) & stale(stamp, now, self.holds.timeout[rows])
         codes[old] = STALE
         ok = codes == 0
