@@ -29,6 +29,7 @@
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>
   <test_depend>python3-scipy</test_depend>
   <test_depend>ament_index_python</test_depend>
   <test_depend>builtin_interfaces</test_depend>

@@ -225,16 +225,17 @@ def test_colcon_test_runs_the_package_tests(workspace):
     """
     `colcon test` runs the package's pytest suite against the colcon-installed package.
 
-    Its lint tests and two DDS modules (test_node_installed, test_node_tf) run; the first
-    records which executable it started, which must be the workspace's, not the one of the
-    PyPI route's environment.
+    Two DDS modules (test_node_installed, test_node_tf) run, with the options of pytest.ini
+    (its parallel workers too); the first records which executable it started, which must be
+    the workspace's, not the one of the PyPI route's environment. The lint tests read the
+    source files, the same on both routes: the suite itself runs them.
     """
     colcon = pathlib.Path(sys.executable).parent / 'colcon'
     # As the README's native route does it: in the workspace, with install/setup.bash sourced.
     result = subprocess.run(
         ['bash', '-c', f'source install/setup.bash && exec {colcon} test --event-handlers '
-         'console_direct- --pytest-args test/test_flake8.py test/test_pep257.py '
-         'test/test_node_installed.py test/test_node_tf.py -o junit_family=xunit1'],
+         'console_direct- --pytest-args test/test_node_installed.py test/test_node_tf.py '
+         '-o junit_family=xunit1'],
         cwd=workspace, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = subprocess.run([str(colcon), 'test-result', '--all'], cwd=workspace,
@@ -243,7 +244,7 @@ def test_colcon_test_runs_the_package_tests(workspace):
     counts = re.search(r'Summary: (\d+) tests, (\d+) errors, (\d+) failures, (\d+) skipped',
                        summary.stdout)
     assert counts, summary.stdout
-    assert counts.groups() == ('7', '0', '0', '0'), summary.stdout
+    assert counts.groups() == ('5', '0', '0', '0'), summary.stdout
     report = ET.parse(workspace / 'build' / 'robodyn_ros' / 'pytest.xml').getroot()
     started = [prop.get('value') for case in report.iter('testcase')
                for prop in case.iter('property') if prop.get('name') == 'started_executable']
