@@ -63,8 +63,11 @@ def against_golden(run: dict[int, tuple[float, float, float]],
     speed = np.hypot(*np.diff(pose[:, :2], axis=0).T) / dt
     turn = np.diff(np.unwrap(pose[:, 2])) / dt
     twist = np.vstack([np.zeros((1, 2)), np.column_stack([speed, turn])])[:len(pose)]
+    # Two pose tracks, no recorded odometry: one odometry stamp, so compare judges no gaps
+    # or jumps of its own (the run's collisions and clearances are the scenario's criteria).
+    recording = SimpleNamespace(command_kind='twist', command_topic=topic, odom_topic=topic,
+                                odom_ns=stamps[:1])
     replay = _Replay(stamps, pose, np.array([golden[s] for s in stamps]).reshape(-1, 3),
-                     twist, dt, SimpleNamespace(command_kind='twist', command_topic=topic,
-                                                odom_topic=topic))
+                     twist, dt, recording)
     return compare(replay, tolerance_position=tolerance_position,  # type: ignore[arg-type]
                    tolerance_heading=tolerance_heading)
