@@ -30,8 +30,8 @@ tf2_msgs = pytest.importorskip('tf2_msgs.msg', reason='tf2_msgs (built by ./robo
 #: The node's publishers by attribute: (owner, attribute, message type).
 PUBLISHERS = [('outputs', '_odom_pub', Odometry), ('outputs', '_pose_pub', PoseStamped),
               ('outputs', '_joint_pub', JointState), ('outputs', '_applied_pub', TwistStamped),
-              ('outputs', '_input_pub', Float64MultiArray), ('outputs', '_tf', tf2_msgs.TFMessage),
-              ('world', '_truth_pub', Odometry)]
+              ('outputs', '_input_pub', Float64MultiArray),
+              ('fleet', '_tf_pub', tf2_msgs.TFMessage), ('world', '_truth_pub', Odometry)]
 PARAMS = {'model': 'diff_drive', 'publish_rate': 50.0, 'cmd_vel_timeout': 0.0,
           'base_frame_id': 'base_footprint', 'publish_map_odom_tf': True}
 T0 = 1_700_000_000 * 10 ** 9 + 7
@@ -46,8 +46,17 @@ class Recorder:
     """Stands in for a publisher: keeps each message's bytes, and whether bytes were given."""
 
     def __init__(self):
-        """Start with nothing published."""
+        """Start with nothing published; subscribed (its own rclpy handle)."""
         self.published = []
+        self.handle = self
+
+    def get_subscription_count(self):
+        """Return one subscription: every message is published."""
+        return 1
+
+    def publish_raw(self, data):
+        """Record the bytes a batch publishes through the handle."""
+        self.publish(data)
 
     def publish(self, msg):
         """Record one message (a message is serialised now: the node reuses its object)."""
@@ -70,7 +79,9 @@ def run_node(context, frames_change):
         recorders = {}
         for owner, attribute, _ in PUBLISHERS:
             recorders[attribute] = Recorder()
-            setattr(getattr(node, owner), attribute, recorders[attribute])
+            parts = node.fleet if owner == 'fleet' else getattr(node.fleet.robots[''], owner)
+            setattr(parts, attribute, recorders[attribute])
+        node.fleet._rebuild_tf()  # what a tick publishes through, with the recorders
         node.engine.place_in_map(*PLACED)
         for k in range(1, TICKS + 1):
             stamp = T0 + k * DT_NS
@@ -110,7 +121,7 @@ def test_the_patched_messages_are_the_plain_rclpy_messages(context, monkeypatch)
 def check_against_closed_forms(recorders):
     """Check the TF and joint_states of each tick against the odometry and the schedule."""
     odoms = [deserialize_message(d, Odometry) for _, d in recorders['_odom_pub'].published]
-    tfs = [deserialize_message(d, tf2_msgs.TFMessage) for _, d in recorders['_tf'].published]
+    tfs = [deserialize_message(d, tf2_msgs.TFMessage) for _, d in recorders['_tf_pub'].published]
     joints = [deserialize_message(d, JointState) for _, d in recorders['_joint_pub'].published]
     angle, rates = [0.0, 0.0], (0.0, 0.0)
     mx, my, myaw = PLACED

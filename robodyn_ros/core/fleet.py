@@ -27,7 +27,7 @@ __all__ = ['FleetEngine', 'FleetTick']
 
 _FIELDS = {'state': 'state', 'odom': 'odom', 'u_applied': 'u', 'twist': 'twist',
            'odom_twist': 'odom_twist', 'fresh': 'fresh', 'epoch': 'epoch', 'clipped': 'clipped',
-           'timed_out': 'timed_out', 'blocked': 'blocked'}
+           'timed_out': 'timed_out', 'blocked': 'blocked', 'map_to_odom': 'map_to_odom'}
 
 
 def result_of(r: GroupTick, i: int) -> TickResult:

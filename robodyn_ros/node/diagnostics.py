@@ -68,17 +68,20 @@ class Diagnostics:
         """Publish the status now (the timer's callback)."""
         node = self._node
         now = time.monotonic()
-        fleet = getattr(node, 'fleet', None)
+        fleet = node.fleet
+        single = fleet.robots[''] if fleet.single else None
+        if single is not None:
+            fleet = None  # one robot: its values are the node's status
         with node.lock:
             published = node.published_ticks
             if fleet is None:
-                values = _engine_values(node.engine)
-                timed_out = node.engine.timed_out
+                values = _engine_values(single.engine)
+                timed_out = single.engine.timed_out
                 values['skipped ticks'] = node.skipped_ticks
-                values['collisions'] = node.engine.counts.collisions
-                values.update(node.maps.diagnostics())
-                values.update(node.world.diagnostics())
-                values.update(node.intake.diagnostics())
+                values['collisions'] = single.engine.counts.collisions
+                values.update(node.fleet.maps.diagnostics())
+                values.update(single.world.diagnostics())
+                values.update(single.intake.diagnostics())
             else:  # the node's status counts its ticks; one status per robot follows
                 values = {'robots': len(fleet.robots), 'ticks': fleet.ticks,
                           'skipped ticks': node.skipped_ticks, **fleet.maps.diagnostics()}

@@ -1,9 +1,10 @@
 """
-A fleet in one node: N robots' intakes and outputs around one ``core.fleet.FleetEngine``.
+The node's robots: N robots' intakes and outputs around one ``core.fleet.FleetEngine``.
 
-``NodeFleet`` is what ``SimNode`` owns instead of one robot's parts when ``robots`` is set
-(doc/fleet.md). Each robot is the single robot's three parts with a relative namespace
-``<name>/``: a ``CommandIntake`` (``<name>/cmd_vel`` ..., ``<name>/initialpose``; one helper
+``NodeFleet`` is what ``SimNode`` ticks, for one robot (``robots`` empty: the robot named '',
+its topics the node's own, ``~/reset`` its reset) and for a fleet (doc/fleet.md) alike: one
+tick, one outputs path, one intake. A fleet's robot has the relative namespace ``<name>/``:
+a ``CommandIntake`` (``<name>/cmd_vel`` ..., ``<name>/initialpose``; one helper
 node for every robot's commands), its engine in the fleet engine, and ``RobotOutputs``
 (``<name>/odom``, ``pose``, ``joint_states``, ``cmd_vel_applied``); plus a ``<name>/reset``
 service. What the fleet shares: one tick (the FleetEngine ticks the robots sharing a model
@@ -133,7 +134,7 @@ class NodeFleet:
     The robots of a fleet node (see the module docstring).
 
     :param node: the SimNode (its ``lock``, ``warn``, ``config``, ``diagnostics``).
-    :param values: the node's parameter values (``robots`` among them).
+    :param values: the node's parameter values (``robots`` among them; empty: one robot).
     :param service_qos: the QoS of the reset services (the node's, for one robot too).
     :raises ParamError: an invalid robot name or per-robot value (the message names it).
     """
@@ -142,9 +143,12 @@ class NodeFleet:
         self._node = node
         self._service_qos = service_qos
         self.robot_values: dict[str, Any] = {}  # per-robot values that are set, by full name
+        #: One robot: named '', its topics and ``~/reset`` the node's own, QoS events on.
+        self.single = not node.config.robots
         for robot in node.config.robots:
             self.robot_values.update(declare_robot(node, robot))
-        configs = fleet_configs(values, self.robot_values, node.get_namespace())
+        configs = {'': node.config} if self.single else fleet_configs(
+            values, self.robot_values, node.get_namespace())
         self.engine = FleetEngine()
         self.robots: dict[str, FleetRobot] = {}
         self._added = 0  # robots added so far (staggers their scans)
@@ -182,7 +186,8 @@ class NodeFleet:
         for name, cfg in configs.items():
             self._add(name, cfg)
         self._rebuild_tf()
-        node.create_service(Trigger, '~/reset', self._on_reset_all, **self._qos())
+        node.create_service(Trigger, '~/reset', (lambda request, response: self._on_reset(
+            '', response)) if self.single else self._on_reset_all, **self._qos())
 
     def _qos(self) -> dict[str, Any]:
         return {} if self._service_qos is None else {'qos_profile': self._service_qos}
@@ -209,18 +214,20 @@ class NodeFleet:
         try:
             engine = self.engine.add(name, cfg.robot)
         except CoreError as exc:
-            raise ParamError(f'robot {name!r}: {exc}') from None
-        prefix = name + '/'
-        # No QoS event handlers per robot (outputs.NO_PUBLISHER_EVENTS: the executor's cost).
-        outputs = RobotOutputs(node, cfg, prefix=prefix, shared_tf=True, events=False)
+            raise ParamError(f'robot {name!r}: {exc}' if name else str(exc)) from None
+        prefix = name + '/' if name else ''
+        # A fleet's robots: no QoS event handlers (outputs.NO_PUBLISHER_EVENTS: the executor's
+        # cost).
+        events = self.single
+        outputs = RobotOutputs(node, cfg, prefix=prefix, events=events)
         intake = CommandIntake(node, engine, cfg=cfg, prefix=prefix, cmd_node=self._cmd_node,
-                               events=False)
-        service = node.create_service(
+                               events=events)
+        service = None if self.single else node.create_service(
             Trigger, prefix + 'reset',
             lambda request, response, name=name: self._on_reset(name, response), **self._qos())
         engine.set_grid(self.maps.grid)
         world = WorldIO(node, cfg, self.maps, prefix=prefix,
-                        first_scan=self._added % cfg.world.scan_every, events=False)
+                        first_scan=self._added % cfg.world.scan_every, events=events)
         self._added += 1
         self.robots[name] = FleetRobot(name, cfg, engine, intake, outputs, service, world)
 
@@ -258,7 +265,8 @@ class NodeFleet:
                 robot.intake.remove()
                 robot.outputs.remove()
                 robot.world.remove()
-                self._node.destroy_service(robot.reset_service)
+                if robot.reset_service is not None:
+                    self._node.destroy_service(robot.reset_service)
 
     def _rebuild_tf(self) -> None:
         """
@@ -420,9 +428,10 @@ class NodeFleet:
         if node.middleware_call(self._publish, stamp_ns, stepped, results, wheels, tf_batch,
                                 batch):
             node.middleware_call(self._publish_world, stamp_ns, stepped, results, batch)
-        t2 = time.perf_counter_ns()
-        self._step_ns.append(t1 - t0)
-        self._publish_ns.append(t2 - t1)
+        if not self.single:  # the fleet's diagnostics report them
+            t2 = time.perf_counter_ns()
+            self._step_ns.append(t1 - t0)
+            self._publish_ns.append(t2 - t1)
 
     def step_unpublished(self, stamps_ns: Any) -> None:
         """Step the fleet at each stamp [ns], no commands taken, nothing published (a stall)."""
@@ -532,6 +541,10 @@ class NodeFleet:
             response.message = f'robot {name!r} is no longer in the fleet'
             return response
         response.success = True
-        response.message = f'{name}: reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
-        self._node.get_logger().info(response.message)
+        response.message = (f'{name}: ' if name else '') + \
+            f'reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
+        if name:
+            self._node.get_logger().info(response.message)
+        else:  # one robot: a flood of resets logs one line per period
+            self._node.info('resets', response.message)
         return response

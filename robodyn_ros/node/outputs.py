@@ -185,15 +185,14 @@ class RobotOutputs:
     :param node: the rclpy node the publishers are created on (topic names relative to it).
     :param cfg: the node's configuration (frames, covariances, joints, which outputs).
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
-    :param shared_tf: the node publishes this robot's transforms (``transforms``: odom ->
-        base and map -> odom) in one TFMessage with the other robots' (a fleet); else this
-        robot publishes its own on /tf.
+        The node publishes this robot's transforms (``transforms``: odom -> base and map ->
+        odom) in its one TFMessage with the other robots'.
     :param events: the publishers get rclpy's default QoS event handlers (False: none, a
         fleet's robots, see ``NO_PUBLISHER_EVENTS``).
     """
 
     def __init__(self, node: Any, cfg: SimConfig, *, prefix: str = '',
-                 shared_tf: bool = False, events: bool = True) -> None:
+                 events: bool = True) -> None:
         self._node = node
         kw = event_kwargs(events)
         self._odom_pub = node.create_publisher(Odometry, prefix + 'odom', QOS, **kw)
@@ -206,11 +205,7 @@ class RobotOutputs:
         # The stamp object of the unpatched TF's transforms (a message field holds a reference).
         self._stamp = Time()
         self._wheel_angle = [0.0, 0.0]  # [rad] left, right
-        self._tf = None
-        self._tf_type = None  # tf2_msgs/TFMessage, with TF on
-        self._tf_patch: PatchTemplate | None = None  # this robot's own TFMessage, patchable
         self._tf_msg = None
-        self._shared_tf = shared_tf
         self._map_tf = None
         self.configure(cfg)
         if cfg.enable_odom_tf:
@@ -231,13 +226,10 @@ class RobotOutputs:
         for pub in (self._odom_pub, self._pose_pub, self._joint_pub, self._applied_pub,
                     self._input_pub):
             self._node.destroy_publisher(pub)
-        if self._tf is not None:
-            self._node.destroy_publisher(self._tf)
 
     def _setup_tf(self, cfg: SimConfig) -> None:
-        """Publish the odom -> base transform on /tf ourselves, as tf2_ros's broadcaster does."""
-        tf_message = tf_message_type(self._node)
-        if tf_message is None:
+        """Make the reused odom -> base (and map -> odom) transforms of the node's TFMessage."""
+        if tf_message_type(self._node) is None:
             return
         from geometry_msgs.msg import TransformStamped
         self._tf_msg = TransformStamped()
@@ -248,12 +240,6 @@ class RobotOutputs:
             self._map_tf = TransformStamped()
             self._map_tf.header.stamp = self._stamp
             self._map_tf.transform.rotation.w = 1.0
-        self._tf_type = tf_message
-        if not self._shared_tf:
-            # The message holds references to the reused transforms: a tick writes them when
-            # the TFMessage is not patchable (``_tf_patch`` None).
-            self._tf_batch = tf_message(transforms=self.transforms)
-            self._tf = self._node.create_publisher(tf_message, '/tf', TF_QOS)
         self._set_tf_frames(cfg)
 
     def configure(self, cfg: SimConfig) -> None:
@@ -296,12 +282,6 @@ class RobotOutputs:
         if self._map_tf is not None:
             self._map_tf.header.frame_id = cfg.world.map_frame_id
             self._map_tf.child_frame_id = cfg.robot.odom_frame_id
-        if self._tf is not None:
-            # The robot's own TFMessage serialised once per configuration, as the fleet's
-            # (``tf_template``); refused (not patchable): the message above is published.
-            template = tf_template(self._tf_type, [(t.header.frame_id, t.child_frame_id)
-                                                   for t in self.transforms])
-            self._tf_patch = template if template.ready else None
 
     def reset_wheels(self) -> None:
         """Zero the wheel angles (``~/reset``); call under the node's lock."""
@@ -353,17 +333,7 @@ class RobotOutputs:
             applied_input_row(stamp_ns, result.epoch, u)))
         if wheel is not None:
             self.publish_joints(sec, nanosec, wheel)
-        patch = self._tf_patch
-        if patch is not None:  # this robot's TFMessage, patched (same fields as below)
-            if self._map_tf is None:
-                self._tf.publish(patch.render(sec, nanosec, px, py, qz, qw))
-            else:
-                mx, my, myaw = result.map_to_odom
-                _, _, mz, mw = yaw_to_quaternion(myaw)
-                self._tf.publish(patch.render(sec, nanosec, px, py, qz, qw,
-                                              sec, nanosec, mx, my, mz, mw))
-            return
-        tf = self._tf_msg  # the TFMessage (or the fleet's, robot by robot) as a message
+        tf = self._tf_msg  # written into the node's TFMessage (it holds the references)
         if tf is not None:
             stamp = self._stamp  # of the transforms
             stamp.sec = sec
@@ -377,8 +347,6 @@ class RobotOutputs:
                 t = self._map_tf.transform
                 t.translation.x, t.translation.y = mx, my
                 _, _, t.rotation.z, t.rotation.w = yaw_to_quaternion(myaw)
-            if self._tf is not None:
-                self._tf.publish(self._tf_batch)
 
 
 class FleetOutputs:
@@ -405,10 +373,9 @@ class FleetOutputs:
     def __init__(self, outputs: list[RobotOutputs], tf_message: Any,
                  tf_rows: list[bool], truths: list[Any] | None = None) -> None:
         self._outputs = list(outputs)
-        # A robot's map -> odom transform (publish_map_odom_tf) goes robot by robot.
         self.ready = all(o._odom.serialised and o._pose.serialised and o._applied.serialised
                          and o._input.template.ready and o._joints.serialised
-                         and o._map_tf is None for o in outputs)
+                         for o in outputs)
         if not self.ready or not outputs:
             self.ready = False
             return
@@ -453,14 +420,39 @@ class FleetOutputs:
             self._tf = self._tf_template(tf_message, [outputs[k] for k in self._tf_index])
             self.ready = self._tf is not None
 
-    @staticmethod
-    def _tf_template(tf_message: Any, outputs: list[RobotOutputs]) -> Any:
-        """Return the TFMessage of these robots' transforms as ScatteredFields, or None."""
-        template = tf_template(tf_message, [(o._tf_msg.header.frame_id, o._tf_msg.child_frame_id)
-                                            for o in outputs])
+    def _tf_template(self, tf_message: Any, outputs: list[RobotOutputs]) -> Any:
+        """
+        Return the TFMessage of these robots' transforms as ScatteredFields, or None.
+
+        Each robot's odom -> base row, followed by its map -> odom row if it publishes one;
+        ``_base_rows`` / ``_map_rows`` are their rows, ``_map_index`` the robots of the latter.
+        """
+        frames, base, maps, index = [], [], [], []
+        for k, o in enumerate(outputs):
+            for t in o.transforms:
+                (base if t is o.transform else maps).append(len(frames))
+                frames.append((t.header.frame_id, t.child_frame_id))
+            if o._map_tf is not None:
+                index.append(self._tf_index[k])
+        self._base_rows, self._map_rows, self._map_index = base, maps, index
+        template = tf_template(tf_message, frames)
         if not template.ready:
             return None
         return ScatteredFields(template.data, template.codes[:len(TF_FIELDS)], template.offsets)
+
+    def _tf_values(self, sec: int, nanosec: int, px: Any, py: Any, qz: Any, qw: Any,
+                   results: Any) -> tuple:
+        """Return the TFMessage's field columns: every odom -> base, then map -> odom row."""
+        index = self._tf_index
+        if not self._map_rows:
+            return sec, nanosec, px[index], py[index], qz[index], qw[index]
+        columns = np.empty((4, self._tf.rows))
+        columns[:, self._base_rows] = px[index], py[index], qz[index], qw[index]
+        place = results.rows('map_to_odom', 3)[self._map_index]
+        quats = [yaw_to_quaternion(yaw)[2:] for yaw in place[:, 2].tolist()]
+        columns[:, self._map_rows] = (place[:, 0], place[:, 1],
+                                      *np.array(quats, dtype=float).reshape(-1, 2).T)
+        return (sec, nanosec, *columns)
 
     def publish(self, stamp_ns: int, results: Any,
                 wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:
@@ -500,8 +492,7 @@ class FleetOutputs:
         if self._joints is not None:
             self._publish_joints(sec, nanosec, [wheels[k] for k in self._joint_index])
         if self._tf is not None and tf_pub.get_subscription_count():
-            index = self._tf_index
-            self._tf.write((sec, nanosec, px[index], py[index], qz[index], qw[index]))
+            self._tf.write(self._tf_values(sec, nanosec, px, py, qz, qw, results))
             tf_pub.publish(self._tf.tobytes())
         if self._truth is not None:
             self._publish_truths(sec, nanosec, results.rows('state', 3)[self.truth_rows],

@@ -1,12 +1,13 @@
 """
 sim_node: cmd_vel or wheel speeds in, Odometry, PoseStamped, joint_states out at a fixed rate.
 
-``SimNode`` is the thin owner of one robot's three parts and of what the node shares:
+``SimNode`` is the thin owner of the robots and of what the node shares:
 
-- the robot: ``intake`` (``intake.CommandIntake``: command subscriptions, message checks),
-  ``engine`` (``core.engine.TickEngine``: the hold, timeout, stale stamps, limits, mapping,
-  step and reset, no ROS) and ``outputs`` (``outputs.RobotOutputs``: odom, pose,
-  joint_states, cmd_vel_applied, TF); a fleet is N of these;
+- the robots: ``fleet`` (``fleet.NodeFleet``, one robot being a fleet of one): per robot an
+  intake (``intake.CommandIntake``: command subscriptions, message checks), an engine
+  (``core.engine.TickEngine``, a row of the one ``core.fleet.FleetEngine``: the hold,
+  timeout, stale stamps, limits, mapping, step and reset, no ROS) and its outputs
+  (``outputs.RobotOutputs``: odom, pose, joint_states, cmd_vel_applied, TF);
 - the node: its typed ``config`` (``params.SimConfig``, parameters declared once from the
   table by ``params.declare_all``, a live change validated whole and swapped in), the
   ``~/reset`` service, ``diagnostics`` (``diagnostics.Diagnostics``) and one ``lock``.
@@ -36,17 +37,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from std_srvs.srv import Trigger
 
 from .cmdline import init_rclpy, stop_on_signals
-from .diagnostics import Diagnostics, Throttle, warn_step
+from .diagnostics import Diagnostics, Throttle
 from .drivers import make_driver
 from .fleet import fleet_summary, NodeFleet
-from .intake import CommandIntake
-from .outputs import RobotOutputs
 from .params import (build_config, coerce_to_declared_types, declare_all, ParamError,
                      rclpy_refusal, SimConfig, SPECS)
-from .world import MapIO, StaticTransforms, WorldIO
 from ..core.engine import TickEngine
 from ..core.errors import CoreError
 
@@ -77,28 +74,14 @@ class SimNode(Node):
         self.config: SimConfig = build_config(declare_all(self), self.get_namespace())
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         cfg = self.config
-        self.fleet: NodeFleet | None = None
-        if cfg.robots:  # a fleet (doc/fleet.md): N robots' parts around one engine
-            self.fleet = NodeFleet(self, dict(cfg.values), service_qos=SERVICE_QOS)
-            self.engine = self.intake = self.outputs = self.world = None
-        else:
-            try:
-                self.engine = TickEngine(cfg.robot)
-            except CoreError as exc:
-                raise ParamError(str(exc)) from None
-            self.maps = MapIO(self, cfg.world, self.engine.set_grid)
-            self.world = WorldIO(self, cfg, self.maps)
-            self.static_tf = StaticTransforms(self)
-            self.static_tf.publish([self.world.scan_transform])
-            self.outputs = RobotOutputs(self, cfg)
-            self.intake = CommandIntake(self, self.engine)
-            # A queue for every request: a flood of calls is answered in full, none dropped.
-            self.create_service(Trigger, '~/reset', self._on_reset, qos_profile=SERVICE_QOS)
+        # One robot or a fleet (doc/fleet.md): the robots' parts around one engine. The reset
+        # services queue every request: a flood of calls is answered in full, none dropped.
+        self.fleet = NodeFleet(self, dict(cfg.values), service_qos=SERVICE_QOS)
         self.add_pre_set_parameters_callback(coerce_to_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = Diagnostics(self)
         robot = cfg.robot
-        if self.fleet is not None:
+        if not self.fleet.single:
             self.get_logger().info(
                 f'fleet of {len(self.fleet.robots)} at {robot.publish_rate:g} Hz: '
                 + fleet_summary([(r.name, r.cfg.robot.model, r.cfg.robot.method)
@@ -108,25 +91,27 @@ class SimNode(Node):
             f'{robot.model} ({robot.method}) at {robot.publish_rate:g} Hz, frames '
             f'{robot.odom_frame_id} -> {robot.base_frame_id}, ' + (
                 'ackermann_cmd as AckermannDriveStamped' if cfg.command_type == 'ackermann'
-                else f'cmd_vel as {self.intake.diagnostics()["cmd_vel type"]}'))
+                else f'cmd_vel as {self.fleet.robots[""].intake.diagnostics()["cmd_vel type"]}'))
+
+    @property
+    def engine(self) -> TickEngine | None:
+        """Return the one robot's engine (None in a fleet: ``fleet.engine[name]``)."""
+        return self.fleet.robots[''].engine if self.fleet.single else None
 
     def destroy_node(self) -> None:
         """
-        Destroy the intake's (or the fleet's) helper node too.
+        Destroy the robots and the commands' helper node too.
 
-        A fleet destroys its robots first (``NodeFleet.destroy``: robot by robot, under type
-        anchors), then the node's own subscriptions and services before its publishers
-        (rclpy's own order is publishers first): each destruction costs the middleware more the
-        more endpoints remain (doc/fleet.md, "Start-up and shutdown").
+        The robots go first (``NodeFleet.destroy``: robot by robot, under type anchors), then
+        the node's own subscriptions and services before its publishers (rclpy's own order is
+        publishers first): each destruction costs the middleware more the more endpoints
+        remain (doc/fleet.md, "Start-up and shutdown").
         """
-        if self.fleet is not None:
-            self.fleet.destroy()
-            for subscription in list(self.subscriptions):
-                self.destroy_subscription(subscription)
-            for service in list(self.services):
-                self.destroy_service(service)
-        else:
-            self.intake.destroy()
+        self.fleet.destroy()
+        for subscription in list(self.subscriptions):
+            self.destroy_subscription(subscription)
+        for service in list(self.services):
+            self.destroy_service(service)
         super().destroy_node()
 
     # --- configuration ---------------------------------------------------------------------
@@ -149,7 +134,7 @@ class SimNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a live change as a whole; apply it at the next tick or refuse it all."""
-        if self.fleet is not None and self.fleet.declaring(params):
+        if self.fleet.declaring(params):
             return SetParametersResult(successful=True)  # validated with the robots' add
         values = dict(self.config.values)
         for param in params:
@@ -157,43 +142,20 @@ class SimNode(Node):
                 values[param.name] = param.value
         try:
             cfg = build_config(values, self.get_namespace())
-            if self.fleet is None and cfg.robots:
+            if self.fleet.single and cfg.robots:
                 raise ParamError("parameter 'robots': a node started with one robot (robots "
                                  'empty) does not become a fleet live; allowed: [] here (start '
                                  'the node with robots set for a fleet)')
-            if self.fleet is not None:
-                fleet_change = self.fleet.validate(cfg, params)
+            change = ({'': cfg}, {}) if self.fleet.single else self.fleet.validate(cfg, params)
         except ParamError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if self.fleet is not None:
-            with self.lock:
-                try:
-                    self.fleet.apply(*fleet_change)
-                except CoreError as exc:  # fleet_configs ran the same checks; defensive only
-                    return SetParametersResult(successful=False, reason=str(exc))
-                self.config = cfg
-            return SetParametersResult(successful=True)
         with self.lock:
             try:
-                self.engine.reconfigure(cfg.robot)
+                self.fleet.apply(*change)
             except CoreError as exc:  # build_config ran the same checks; defensive only
                 return SetParametersResult(successful=False, reason=str(exc))
             self.config = cfg
-            self.outputs.configure(cfg)
-            self.world.configure(cfg)
-            self.static_tf.publish([self.world.scan_transform])
         return SetParametersResult(successful=True)
-
-    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
-                  ) -> Trigger.Response:
-        with self.lock:
-            x0 = self.engine.reset()
-            self.intake.mark_reset()
-            self.outputs.reset_wheels()
-        response.success = True
-        response.message = f'reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
-        self.info('resets', response.message)
-        return response
 
     # --- the tick ----------------------------------------------------------------------------
 
@@ -205,21 +167,7 @@ class SimNode(Node):
         the state at the end of this step; ``cmd_vel_applied`` carries the input applied over
         it (doc/node.md gives the convention the offline replay uses).
         """
-        stamp_ns = stamp.nanoseconds
-        if self.fleet is not None:
-            self.fleet.tick(stamp_ns)
-            return
-        if not self.middleware_call(self.intake.take, stamp_ns):
-            return
-        with self.lock:
-            result = self.engine.tick(stamp_ns)
-            self.published_ticks += 1
-            if result.fresh:
-                self.diagnostics.record_latency(time.time_ns() - self.intake.arrival_ns)
-            wheel = self.outputs.joint_state(result)
-        warn_step(self, result, self.engine.counts.collisions)
-        if self.middleware_call(self.outputs.publish, stamp_ns, result, wheel):
-            self.middleware_call(self.world.publish, stamp_ns, result)
+        self.fleet.tick(stamp.nanoseconds)
 
     def middleware_call(self, func: Any, *args: Any) -> bool:
         """
@@ -266,10 +214,7 @@ class SimNode(Node):
         its age: a fresh one stays fresh, a timed-out one stays timed out.
         """
         with self.lock:
-            if self.fleet is not None:
-                self.fleet.shift_clock(delta_ns)
-            else:
-                self.engine.shift_clock(delta_ns)
+            self.fleet.shift_clock(delta_ns)
 
     def record_lateness(self, late_ns: int) -> None:
         """Record how late [ns] a driver started a tick after its deadline (diagnostics)."""
@@ -288,12 +233,7 @@ class SimNode(Node):
         held command (its timeout evaluated at each stamp) and the wheel angles advance, so
         the next published state is the model integrated over the stamps.
         """
-        if self.fleet is not None:
-            self.fleet.step_unpublished(stamps_ns)
-            return
-        with self.lock:
-            for stamp_ns in stamps_ns:
-                self.outputs.joint_state(self.engine.tick(stamp_ns))
+        self.fleet.step_unpublished(stamps_ns)
 
 
 def main(args: list[str] | None = None) -> int:
