@@ -86,7 +86,8 @@ def record_targets(batch, kind, count):
     Each stands in for a publisher with a matched subscription (what the batch asks).
     """
     recorders = [Recorder() for _ in range(count)]
-    setattr(batch, kind, [(lambda: 1, r.publish_raw) for r in recorders])
+    topics = batch._truth if kind == 'truth' else batch._kinds[kind]
+    topics.targets = [(lambda: 1, r.publish_raw) for r in recorders]
     return recorders
 
 
@@ -104,7 +105,7 @@ def test_batched_ground_truths_are_each_robots_true_state_and_twist(context):
         fleet = node.fleet
         batch = fleet._batch
         assert batch is not None and batch.truth_rows == [0, 1]
-        recorders = record_targets(batch, '_truth_targets', 2)
+        recorders = record_targets(batch, 'truth', 2)
         results = []
         tick = fleet.engine.tick
         fleet.engine.tick = lambda t: results.append(tick(t)) or results[-1]
@@ -190,14 +191,15 @@ def test_a_robots_topic_is_published_exactly_while_it_has_a_subscription(context
         fleet = node.fleet
         got = {'a': [], 'b': []}
         listener.create_subscription(Odometry, '/a/odom', got['a'].append, QOS)
-        odom_pubs = {name: fleet.robots[name].outputs._odom_pub for name in 'ab'}
+        odom_pubs = {name: fleet.robots[name].outputs.publishers['odom'] for name in 'ab'}
         deadline = time.monotonic() + 30.0
         while odom_pubs['a'].get_subscription_count() < 1:
             assert time.monotonic() < deadline, 'the subscription never matched'
             executor.spin_once(timeout_sec=0.05)
         handed = []
-        count_b, raw_b = fleet._batch._odom_targets[1]
-        fleet._batch._odom_targets[1] = (count_b, lambda data: handed.append(data) or raw_b(data))
+        targets = fleet._batch._kinds['odom'].targets
+        count_b, raw_b = targets[1]
+        targets[1] = (count_b, lambda data: handed.append(data) or raw_b(data))
         t0 = 10 ** 12
         fleet.robots['a'].engine.offer_twist(0.5, 0.0, t0)
         stamps = [t0 + k * 100_000_000 for k in range(1, 4)]
@@ -244,7 +246,7 @@ def test_batched_joint_states_are_each_robots_wheels(context):
         fleet = node.fleet
         batch = fleet._batch
         assert batch is not None and batch._joint_index == [0, 1]
-        recorders = record_targets(batch, '_joint_targets', 2)
+        recorders = record_targets(batch, 'joints', 2)
         t0 = 10 ** 12
         speeds = {'a': (1.0, 2.0), 'b': (-0.5, 0.25)}
         for name, (left, right) in speeds.items():

@@ -27,10 +27,10 @@ from std_msgs.msg import Float64MultiArray
 
 tf2_msgs = pytest.importorskip('tf2_msgs.msg', reason='tf2_msgs (built by ./robodyn setup)')
 
-#: The node's publishers by attribute: (owner, attribute, message type).
-PUBLISHERS = [('outputs', '_odom_pub', Odometry), ('outputs', '_pose_pub', PoseStamped),
-              ('outputs', '_joint_pub', JointState), ('outputs', '_applied_pub', TwistStamped),
-              ('outputs', '_input_pub', Float64MultiArray),
+#: The node's publishers: (owner, attribute or kind, message type).
+PUBLISHERS = [('outputs', 'odom', Odometry), ('outputs', 'pose', PoseStamped),
+              ('outputs', 'joints', JointState), ('outputs', 'applied', TwistStamped),
+              ('outputs', 'input', Float64MultiArray),
               ('fleet', '_tf_pub', tf2_msgs.TFMessage), ('world', '_truth_pub', Odometry)]
 PARAMS = {'model': 'diff_drive', 'publish_rate': 50.0, 'cmd_vel_timeout': 0.0,
           'base_frame_id': 'base_footprint', 'publish_map_odom_tf': True}
@@ -79,8 +79,11 @@ def run_node(context, frames_change):
         recorders = {}
         for owner, attribute, _ in PUBLISHERS:
             recorders[attribute] = Recorder()
-            parts = node.fleet if owner == 'fleet' else getattr(node.fleet.robots[''], owner)
-            setattr(parts, attribute, recorders[attribute])
+            if owner == 'outputs':
+                node.fleet.robots[''].outputs.publishers[attribute] = recorders[attribute]
+            else:
+                parts = node.fleet if owner == 'fleet' else node.fleet.robots[''].world
+                setattr(parts, attribute, recorders[attribute])
         node.fleet._rebuild_tf()  # what a tick publishes through, with the recorders
         node.engine.place_in_map(*PLACED)
         for k in range(1, TICKS + 1):
@@ -120,9 +123,9 @@ def test_the_patched_messages_are_the_plain_rclpy_messages(context, monkeypatch)
 
 def check_against_closed_forms(recorders):
     """Check the TF and joint_states of each tick against the odometry and the schedule."""
-    odoms = [deserialize_message(d, Odometry) for _, d in recorders['_odom_pub'].published]
+    odoms = [deserialize_message(d, Odometry) for _, d in recorders['odom'].published]
     tfs = [deserialize_message(d, tf2_msgs.TFMessage) for _, d in recorders['_tf_pub'].published]
-    joints = [deserialize_message(d, JointState) for _, d in recorders['_joint_pub'].published]
+    joints = [deserialize_message(d, JointState) for _, d in recorders['joints'].published]
     angle, rates = [0.0, 0.0], (0.0, 0.0)
     mx, my, myaw = PLACED
     moved = 0

@@ -42,7 +42,7 @@ from std_srvs.srv import Trigger
 
 from .diagnostics import robot_snapshot, status_message, warn_step
 from .intake import CommandIntake, make_command_node, take_polled
-from .outputs import event_kwargs, FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
+from .outputs import event_kwargs, Outputs, RobotOutputs, tf_message_type, TF_QOS
 from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
                      SimConfig, split_robot_param, start_up_robot_values)
 from .world import MapIO, StaticTransforms, WorldIO
@@ -166,7 +166,7 @@ class NodeFleet:
         # Held by a tick from taking the commands to its last publish: the robots' entities are
         # destroyed only under it (``_destroy_removed``, ``destroy``), so the tick may take
         # and publish through the rclpy handles without rclpy's per-call in-use guard
-        # (``FleetOutputs``; ``intake.take_polled``).
+        # (``outputs.Topics``; ``intake.take_polled``).
         self._in_tick = threading.Lock()
         self._closed = False
         # Removed robots' entities, destroyed in the executor's thread (see _remove).
@@ -177,8 +177,7 @@ class NodeFleet:
         self._tf_message = tf_message
         self._tf_pub = None if tf_message is None else node.create_publisher(
             tf_message, '/tf', TF_QOS)
-        self._tf_batch = None
-        self._batch: FleetOutputs | None = None
+        self._batch: Outputs | None = None
         self._polls: list = []  # every robot's command topics (intake.take_polled)
         self._stepped: list = []  # (robot, its joint_state or None), the fleet's order
         self._joints: list = []  # (index, robot, joint_state) of those publishing joint_states
@@ -272,9 +271,8 @@ class NodeFleet:
         """
         Build what a tick takes and publishes with; publish /tf_static again if new.
 
-        Every robot's command topics in one list (``intake.take_polled``), one TFMessage
-        holding every robot's reused transforms (their references), and the robots' outputs
-        and ground truths rendered together (``FleetOutputs``; None where not patchable).
+        Every robot's command topics in one list (``intake.take_polled``), and the robots'
+        outputs, transforms and ground truths rendered together (``outputs.Outputs``).
         """
         robots = list(self.robots.values())
         self.engine.reorder(list(self.robots))  # the tick's results in the robots' order
@@ -286,13 +284,8 @@ class NodeFleet:
                         if joint_state is not None]
         self.static_tf.publish([r.world.scan_transform for r in robots])
         tf_rows = [r.cfg.enable_odom_tf and r.outputs.transform is not None for r in robots]
-        batch = FleetOutputs([r.outputs for r in robots], self._tf_message, tf_rows,
-                             [r.world.truth for r in robots])
-        self._batch = batch if batch.ready else None
-        if self._tf_message is None:
-            return
-        transforms = [t for r in robots if r.cfg.enable_odom_tf for t in r.outputs.transforms]
-        self._tf_batch = self._tf_message(transforms=transforms) if transforms else None
+        self._batch = Outputs([r.outputs for r in robots], self._tf_message, tf_rows,
+                              [r.world.truth for r in robots])
 
     # --- live changes ------------------------------------------------------------------------
 
@@ -419,14 +412,12 @@ class NodeFleet:
                 wheels[k] = joint_state(results[robot.name])
             self.ticks += 1
             node.published_ticks += 1
-            tf_batch = self._tf_batch
             batch = self._batch
         t1 = time.perf_counter_ns()
         for name, result in results.flagged.items():
             if result.refusal is not None or result.blocked:
                 warn_step(node, result, self.engine[name].counts.collisions, name)
-        if node.middleware_call(self._publish, stamp_ns, stepped, results, wheels, tf_batch,
-                                batch):
+        if node.middleware_call(batch.publish, stamp_ns, results, wheels, self._tf_pub):
             node.middleware_call(self._publish_world, stamp_ns, stepped, results, batch)
         if not self.single:  # the fleet's diagnostics report them
             t2 = time.perf_counter_ns()
@@ -441,25 +432,14 @@ class NodeFleet:
                 for _, robot, joint_state in self._joints:
                     joint_state(results[robot.name])
 
-    def _publish(self, stamp_ns: int, stepped: list, results: Any, wheels: list,
-                 tf_batch: Any, batch: FleetOutputs | None) -> None:
-        """Publish every robot's outputs and the TF: through ``batch``, else robot by robot."""
-        if batch is not None:
-            batch.publish(stamp_ns, results, wheels, self._tf_pub)
-            return
-        for (robot, _), wheel in zip(stepped, wheels):
-            robot.outputs.publish(stamp_ns, results[robot.name], wheel)
-        if tf_batch is not None:
-            self._tf_pub.publish(tf_batch)
-
     def _publish_world(self, stamp_ns: int, stepped: list, results: Any,
-                       batch: FleetOutputs | None) -> None:
+                       batch: Outputs) -> None:
         """
         Publish every robot's ground truth and due scan (the others in it as discs).
 
         The ground truths of the batch's ``truth_rows`` went out with the batch.
         """
-        batched = batch.truth_set if batch is not None else frozenset()
+        batched = batch.truth_set
         if self.maps.grid is None and len(batched) == len(stepped):
             return  # no scans without a map, every ground truth published
         discs, rows = self._bodies(stepped, results)

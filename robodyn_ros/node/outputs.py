@@ -1,27 +1,23 @@
 """
-What one robot publishes per tick: odom, pose, joint_states, the applied command and TF.
+What the node's robots publish per tick: odom, pose, joint_states, the applied command and TF.
 
 ``RobotOutputs`` owns the publishers and the reused messages of one robot. ``configure(cfg)``
 writes a configuration's constant fields (frame ids, covariances, joint names) into message
-templates: Odometry, PoseStamped, joint_states and cmd_vel_applied are serialised once per
-configuration (``patched.PatchedMessage``), so a tick only writes its stamp, pose and twist
-(the wheels' angles and rates) into those bytes; cmd_input_applied likewise, and the robot's
-own TFMessage from ``tf_template``, the template a fleet's TFMessage is built from. Where a
-template is refused (not little-endian plain CDR, an offset not unique) the rclpy message is
-published instead, with the same content. New templates each time, swapped in whole, so a
-tick in progress publishes the old configuration or the new one, never a mix.
-``joint_state(result)`` integrates the wheel angles (call it under the node's lock, as
-``reset_wheels``); ``publish(stamp_ns, result, wheel)`` sends everything stamped ``stamp_ns``
-(outside the lock: it never blocks on the executor).
+templates: Odometry, PoseStamped, joint_states, cmd_vel_applied and cmd_input_applied are
+serialised once per configuration (``patched.PatchedMessage``), so a tick only writes its
+stamp, pose and twist (the wheels' angles and rates) into those bytes. Where a template is
+refused (not little-endian plain CDR, an offset not unique) the rclpy message is published
+instead, with the same content. New templates each time, swapped in whole, so a tick in
+progress publishes the old configuration or the new one, never a mix. ``joint_state(result)``
+integrates the wheel angles (call it under the node's lock, as ``reset_wheels``).
 
-``FleetOutputs`` publishes a fleet's robots together (node/fleet.py): each message kind's
-templates of every robot in one ``patched.PatchedBatch`` (every robot's stamp, pose and twist
-written by one numpy assignment per field type, then the bytes cut per robot and published on
-the robot's publisher), and the one TFMessage of every robot's transform serialised once and
-patched the same way (``patched.ScatteredFields``). Same bytes as each robot's own
-``publish``, but handed to the middleware only while the topic has a subscription (they are
-volatile: nobody would receive the others); a configuration whose messages are not patchable
-publishes robot by robot.
+``Outputs`` publishes every robot's tick (one robot or a fleet, node/fleet.py) from the tick's
+arrays (``core.fleet.FleetTick``): per message kind every robot's templates in one
+``patched.PatchedBatch`` (every robot's stamp, pose and twist written by one numpy assignment
+per field type, then the bytes cut per robot and published on the robot's publisher), and the
+node's one TFMessage of every robot's transforms serialised once and patched the same way
+(``patched.ScatteredFields``). A message is handed to the middleware only while its topic has
+a subscription (the outputs are volatile: nobody would receive it).
 
 Message layouts (doc/node.md): odom's twist is the body twist in the body frame (REP-105);
 cmd_vel_applied (TwistStamped, body frame) is the applied body twist only (``linear.x``,
@@ -54,7 +50,7 @@ from ..core.frames import yaw_to_quaternion
 
 __all__ = ['QOS', 'NO_PUBLISHER_EVENTS', 'NO_SUBSCRIPTION_EVENTS', 'event_kwargs',
            'STAMP_FIELDS', 'pose_fields', 'ODOM_FIELDS', 'POSE_FIELDS',
-           'APPLIED_FIELDS', 'TF_FIELDS', 'tf_template', 'RobotOutputs', 'FleetOutputs']
+           'APPLIED_FIELDS', 'TF_FIELDS', 'tf_template', 'RobotOutputs', 'Outputs']
 
 #: QoS of every per-tick output and of the command inputs: reliable, keep-last 10.
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -183,7 +179,7 @@ class RobotOutputs:
     The publishers and reused messages of one robot.
 
     :param node: the rclpy node the publishers are created on (topic names relative to it).
-    :param cfg: the node's configuration (frames, covariances, joints, which outputs).
+    :param cfg: the robot's configuration (frames, covariances, joints, which outputs).
     :param prefix: prepended to the topic names (a fleet's ``<name>/``; '' for one robot).
         The node publishes this robot's transforms (``transforms``: odom -> base and map ->
         odom) in its one TFMessage with the other robots'.
@@ -195,52 +191,34 @@ class RobotOutputs:
                  events: bool = True) -> None:
         self._node = node
         kw = event_kwargs(events)
-        self._odom_pub = node.create_publisher(Odometry, prefix + 'odom', QOS, **kw)
-        self._pose_pub = node.create_publisher(PoseStamped, prefix + 'pose', QOS, **kw)
-        self._joint_pub = node.create_publisher(JointState, prefix + 'joint_states', QOS, **kw)
-        self._applied_pub = node.create_publisher(TwistStamped, prefix + 'cmd_vel_applied', QOS,
-                                                  **kw)
-        self._input_pub = node.create_publisher(Float64MultiArray, prefix + APPLIED_INPUT_TOPIC,
-                                                QOS, **kw)
+        #: Per message kind (``KINDS``), its publisher.
+        self.publishers = {kind: node.create_publisher(msg_type, prefix + topic, QOS, **kw)
+                           for kind, (msg_type, topic) in KINDS.items()}
         # The stamp object of the unpatched TF's transforms (a message field holds a reference).
-        self._stamp = Time()
+        self.stamp = Time()
         self._wheel_angle = [0.0, 0.0]  # [rad] left, right
-        self._tf_msg = None
-        self._map_tf = None
+        self.transform = None  # odom -> base, the reused TransformStamped (None without TF)
+        self.map_transform = None  # map -> odom, with publish_map_odom_tf
+        if cfg.enable_odom_tf and tf_message_type(node) is not None:
+            from geometry_msgs.msg import TransformStamped
+            self.transform = TransformStamped()
+            self.transform.header.stamp = self.stamp
+            self.transform.transform.rotation.w = 1.0
+            if cfg.world.publish_map_odom_tf:
+                self.map_transform = TransformStamped()
+                self.map_transform.header.stamp = self.stamp
+                self.map_transform.transform.rotation.w = 1.0
         self.configure(cfg)
-        if cfg.enable_odom_tf:
-            self._setup_tf(cfg)
-
-    @property
-    def transform(self) -> Any:
-        """Return the reused TransformStamped a tick writes (None without TF)."""
-        return self._tf_msg
 
     @property
     def transforms(self) -> list:
         """Return the reused transforms a tick writes: odom -> base, then map -> odom if on."""
-        return [t for t in (self._tf_msg, self._map_tf) if t is not None]
+        return [t for t in (self.transform, self.map_transform) if t is not None]
 
     def remove(self) -> None:
         """Destroy this robot's publishers (a fleet's robot removed)."""
-        for pub in (self._odom_pub, self._pose_pub, self._joint_pub, self._applied_pub,
-                    self._input_pub):
+        for pub in self.publishers.values():
             self._node.destroy_publisher(pub)
-
-    def _setup_tf(self, cfg: SimConfig) -> None:
-        """Make the reused odom -> base (and map -> odom) transforms of the node's TFMessage."""
-        if tf_message_type(self._node) is None:
-            return
-        from geometry_msgs.msg import TransformStamped
-        self._tf_msg = TransformStamped()
-        self._tf_msg.header.stamp = self._stamp
-        self._tf_msg.transform.rotation.w = 1.0
-        if cfg.world.publish_map_odom_tf:
-            # map -> odom, the second transform of the same message, with the same stamp.
-            self._map_tf = TransformStamped()
-            self._map_tf.header.stamp = self._stamp
-            self._map_tf.transform.rotation.w = 1.0
-        self._set_tf_frames(cfg)
 
     def configure(self, cfg: SimConfig) -> None:
         """Write a configuration's constant fields into new message templates."""
@@ -254,34 +232,29 @@ class RobotOutputs:
         pose.header.frame_id = robot.odom_frame_id
         applied = TwistStamped()
         applied.header.frame_id = robot.base_frame_id
-        self._odom = PatchedMessage(odom, ODOM_FIELDS)
-        self._pose = PatchedMessage(pose, POSE_FIELDS)
-        self._applied = PatchedMessage(applied, APPLIED_FIELDS)
         label = applied_input_label(robot.model)
         size = label.count(',') + 1
         rows = Float64MultiArray()
         rows.layout.dim = [MultiArrayDimension(label=label, size=size, stride=size)]
-        self._input = _PatchedArray(rows, size)
         joints = JointState()
         joints.name = list(cfg.joint_names)
         joints.position = [0.0, 0.0]
         joints.velocity = [0.0, 0.0]
-        self._joints = PatchedMessage(joints, JOINT_FIELDS)
-        self._set_tf_frames(cfg)
+        #: Per message kind, its template (``with_values``, ``template``).
+        self.messages = {'odom': PatchedMessage(odom, ODOM_FIELDS),
+                         'pose': PatchedMessage(pose, POSE_FIELDS),
+                         'applied': PatchedMessage(applied, APPLIED_FIELDS),
+                         'input': _PatchedArray(rows, size),
+                         'joints': PatchedMessage(joints, JOINT_FIELDS)}
+        for t, (frame_id, child) in zip(self.transforms, (
+                (robot.odom_frame_id, robot.base_frame_id),
+                (cfg.world.map_frame_id, robot.odom_frame_id))):
+            t.header.frame_id, t.child_frame_id = frame_id, child
         self._model = robot.model
         self._dt = robot.dt
         self._joint_params = cfg.joint_params
-        self._publish_pose = cfg.publish_pose
-        self._publish_joints = cfg.publish_joint_states
-
-    def _set_tf_frames(self, cfg: SimConfig) -> None:
-        """Write the frame ids into the reused transform (once per configuration)."""
-        if self._tf_msg is not None:
-            self._tf_msg.header.frame_id = cfg.robot.odom_frame_id
-            self._tf_msg.child_frame_id = cfg.robot.base_frame_id
-        if self._map_tf is not None:
-            self._map_tf.header.frame_id = cfg.world.map_frame_id
-            self._map_tf.child_frame_id = cfg.robot.odom_frame_id
+        self.publish_pose = cfg.publish_pose
+        self.publish_joints = cfg.publish_joint_states
 
     def reset_wheels(self) -> None:
         """Zero the wheel angles (``~/reset``); call under the node's lock."""
@@ -293,7 +266,7 @@ class RobotOutputs:
 
         None when joint_states are not published. Call under the node's lock.
         """
-        if not self._publish_joints:
+        if not self.publish_joints:
             return None
         if result.blocked:  # the step was not taken: the wheels did not turn
             rate_l = rate_r = 0.0
@@ -305,67 +278,82 @@ class RobotOutputs:
         angle[1] += rate_r * self._dt
         return list(angle), [rate_l, rate_r]
 
-    def publish_joints(self, sec: int, nanosec: int,
-                       wheel: tuple[list[float], list[float]]) -> None:
-        """Publish joint_states (wheel positions, velocities) stamped (sec, nanosec)."""
-        (left, right), (rate_l, rate_r) = wheel
-        self._joint_pub.publish(self._joints.with_values(sec, nanosec, left, right, rate_l,
-                                                         rate_r))
 
-    def publish(self, stamp_ns: int, result: TickResult,
-                wheel: tuple[list[float], list[float]] | None) -> None:
-        """Publish one tick's outputs stamped ``stamp_ns`` (joint_states if ``wheel``)."""
-        sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
-        # odom, pose and the odom -> base TF are the wheel odometry (the true state while its
-        # errors are off and map -> odom is the identity); ground_truth is node/world.py's.
-        x, u = result.odom, result.u_applied
-        px, py = x[0], x[1]
-        vx, vy, wz = result.odom_twist
-        qx, qy, qz, qw = yaw_to_quaternion(x[2])
-        # Same field order as ODOM_FIELDS, POSE_FIELDS and APPLIED_FIELDS.
-        self._odom_pub.publish(self._odom.with_values(sec, nanosec, px, py, qx, qy, qz, qw,
-                                                      vx, vy, wz))
-        if self._publish_pose:
-            self._pose_pub.publish(self._pose.with_values(sec, nanosec, px, py, qx, qy, qz, qw))
-        # The applied body twist is the truth's (odom's twist is what the wheels measured).
-        self._applied_pub.publish(self._applied.with_values(sec, nanosec, *result.twist))
-        self._input_pub.publish(self._input.with_values(
-            applied_input_row(stamp_ns, result.epoch, u)))
-        if wheel is not None:
-            self.publish_joints(sec, nanosec, wheel)
-        tf = self._tf_msg  # written into the node's TFMessage (it holds the references)
-        if tf is not None:
-            stamp = self._stamp  # of the transforms
-            stamp.sec = sec
-            stamp.nanosec = nanosec
-            tf.transform.translation.x = px
-            tf.transform.translation.y = py
-            tf.transform.rotation.z = qz
-            tf.transform.rotation.w = qw
-            if self._map_tf is not None:
-                mx, my, myaw = result.map_to_odom
-                t = self._map_tf.transform
-                t.translation.x, t.translation.y = mx, my
-                _, _, t.rotation.z, t.rotation.w = yaw_to_quaternion(myaw)
+#: Per message kind of RobotOutputs: (message type, topic).
+KINDS = {'odom': (Odometry, 'odom'), 'pose': (PoseStamped, 'pose'),
+         'joints': (JointState, 'joint_states'), 'applied': (TwistStamped, 'cmd_vel_applied'),
+         'input': (Float64MultiArray, APPLIED_INPUT_TOPIC)}
 
 
-class FleetOutputs:
+class Topics:
     """
-    Every robot's per-tick messages of a fleet rendered together (see the module docstring).
+    One message kind of many robots: their templates rendered together, sent if subscribed.
+
+    Patched (every template ready): the bytes of all robots from one ``PatchedBatch``, each
+    handed to its publisher's rclpy handle, ``handle.publish_raw(bytes)``, what
+    ``Publisher.publish(bytes)`` calls, without its type checks and its ``with handle`` (the
+    guard against the publisher's destruction during the call): the node destroys its robots'
+    publishers only between ticks (``NodeFleet._in_tick``). Else each robot's rclpy message,
+    through ``Publisher.publish``.
+
+    :param messages: each robot's ``PatchedMessage`` (or ``_PatchedArray``).
+    :param publishers: each robot's publisher.
+    """
+
+    def __init__(self, messages: list[Any], publishers: list[Any]) -> None:
+        self._messages = messages
+        self.patched = all(m.template.ready for m in messages)
+        self._batch = PatchedBatch([m.template for m in messages]) \
+            if self.patched and messages else None
+        #: Per robot, (the matched subscription count, publish).
+        self.targets = [(p.handle.get_subscription_count,
+                         p.handle.publish_raw if self.patched else p.publish)
+                        for p in publishers]
+        # The robots' topics found subscribed (published without asking again); forgotten
+        # every RECHECK_TICKS ticks, so a topic left by its subscribers is skipped again.
+        self.listened = [False] * len(publishers)
+
+    def send(self, columns: tuple) -> None:
+        """
+        Publish each robot's message with field j ``columns[j]`` if its topic is subscribed.
+
+        ``columns[j]`` is a (robots,) sequence, or one value for all (a stamp); for
+        cmd_input_applied (``_PatchedArray``) one column per array element. A topic not
+        found subscribed is asked at every tick (asking is cheaper than publishing:
+        doc/fleet.md); one found subscribed is published without asking until forgotten.
+        """
+        if not self._messages:
+            return
+        if self._batch is not None:
+            messages = self._batch.render(columns)
+        else:
+            n = len(self._messages)
+            rows = zip(*(np.broadcast_to(np.asarray(c), (n,)).tolist() for c in columns))
+            messages = [m.with_values(list(row)) if isinstance(m, _PatchedArray)
+                        else m.with_values(*row) for m, row in zip(self._messages, rows)]
+        listened = self.listened
+        for k, ((count, publish), data) in enumerate(zip(self.targets, messages)):
+            if listened[k]:
+                publish(data)
+            elif count():
+                listened[k] = True
+                publish(data)
+
+    def forget(self) -> None:
+        """Ask again at the next tick whether each topic is subscribed."""
+        self.listened = [False] * len(self.listened)
+
+
+class Outputs:
+    """
+    Every robot's per-tick messages rendered together (see the module docstring).
 
     Built (under the node's lock) whenever the robots or their configurations change; a tick
     publishes with the instance it took, so it never mixes two configurations.
 
-    Each message goes out through its publisher's rclpy handle, ``handle.publish_raw(bytes)``,
-    what ``Publisher.publish(bytes)`` calls, without its type checks and without its
-    ``with handle`` (the guard against the publisher's destruction during the call; two more
-    C++ calls per message): the fleet destroys its robots' publishers only between ticks
-    (``NodeFleet._in_tick``). At 1000 robots a tick renders some 5000 messages; those of
-    topics without a subscription are not published (``_send``).
-
     :param outputs: the robots' RobotOutputs, in the fleet's order.
     :param tf_message: tf2_msgs/TFMessage, or None (no TF).
-    :param tf_rows: for each robot, whether its transform is in the TFMessage.
+    :param tf_rows: for each robot, whether its transforms are in the TFMessage.
     :param truths: for each robot, its ground truth's (template, publisher) (``WorldIO.truth``)
         or None (not published, or published by the robot's world); default: none.
     """
@@ -373,52 +361,39 @@ class FleetOutputs:
     def __init__(self, outputs: list[RobotOutputs], tf_message: Any,
                  tf_rows: list[bool], truths: list[Any] | None = None) -> None:
         self._outputs = list(outputs)
-        self.ready = all(o._odom.serialised and o._pose.serialised and o._applied.serialised
-                         and o._input.template.ready and o._joints.serialised
-                         for o in outputs)
-        if not self.ready or not outputs:
-            self.ready = False
-            return
-        self._odom = PatchedBatch([o._odom.template for o in outputs])
-        self._pose = PatchedBatch([o._pose.template for o in outputs])
-        self._applied = PatchedBatch([o._applied.template for o in outputs])
-        # cmd_input_applied rows have the model's input length: one batch per length.
+        n = len(outputs)
+
+        def kind(name: str, index: list[int]) -> Topics:
+            return Topics([outputs[k].messages[name] for k in index],
+                          [outputs[k].publishers[name] for k in index])
+
+        every = list(range(n))
+        self._pose_index = [k for k in every if outputs[k].publish_pose]
+        self._joint_index = [k for k in every if outputs[k].publish_joints]
+        self._kinds = {'odom': kind('odom', every), 'pose': kind('pose', self._pose_index),
+                       'applied': kind('applied', every),
+                       'joints': kind('joints', self._joint_index)}
+        # cmd_input_applied rows have the model's input length: one kind per length.
         sizes: dict[int, list[int]] = {}
         for k, o in enumerate(outputs):
-            sizes.setdefault(len(o._input.template.codes), []).append(k)
-        self._inputs = [(index, size - len(HEADER_NAMES),
-                         PatchedBatch([outputs[k]._input.template for k in index]))
+            sizes.setdefault(len(o.messages['input'].template.codes), []).append(k)
+        self._inputs = [(index, size - len(HEADER_NAMES), kind('input', index))
                         for size, index in sizes.items()]
-        # Per message kind, each robot's (subscription count, publish) of its rclpy handle.
-        self._odom_targets = [_target(o._odom_pub) for o in outputs]
-        self._pose_targets = [_target(o._pose_pub) if o._publish_pose else _NOWHERE
-                              for o in outputs]
-        self._applied_targets = [_target(o._applied_pub) for o in outputs]
-        self._input_targets = [_target(o._input_pub) for o in outputs]
-        #: The robots publishing joint_states, and their templates in one batch.
-        self._joint_index = [k for k, o in enumerate(outputs) if o._publish_joints]
-        self._joints = PatchedBatch([outputs[k]._joints.template for k in self._joint_index]) \
-            if self._joint_index else None
-        self._joint_targets = [_target(outputs[k]._joint_pub) for k in self._joint_index]
-        truths = [None] * len(outputs) if truths is None else list(truths)
+        truths = [None] * n if truths is None else list(truths)
         #: The robots whose ground truth this publishes (the others' worlds publish theirs).
         self.truth_rows = [k for k, t in enumerate(truths) if t is not None]
         self.truth_set = frozenset(self.truth_rows)
-        self._truth = PatchedBatch([truths[k][0] for k in self.truth_rows]) \
-            if self.truth_rows else None
-        self._truth_targets = [_target(truths[k][1]) for k in self.truth_rows]
-        # Per kind, the robots' topics found subscribed (published without asking again);
-        # forgotten every RECHECK_TICKS ticks, so a topic left by its subscribers is asked
-        # (and skipped) again.
-        self._listened = {kind: [False] * len(getattr(self, kind)) for kind in (
-            '_odom_targets', '_pose_targets', '_applied_targets', '_input_targets',
-            '_joint_targets', '_truth_targets')}
+        self._truth = Topics([_Template(truths[k][0]) for k in self.truth_rows],
+                             [truths[k][1] for k in self.truth_rows])
         self._ticks = 0
         self._tf_index = [k for k, on in enumerate(tf_rows) if on]
-        self._tf = None
+        self._tf = None  # the TFMessage patched (ScatteredFields), or ...
+        self._tf_msg = None  # ... the TFMessage holding the robots' reused transforms
         if tf_message is not None and self._tf_index:
             self._tf = self._tf_template(tf_message, [outputs[k] for k in self._tf_index])
-            self.ready = self._tf is not None
+            if self._tf is None:
+                self._tf_msg = tf_message(transforms=[
+                    t for k in self._tf_index for t in outputs[k].transforms])
 
     def _tf_template(self, tf_message: Any, outputs: list[RobotOutputs]) -> Any:
         """
@@ -432,27 +407,13 @@ class FleetOutputs:
             for t in o.transforms:
                 (base if t is o.transform else maps).append(len(frames))
                 frames.append((t.header.frame_id, t.child_frame_id))
-            if o._map_tf is not None:
+            if o.map_transform is not None:
                 index.append(self._tf_index[k])
         self._base_rows, self._map_rows, self._map_index = base, maps, index
         template = tf_template(tf_message, frames)
         if not template.ready:
             return None
         return ScatteredFields(template.data, template.codes[:len(TF_FIELDS)], template.offsets)
-
-    def _tf_values(self, sec: int, nanosec: int, px: Any, py: Any, qz: Any, qw: Any,
-                   results: Any) -> tuple:
-        """Return the TFMessage's field columns: every odom -> base, then map -> odom row."""
-        index = self._tf_index
-        if not self._map_rows:
-            return sec, nanosec, px[index], py[index], qz[index], qw[index]
-        columns = np.empty((4, self._tf.rows))
-        columns[:, self._base_rows] = px[index], py[index], qz[index], qw[index]
-        place = results.rows('map_to_odom', 3)[self._map_index]
-        quats = [yaw_to_quaternion(yaw)[2:] for yaw in place[:, 2].tolist()]
-        columns[:, self._map_rows] = (place[:, 0], place[:, 1],
-                                      *np.array(quats, dtype=float).reshape(-1, 2).T)
-        return (sec, nanosec, *columns)
 
     def publish(self, stamp_ns: int, results: Any,
                 wheels: list[tuple[list[float], list[float]] | None], tf_pub: Any) -> None:
@@ -461,94 +422,85 @@ class FleetOutputs:
 
         ``results`` is the tick's ``core.fleet.FleetTick``, read as arrays (``rows``,
         ``column``). Every robot's odom, then pose, cmd_vel_applied, cmd_input_applied and
-        joint_states; then the TFMessage; then the ground truths of ``truth_rows``. A message
-        goes only to a topic with a matched subscription (``_send``).
+        joint_states; then the TFMessage; then the ground truths of ``truth_rows``.
         """
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)  # what Time.to_msg() computes
         self._ticks += 1
         if self._ticks % RECHECK_TICKS == 0:
-            for flags in self._listened.values():
-                flags[:] = [False] * len(flags)
-        # odom, pose and TF are the wheel odometry; cmd_vel_applied the truth's body twist.
+            for topics in self._topics():
+                topics.forget()
+        # odom, pose and TF are the wheel odometry (the true state while its errors are off
+        # and map -> odom is the identity); cmd_vel_applied the truth's body twist.
         pose = results.rows('odom', 3)
-        quats = np.array([yaw_to_quaternion(yaw) for yaw in pose[:, 2].tolist()],
-                         dtype=float).reshape(-1, 4)
-        px, py, qx, qy, qz, qw = pose[:, 0], pose[:, 1], *quats.T
-        odom_twist = results.rows('odom_twist', 3)
+        px, py, qx, qy, qz, qw = pose[:, 0], pose[:, 1], *_quaternions(pose[:, 2])
         twist = results.rows('twist', 3)
-        self._send('_odom_targets', self._odom.render(
-            (sec, nanosec, px, py, qx, qy, qz, qw, *odom_twist.T)))
-        self._send('_pose_targets', self._pose.render((sec, nanosec, px, py, qx, qy, qz, qw)))
-        self._send('_applied_targets', self._applied.render((sec, nanosec, *twist.T)))
-        inputs: list[Any] = [None] * len(self._outputs)
-        epochs = results.column('epoch').tolist()
-        for index, width, batch in self._inputs:
-            u = results.rows('u_applied', width).tolist()
-            rows = np.array([applied_input_row(stamp_ns, epochs[k], u[k]) for k in index],
-                            dtype=float)
-            for k, data in zip(index, batch.render(tuple(rows.T))):
-                inputs[k] = data
-        self._send('_input_targets', inputs)
-        if self._joints is not None:
-            self._publish_joints(sec, nanosec, [wheels[k] for k in self._joint_index])
-        if self._tf is not None and tf_pub.get_subscription_count():
-            self._tf.write(self._tf_values(sec, nanosec, px, py, qz, qw, results))
+        kinds = self._kinds
+        kinds['odom'].send((sec, nanosec, px, py, qx, qy, qz, qw,
+                            *results.rows('odom_twist', 3).T))
+        index = self._pose_index
+        kinds['pose'].send((sec, nanosec, px[index], py[index], qx[index], qy[index],
+                            qz[index], qw[index]))
+        kinds['applied'].send((sec, nanosec, *twist.T))
+        epochs = results.column('epoch')
+        for index, width, topics in self._inputs:
+            u = results.rows('u_applied', width)[index]
+            rows = np.array([applied_input_row(stamp_ns, e, row) for e, row in
+                             zip(epochs[index].tolist(), u.tolist())], dtype=float)
+            topics.send(tuple(rows.reshape(len(index), -1).T))
+        if self._joint_index:
+            angles = np.array([wheels[k][0] for k in self._joint_index], dtype=float)
+            rates = np.array([wheels[k][1] for k in self._joint_index], dtype=float)
+            kinds['joints'].send((sec, nanosec, *angles.T, *rates.T))
+        if self._tf_index and tf_pub.get_subscription_count():
+            self._publish_tf(sec, nanosec, px, py, qz, qw, results, tf_pub)
+        if self.truth_rows:
+            state = results.rows('state', 3)[self.truth_rows]
+            self._truth.send((sec, nanosec, state[:, 0], state[:, 1],
+                              *_quaternions(state[:, 2]), *twist[self.truth_rows].T))
+
+    def _topics(self) -> list[Topics]:
+        return [*self._kinds.values(), *(t for _, _, t in self._inputs), self._truth]
+
+    def _publish_tf(self, sec: int, nanosec: int, px: Any, py: Any, qz: Any, qw: Any,
+                    results: Any, tf_pub: Any) -> None:
+        """Publish the one TFMessage: every odom -> base transform, then map -> odom rows."""
+        index = self._tf_index
+        place = results.rows('map_to_odom', 3)[self._map_index]
+        _, _, mz, mw = _quaternions(place[:, 2])
+        if self._tf is not None:
+            columns = np.empty((4, self._tf.rows))
+            columns[:, self._base_rows] = px[index], py[index], qz[index], qw[index]
+            columns[:, self._map_rows] = place[:, 0], place[:, 1], mz, mw
+            self._tf.write((sec, nanosec, *columns))
             tf_pub.publish(self._tf.tobytes())
-        if self._truth is not None:
-            self._publish_truths(sec, nanosec, results.rows('state', 3)[self.truth_rows],
-                                 twist[self.truth_rows])
-
-    def _send(self, kind: str, messages: list[Any]) -> None:
-        """
-        Publish each robot's message (bytes) of a kind if its topic has a subscription.
-
-        The per-tick outputs are volatile (QOS, TF_QOS): a subscription matched later never
-        gets a message published before it, so a message published to no subscription reaches
-        nobody, and skipping it changes nothing any subscriber sees. A topic not found
-        subscribed is asked at every tick (asking is cheaper than publishing: doc/fleet.md);
-        one found subscribed is published without asking until the flags are forgotten.
-        """
-        listened = self._listened[kind]
-        for k, ((count, publish_raw), data) in enumerate(zip(getattr(self, kind), messages)):
-            if listened[k]:
-                publish_raw(data)
-            elif count():
-                listened[k] = True
-                publish_raw(data)
-
-    def _publish_joints(self, sec: int, nanosec: int, wheels: list) -> None:
-        """Publish the joint_states (wheel angles, rates) of the robots of ``_joint_index``."""
-        angles = np.array([wheel[0] for wheel in wheels], dtype=float).reshape(-1, 2)
-        rates = np.array([wheel[1] for wheel in wheels], dtype=float).reshape(-1, 2)
-        self._send('_joint_targets', self._joints.render(
-            (sec, nanosec, angles[:, 0], angles[:, 1], rates[:, 0], rates[:, 1])))
-
-    def _publish_truths(self, sec: int, nanosec: int, state: np.ndarray,
-                        twist: np.ndarray) -> None:
-        """Publish the ground truths (the true state, the body twist) of the truth rows."""
-        quats = np.array([yaw_to_quaternion(yaw) for yaw in state[:, 2].tolist()],
-                         dtype=float).reshape(-1, 4)
-        self._send('_truth_targets', self._truth.render(
-            (sec, nanosec, state[:, 0], state[:, 1], *quats.T, *twist.T)))
+            return
+        if self._tf_msg is None:
+            return
+        robots = [self._outputs[k] for k in index]
+        for o, x, y, z, w in zip(robots, px[index].tolist(), py[index].tolist(),
+                                 qz[index].tolist(), qw[index].tolist()):
+            o.stamp.sec, o.stamp.nanosec = sec, nanosec
+            t = o.transform.transform
+            t.translation.x, t.translation.y, t.rotation.z, t.rotation.w = x, y, z, w
+        mapped = [self._outputs[k] for k in self._map_index]
+        for o, (x, y, _), z, w in zip(mapped, place.tolist(), mz.tolist(), mw.tolist()):
+            t = o.map_transform.transform
+            t.translation.x, t.translation.y, t.rotation.z, t.rotation.w = x, y, z, w
+        tf_pub.publish(self._tf_msg)
 
 
-def _target(publisher: Any) -> tuple[Any, Any]:
-    """
-    Return (the matched subscription count, publish bytes) of a publisher's rclpy handle.
+class _Template:
+    """A ready patch template as ``Topics`` takes it (a ground truth's, ``WorldIO.truth``)."""
 
-    Through the handle, without ``Publisher``'s ``with handle`` guard: the fleet destroys its
-    robots' publishers only between ticks (see ``FleetOutputs``).
-    """
-    handle = publisher.handle
-    return handle.get_subscription_count, handle.publish_raw
+    def __init__(self, template: PatchTemplate) -> None:
+        self.template = template
 
 
-def _nobody() -> int:
-    """Return 0 subscriptions (a robot whose output of that kind is off)."""
-    return 0
+def _quaternions(yaws: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Return the (x, y, z, w) columns of the quaternions of ``yaws`` (``yaw_to_quaternion``)."""
+    quats = np.array([yaw_to_quaternion(yaw) for yaw in yaws.tolist()], dtype=float)
+    return tuple(quats.reshape(-1, 4).T)
 
 
-#: The target of an output a robot does not publish (its pose with publish_pose off).
-_NOWHERE = (_nobody, None)
 #: A fleet asks again, after this many ticks, whether its robots' subscribed topics still are.
 RECHECK_TICKS = 50

@@ -200,7 +200,7 @@ class WorldIO:
         Return (the ground truth's patch template, its publisher), or None.
 
         None when the ground truth is off or its message is not patchable. A fleet renders
-        every robot's ground truth together from these (``outputs.FleetOutputs``) and then
+        every robot's ground truth together from these (``outputs.Outputs``) and then
         calls ``publish(..., truth=False)``. The template's fields are ``ODOM_FIELDS``
         (stamp, the true pose, the body twist).
         """
