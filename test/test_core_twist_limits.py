@@ -12,7 +12,8 @@ import math
 import pytest
 from robodyn_ros.core import (
     InputLimits, limited_twist_to_input, Simulator, TwistLimits, validate_limits)
-from robodyn_ros.node.params import build_config, defaults
+from robodyn_ros.node.config import build_config
+from robodyn_ros.node.params import defaults
 
 R, SEP = 0.033, 0.160  # [m] TurtleBot3 burger
 P = {'wheel_radius': R, 'wheel_separation': SEP}

@@ -13,9 +13,9 @@ import pytest
 from rcl_interfaces.msg import ParameterType
 from robodyn_ros.cli.common import parse_params_yaml
 from robodyn_ros.node.fleet import fleet_summary, NAMED_IN_LOG
+from robodyn_ros.node.config import build_config, fleet_configs
 from robodyn_ros.node.params import (
-    build_config, defaults, fleet_configs, ParamError, PARAMETERS, ROBOT_PARAMETERS,
-    robot_specs, SPECS, split_robot_param)
+    defaults, ParamError, PARAMETERS, ROBOT_PARAMETERS, robot_specs, SPECS, split_robot_param)
 
 CONFIG = pathlib.Path(__file__).resolve().parent.parent / 'config'
 # The parameters that are the node's, not a robot's (one tick, one clock, one fleet, one map).

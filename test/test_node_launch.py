@@ -18,7 +18,8 @@ import os
 import pathlib
 
 import pytest
-from robodyn_ros.node.params import build_config, defaults, SPECS
+from robodyn_ros.node.config import build_config
+from robodyn_ros.node.params import defaults, SPECS
 import yaml
 
 REPO = pathlib.Path(__file__).resolve().parent.parent

@@ -12,8 +12,8 @@ import math
 import pytest
 from rcl_interfaces.msg import ParameterType
 from robodyn_ros.core.frames import quaternion_to_yaw, yaw_to_quaternion
-from robodyn_ros.node.params import (build_config, compose_frame, defaults, ParamError,
-                                     PARAMETERS, SPECS)
+from robodyn_ros.node.config import build_config, compose_frame
+from robodyn_ros.node.params import defaults, ParamError, PARAMETERS, SPECS
 
 NAN = float('nan')
 

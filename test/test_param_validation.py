@@ -19,8 +19,9 @@ from robodyn_ros.core.errors import CoreError
 from robodyn_ros.core.frames import quaternion_to_yaw
 from robodyn_ros.core.limits import InputLimits, TwistLimits, validate_limits
 from robodyn_ros.core.simulator import Simulator
-from robodyn_ros.node.params import (build_config, check_value, defaults, ParamError,
-                                     rclpy_refusal, SPECS, wrong_type)
+from robodyn_ros.node.config import build_config
+from robodyn_ros.node.params import (check_value, defaults, ParamError, rclpy_refusal, SPECS,
+                                     wrong_type)
 
 NAN = float('nan')
 

@@ -26,9 +26,9 @@ from robodyn_ros.bag.replay import Member, replay, replay_fleet, ReplayResult
 from robodyn_ros.bag.topics import find
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
+from robodyn_ros.node.config import build_config, fleet_configs, SimConfig
 from robodyn_ros.node.params import (
-    build_config, check_type, defaults, fleet_configs, ParamError, ParamSpec, robot_row,
-    ROBOTS, SimConfig, SPECS)
+    check_type, defaults, ParamError, ParamSpec, robot_row, ROBOTS, SPECS)
 from robodyn_ros.node.sim_node import NODE_NAME
 import yaml
 

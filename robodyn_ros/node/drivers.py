@@ -104,7 +104,7 @@ class TickDriver(Protocol):
 class DrivenNode(Protocol):
     """What a driver calls on the node it drives, besides the rclpy Node API."""
 
-    config: Any  # the node's typed SimConfig (params.SimConfig), swapped whole on a change
+    config: Any  # the node's typed SimConfig (config.SimConfig), swapped whole on a change
     use_sim_time: bool  # rclpy's own parameter, read once at start-up
 
     def tick(self, stamp: Time) -> None:

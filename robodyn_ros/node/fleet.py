@@ -43,8 +43,9 @@ from std_srvs.srv import Trigger
 from .diagnostics import robot_snapshot, status_message, warn_step
 from .intake import CommandIntake, make_command_node, take_polled
 from .outputs import event_kwargs, Outputs, RobotOutputs, tf_message_type, TF_QOS
-from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
-                     SimConfig, split_robot_param, start_up_robot_values)
+from .config import fleet_configs, SimConfig
+from .declare import declare_robot, declared_value, start_up_robot_values
+from .params import ParamError, robot_specs, split_robot_param
 from .world import MapIO, StaticTransforms, WorldIO
 from ..core.engine import TickEngine
 from ..core.errors import CoreError

@@ -40,7 +40,7 @@ from robodyn_ros.cdr_patch import PatchTemplate
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .params import SimConfig
+from .config import SimConfig
 from .patched import PatchedBatch, PatchedMessage, ScatteredFields
 from ..core.applied import (applied_input_label, applied_input_row, APPLIED_INPUT_TOPIC,
                             HEADER_NAMES)

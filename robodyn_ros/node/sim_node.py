@@ -8,8 +8,8 @@ sim_node: cmd_vel or wheel speeds in, Odometry, PoseStamped, joint_states out at
   (``core.engine.TickEngine``, a row of the one ``core.fleet.FleetEngine``: the hold,
   timeout, stale stamps, limits, mapping, step and reset, no ROS) and its outputs
   (``outputs.RobotOutputs``: odom, pose, joint_states, cmd_vel_applied, TF);
-- the node: its typed ``config`` (``params.SimConfig``, parameters declared once from the
-  table by ``params.declare_all``, a live change validated whole and swapped in), the
+- the node: its typed ``config`` (``config.SimConfig``, parameters declared once from the
+  table by ``declare.declare_all``, a live change validated whole and swapped in), the
   ``~/reset`` service, ``diagnostics`` (``diagnostics.Diagnostics``) and one ``lock``.
 
 WHAT a tick does is ``SimNode.tick(stamp)``: take the waiting commands at ``stamp``
@@ -42,8 +42,9 @@ from .cmdline import init_rclpy, stop_on_signals
 from .diagnostics import Diagnostics, Throttle
 from .drivers import make_driver
 from .fleet import fleet_summary, NodeFleet
-from .params import (build_config, coerce_to_declared_types, declare_all, ParamError,
-                     rclpy_refusal, SimConfig, SPECS)
+from .config import build_config, SimConfig
+from .declare import coerce_to_declared_types, declare_all
+from .params import ParamError, rclpy_refusal, SPECS
 from ..core.engine import TickEngine
 from ..core.errors import CoreError
 
@@ -95,7 +96,7 @@ class SimNode(Node):
 
     @property
     def engine(self) -> TickEngine | None:
-        """Return the one robot's engine (None in a fleet: ``fleet.engine[name]``)."""
+        """Return the one robot's TickEngine; None in a fleet (see ``fleet.engine``)."""
         return self.fleet.robots[''].engine if self.fleet.single else None
 
     def destroy_node(self) -> None:

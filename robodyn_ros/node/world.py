@@ -29,7 +29,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
 from .outputs import event_kwargs, ODOM_FIELDS, tf_message_type
-from .params import ParamError, SimConfig, WorldConfig
+from .config import SimConfig, WorldConfig
+from .params import ParamError
 from .patched import PatchedMessage
 from ..core.errors import CoreError
 from ..core.frames import quaternion_to_yaw, yaw_to_quaternion
