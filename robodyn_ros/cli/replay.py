@@ -169,7 +169,7 @@ def _scans(args: argparse.Namespace, run: RobotReplay, replayed: list[RobotRepla
     Recompute a robot's recorded scans from its replay if the node scanned a map, else None.
 
     In a fleet each scan sees the other replayed robots with a footprint as discs at their
-    replayed true poses of its stamp, as the node's scans do (``NodeFleet._bodies``).
+    replayed true poses of its stamp, as the node's scans do (``NodeFleet._publish_world``).
     """
     result = run.result
     if run.grid is None or run.config is None or run.config.world.laser is None \

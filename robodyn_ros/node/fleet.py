@@ -180,8 +180,8 @@ class NodeFleet:
             tf_message, '/tf', TF_QOS)
         self._batch: Outputs | None = None
         self._polls: list = []  # every robot's command topics (intake.take_polled)
-        self._stepped: list = []  # (robot, its joint_state or None), the fleet's order
-        self._joints: list = []  # (index, robot, joint_state) of those publishing joint_states
+        self._order: list[FleetRobot] = []  # the robots in the fleet's order
+        self._joints: list[int] = []  # the indices of those publishing joint_states
         self._statuses: dict[str, Any] = {}  # robot -> its last DiagnosticStatus
         for name, cfg in configs.items():
             self._add(name, cfg)
@@ -278,11 +278,8 @@ class NodeFleet:
         robots = list(self.robots.values())
         self.engine.reorder(list(self.robots))  # the tick's results in the robots' order
         self._polls = [poll for r in robots for poll in r.intake.polls()]
-        # Per robot, its wheel angles' step if it publishes joint_states (RobotOutputs).
-        self._stepped = [(r, r.outputs.joint_state if r.cfg.publish_joint_states else None)
-                         for r in robots]
-        self._joints = [(k, r, joint_state) for k, (r, joint_state) in enumerate(self._stepped)
-                        if joint_state is not None]
+        self._order = robots
+        self._joints = [k for k, r in enumerate(robots) if r.cfg.publish_joint_states]
         self.static_tf.publish([r.world.scan_transform for r in robots])
         tf_rows = [r.cfg.enable_odom_tf and r.outputs.transform is not None for r in robots]
         self._batch = Outputs([r.outputs for r in robots], self._tf_message, tf_rows,
@@ -402,15 +399,15 @@ class NodeFleet:
             # Every robot's result as arrays in the robots' order (core.fleet.FleetTick):
             # per robot here only the fresh commands' latency and the wheels' joint states.
             results = self.engine.tick(stamp_ns)
-            stepped = self._stepped
+            robots = self._order
             fresh = results.column('fresh')
             if fresh.any():
                 now_ns = time.time_ns()
                 for k in np.flatnonzero(fresh).tolist():
-                    node.diagnostics.record_latency(now_ns - stepped[k][0].intake.arrival_ns)
-            wheels = [None] * len(stepped)
-            for k, robot, joint_state in self._joints:
-                wheels[k] = joint_state(results[robot.name])
+                    node.diagnostics.record_latency(now_ns - robots[k].intake.arrival_ns)
+            wheels = [None] * len(robots)
+            for k in self._joints:
+                wheels[k] = robots[k].outputs.joint_state(results[robots[k].name])
             self.ticks += 1
             node.published_ticks += 1
             batch = self._batch
@@ -419,7 +416,7 @@ class NodeFleet:
             if result.refusal is not None or result.blocked:
                 warn_step(node, result, self.engine[name].counts.collisions, name)
         if node.middleware_call(batch.publish, stamp_ns, results, wheels, self._tf_pub):
-            node.middleware_call(self._publish_world, stamp_ns, stepped, results, batch)
+            node.middleware_call(self._publish_world, stamp_ns, robots, results, batch)
         if not self.single:  # the fleet's diagnostics report them
             t2 = time.perf_counter_ns()
             self._step_ns.append(t1 - t0)
@@ -430,41 +427,30 @@ class NodeFleet:
         with self._node.lock:
             for stamp_ns in stamps_ns:
                 results = self.engine.tick(stamp_ns)
-                for _, robot, joint_state in self._joints:
-                    joint_state(results[robot.name])
+                for k in self._joints:
+                    self._order[k].outputs.joint_state(results[self._order[k].name])
 
-    def _publish_world(self, stamp_ns: int, stepped: list, results: Any,
+    def _publish_world(self, stamp_ns: int, robots: list[FleetRobot], results: Any,
                        batch: Outputs) -> None:
         """
         Publish every robot's ground truth and due scan (the others in it as discs).
 
-        The ground truths of the batch's ``truth_rows`` went out with the batch.
+        The ground truths of the batch's ``truth_rows`` went out with the batch. The scans see
+        the robots with a footprint as discs (x, y, footprint_radius) at their true poses.
         """
         batched = batch.truth_set
-        if self.maps.grid is None and len(batched) == len(stepped):
+        if self.maps.grid is None and len(batched) == len(robots):
             return  # no scans without a map, every ground truth published
-        discs, rows = self._bodies(stepped, results)
-        for k, (robot, _) in enumerate(stepped):
-            robot.world.publish(stamp_ns, results[robot.name], discs, rows.get(robot.name, -1),
+        discs, rows = None, {}
+        if self.maps.grid is not None:
+            radii = np.array([r.cfg.robot.footprint_radius for r in robots])
+            bodies = np.flatnonzero(radii > 0.0)
+            if bodies.size:
+                discs = np.column_stack([results.rows('state', 2)[bodies], radii[bodies]])
+                rows = {k: row for row, k in enumerate(bodies.tolist())}
+        for k, robot in enumerate(robots):
+            robot.world.publish(stamp_ns, results[robot.name], discs, rows.get(k, -1),
                                 truth=k not in batched)
-
-    def _bodies(self, stepped: list, results: Any) -> tuple[Any, dict[str, int]]:
-        """
-        Return the bodies the scans see: (K, 3) discs (x, y, footprint_radius), robot -> row.
-
-        The robots with a footprint, at their true poses of the tick; (None, {}) without a map.
-        """
-        if self.maps.grid is None:
-            return None, {}
-        rows: dict[str, int] = {}
-        discs = []
-        for robot, _ in stepped:
-            radius = robot.cfg.robot.footprint_radius
-            if radius > 0.0:
-                state = results[robot.name].state
-                rows[robot.name] = len(discs)
-                discs.append((state[0], state[1], radius))
-        return (np.array(discs) if discs else None), rows
 
     def take_timings(self) -> list[tuple[str, list[int]]]:
         """Return and clear the per-tick stepping and publishing times [ns] (diagnostics)."""

@@ -289,8 +289,9 @@ class Topics:
     """
     One message kind of many robots: their templates rendered together, sent if subscribed.
 
-    Patched (every template ready): the bytes of all robots from one ``PatchedBatch``, each
-    handed to its publisher's rclpy handle, ``handle.publish_raw(bytes)``, what
+    Patched (every template ready): the bytes of all robots from one ``PatchedBatch`` (one
+    robot: its template's own ``render``, the same bytes), each handed to its publisher's
+    rclpy handle, ``handle.publish_raw(bytes)``, what
     ``Publisher.publish(bytes)`` calls, without its type checks and its ``with handle`` (the
     guard against the publisher's destruction during the call): the node destroys its robots'
     publishers only between ticks (``NodeFleet._in_tick``). Else each robot's rclpy message,
@@ -304,7 +305,7 @@ class Topics:
         self._messages = messages
         self.patched = all(m.template.ready for m in messages)
         self._batch = PatchedBatch([m.template for m in messages]) \
-            if self.patched and messages else None
+            if self.patched and len(messages) > 1 else None
         #: Per robot, (the matched subscription count, publish).
         self.targets = [(p.handle.get_subscription_count,
                          p.handle.publish_raw if self.patched else p.publish)
@@ -313,30 +314,39 @@ class Topics:
         # every RECHECK_TICKS ticks, so a topic left by its subscribers is skipped again.
         self.listened = [False] * len(publishers)
 
+    def wanted(self) -> bool:
+        """
+        Return whether any robot's topic of this kind is subscribed (then call ``send``).
+
+        A topic not found subscribed is asked at every tick (asking is cheaper than
+        publishing: doc/fleet.md); one found subscribed is published without asking until
+        forgotten.
+        """
+        listened = self.listened
+        for k, (count, _) in enumerate(self.targets):
+            if not listened[k] and count():
+                listened[k] = True
+        return any(listened)
+
     def send(self, columns: tuple) -> None:
         """
-        Publish each robot's message with field j ``columns[j]`` if its topic is subscribed.
+        Publish each robot's message with field j ``columns[j]`` to the subscribed topics.
 
         ``columns[j]`` is a (robots,) sequence, or one value for all (a stamp); for
-        cmd_input_applied (``_PatchedArray``) one column per array element. A topic not
-        found subscribed is asked at every tick (asking is cheaper than publishing:
-        doc/fleet.md); one found subscribed is published without asking until forgotten.
+        cmd_input_applied (``_PatchedArray``) one column per array element.
         """
-        if not self._messages:
-            return
+        listened = self.listened
         if self._batch is not None:
             messages = self._batch.render(columns)
         else:
-            n = len(self._messages)
-            rows = zip(*(np.broadcast_to(np.asarray(c), (n,)).tolist() for c in columns))
-            messages = [m.with_values(list(row)) if isinstance(m, _PatchedArray)
-                        else m.with_values(*row) for m, row in zip(self._messages, rows)]
-        listened = self.listened
-        for k, ((count, publish), data) in enumerate(zip(self.targets, messages)):
-            if listened[k]:
-                publish(data)
-            elif count():
-                listened[k] = True
+            columns = [np.asarray(c).tolist() for c in columns]
+            messages = []
+            for k, m in enumerate(self._messages):
+                row = [c[k] if isinstance(c, list) else c for c in columns]
+                messages.append(None if not listened[k] else m.with_values(row)
+                                if isinstance(m, _PatchedArray) else m.with_values(*row))
+        for (_, publish), data, on in zip(self.targets, messages, listened):
+            if on:
                 publish(data)
 
     def forget(self) -> None:
@@ -354,7 +364,7 @@ class Outputs:
     :param outputs: the robots' RobotOutputs, in the fleet's order.
     :param tf_message: tf2_msgs/TFMessage, or None (no TF).
     :param tf_rows: for each robot, whether its transforms are in the TFMessage.
-    :param truths: for each robot, its ground truth's (template, publisher) (``WorldIO.truth``)
+    :param truths: for each robot, its ground truth's (message, publisher) (``WorldIO.truth``)
         or None (not published, or published by the robot's world); default: none.
     """
 
@@ -383,7 +393,7 @@ class Outputs:
         #: The robots whose ground truth this publishes (the others' worlds publish theirs).
         self.truth_rows = [k for k, t in enumerate(truths) if t is not None]
         self.truth_set = frozenset(self.truth_rows)
-        self._truth = Topics([_Template(truths[k][0]) for k in self.truth_rows],
+        self._truth = Topics([truths[k][0] for k in self.truth_rows],
                              [truths[k][1] for k in self.truth_rows])
         self._ticks = 0
         self._tf_index = [k for k, on in enumerate(tf_rows) if on]
@@ -435,25 +445,29 @@ class Outputs:
         px, py, qx, qy, qz, qw = pose[:, 0], pose[:, 1], *_quaternions(pose[:, 2])
         twist = results.rows('twist', 3)
         kinds = self._kinds
-        kinds['odom'].send((sec, nanosec, px, py, qx, qy, qz, qw,
-                            *results.rows('odom_twist', 3).T))
+        if kinds['odom'].wanted():
+            kinds['odom'].send((sec, nanosec, px, py, qx, qy, qz, qw,
+                                *results.rows('odom_twist', 3).T))
         index = self._pose_index
-        kinds['pose'].send((sec, nanosec, px[index], py[index], qx[index], qy[index],
-                            qz[index], qw[index]))
-        kinds['applied'].send((sec, nanosec, *twist.T))
-        epochs = results.column('epoch')
+        if kinds['pose'].wanted():
+            kinds['pose'].send((sec, nanosec, px[index], py[index], qx[index], qy[index],
+                                qz[index], qw[index]))
+        if kinds['applied'].wanted():
+            kinds['applied'].send((sec, nanosec, *twist.T))
         for index, width, topics in self._inputs:
-            u = results.rows('u_applied', width)[index]
-            rows = np.array([applied_input_row(stamp_ns, e, row) for e, row in
-                             zip(epochs[index].tolist(), u.tolist())], dtype=float)
-            topics.send(tuple(rows.reshape(len(index), -1).T))
-        if self._joint_index:
+            if topics.wanted():
+                u = results.rows('u_applied', width)[index]
+                epochs = results.column('epoch')[index].tolist()
+                rows = np.array([applied_input_row(stamp_ns, e, row) for e, row in
+                                 zip(epochs, u.tolist())], dtype=float)
+                topics.send(tuple(rows.reshape(len(index), -1).T))
+        if self._joint_index and kinds['joints'].wanted():
             angles = np.array([wheels[k][0] for k in self._joint_index], dtype=float)
             rates = np.array([wheels[k][1] for k in self._joint_index], dtype=float)
             kinds['joints'].send((sec, nanosec, *angles.T, *rates.T))
         if self._tf_index and tf_pub.get_subscription_count():
             self._publish_tf(sec, nanosec, px, py, qz, qw, results, tf_pub)
-        if self.truth_rows:
+        if self.truth_rows and self._truth.wanted():
             state = results.rows('state', 3)[self.truth_rows]
             self._truth.send((sec, nanosec, state[:, 0], state[:, 1],
                               *_quaternions(state[:, 2]), *twist[self.truth_rows].T))
@@ -487,13 +501,6 @@ class Outputs:
             t = o.map_transform.transform
             t.translation.x, t.translation.y, t.rotation.z, t.rotation.w = x, y, z, w
         tf_pub.publish(self._tf_msg)
-
-
-class _Template:
-    """A ready patch template as ``Topics`` takes it (a ground truth's, ``WorldIO.truth``)."""
-
-    def __init__(self, template: PatchTemplate) -> None:
-        self.template = template
 
 
 def _quaternions(yaws: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -198,16 +198,16 @@ class WorldIO:
     @property
     def truth(self) -> tuple[Any, Any] | None:
         """
-        Return (the ground truth's patch template, its publisher), or None.
+        Return (the ground truth's ``PatchedMessage``, its publisher), or None.
 
         None when the ground truth is off or its message is not patchable. A fleet renders
         every robot's ground truth together from these (``outputs.Outputs``) and then
-        calls ``publish(..., truth=False)``. The template's fields are ``ODOM_FIELDS``
+        calls ``publish(..., truth=False)``. Its fields are ``ODOM_FIELDS``
         (stamp, the true pose, the body twist).
         """
         if not self._world.publish_ground_truth or not self._truth.serialised:
             return None
-        return self._truth.template, self._truth_pub
+        return self._truth, self._truth_pub
 
     def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1, *,
                 truth: bool = True) -> None:
