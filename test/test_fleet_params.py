@@ -12,8 +12,8 @@ import zlib
 import pytest
 from rcl_interfaces.msg import ParameterType
 from robodyn_ros.cli.common import parse_params_yaml
-from robodyn_ros.node.fleet import fleet_summary, NAMED_IN_LOG
 from robodyn_ros.node.config import build_config, fleet_configs
+from robodyn_ros.node.fleet import fleet_summary, NAMED_IN_LOG
 from robodyn_ros.node.params import (
     defaults, ParamError, PARAMETERS, ROBOT_PARAMETERS, robot_specs, SPECS, split_robot_param)
 

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import math
 from typing import Any, Mapping
 
-from .params import (AUTO_INTEGRATOR, check_robot_names, check_value, NODE_MODELS, PARAMETERS,
-                     ParamError, robot_param, robot_row, robot_seed, ROBOTS, split_robot_param)
+from .params import (AUTO_INTEGRATOR, check_robot_names, check_value, NODE_MODELS, ParamError,
+                     PARAMETERS, robot_param, robot_row, robot_seed, ROBOTS, split_robot_param)
 from ..core.engine import RobotSpec
 from ..core.errors import CoreError
 from ..core.integrators import integrator_names
@@ -25,6 +25,8 @@ from ..core.limits import InputLimits, TwistLimits, validate_limits
 from ..core.models import get_model, resolve_params
 from ..core.noise import validate_noise_std
 from ..core.world import LaserSpec
+
+
 def robot_config(values: Mapping[str, Any], own: Mapping[str, Any], robot: str,
                  namespace: str = '/') -> SimConfig:
     """

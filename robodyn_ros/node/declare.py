@@ -13,8 +13,10 @@ from typing import Any
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 
-from .params import (check_value, deprecation, PARAMETERS, ParamError, ParamSpec, robot_row,
+from .params import (check_value, deprecation, ParamError, PARAMETERS, ParamSpec, robot_row,
                      robot_specs, ROBOTS, SPECS, split_robot_param, wrong_type)
+
+
 def as_declared_type(spec: ParamSpec, param: Parameter) -> Parameter:
     """Return ``param``, with an integer (array) given for a double (array) row made double."""
     if spec.type_ == Parameter.Type.DOUBLE.value and param.type_ == Parameter.Type.INTEGER:
@@ -78,8 +80,6 @@ def declare_all(node: Any) -> dict[str, Any]:
         node.get_logger().info(f'per-robot parameters of robots not in robots (taken if they '
                                f'are added live): {", ".join(later)}')
     return values
-
-
 
 
 def start_up_robot_values(node: Any, robots: Any) -> dict[str, Any]:

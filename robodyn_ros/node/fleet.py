@@ -40,11 +40,11 @@ import numpy as np
 from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
+from .config import fleet_configs, SimConfig
+from .declare import declare_robot, declared_value, start_up_robot_values
 from .diagnostics import robot_snapshot, status_message, warn_step
 from .intake import CommandIntake, make_command_node, take_polled
 from .outputs import event_kwargs, Outputs, RobotOutputs, tf_message_type, TF_QOS
-from .config import fleet_configs, SimConfig
-from .declare import declare_robot, declared_value, start_up_robot_values
 from .params import ParamError, robot_specs, split_robot_param
 from .world import MapIO, StaticTransforms, WorldIO
 from ..core.engine import TickEngine

@@ -545,8 +545,6 @@ def defaults() -> dict[str, Any]:
             for s in PARAMETERS}
 
 
-
-
 def robot_row(name: str) -> ParamSpec | None:
     """Return the row of a per-robot parameter name (``r1.wheel_radius``), else None."""
     robot, sep, rest = name.partition('.')

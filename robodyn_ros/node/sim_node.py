@@ -39,11 +39,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 
 from .cmdline import init_rclpy, stop_on_signals
+from .config import build_config, SimConfig
+from .declare import coerce_to_declared_types, declare_all
 from .diagnostics import Diagnostics, Throttle
 from .drivers import make_driver
 from .fleet import fleet_summary, NodeFleet
-from .config import build_config, SimConfig
-from .declare import coerce_to_declared_types, declare_all
 from .params import ParamError, rclpy_refusal, SPECS
 from ..core.engine import TickEngine
 from ..core.errors import CoreError

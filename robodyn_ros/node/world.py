@@ -28,8 +28,8 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
-from .outputs import event_kwargs, ODOM_FIELDS, tf_message_type
 from .config import SimConfig, WorldConfig
+from .outputs import event_kwargs, ODOM_FIELDS, tf_message_type
 from .params import ParamError
 from .patched import PatchedMessage
 from ..core.errors import CoreError
