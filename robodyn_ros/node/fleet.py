@@ -1,9 +1,10 @@
 """
-A fleet in one node: N robots' intakes and outputs around one ``core.fleet.FleetEngine``.
+The node's robots: N robots' intakes and outputs around one ``core.fleet.FleetEngine``.
 
-``NodeFleet`` is what ``SimNode`` owns instead of one robot's parts when ``robots`` is set
-(doc/fleet.md). Each robot is the single robot's three parts with a relative namespace
-``<name>/``: a ``CommandIntake`` (``<name>/cmd_vel`` ..., ``<name>/initialpose``; one helper
+``NodeFleet`` is what ``SimNode`` ticks, for one robot (``robots`` empty: the robot named '',
+its topics the node's own, ``~/reset`` its reset) and for a fleet (doc/fleet.md) alike: one
+tick, one outputs path, one intake. A fleet's robot has the relative namespace ``<name>/``:
+a ``CommandIntake`` (``<name>/cmd_vel`` ..., ``<name>/initialpose``; one helper
 node for every robot's commands), its engine in the fleet engine, and ``RobotOutputs``
 (``<name>/odom``, ``pose``, ``joint_states``, ``cmd_vel_applied``); plus a ``<name>/reset``
 service. What the fleet shares: one tick (the FleetEngine ticks the robots sharing a model
@@ -39,11 +40,12 @@ import numpy as np
 from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
+from .config import fleet_configs, SimConfig
+from .declare import declare_robot, declared_value, start_up_robot_values
 from .diagnostics import robot_snapshot, status_message, warn_step
 from .intake import CommandIntake, make_command_node, take_polled
-from .outputs import event_kwargs, FleetOutputs, RobotOutputs, tf_message_type, TF_QOS
-from .params import (declare_robot, declared_value, fleet_configs, ParamError, robot_specs,
-                     SimConfig, split_robot_param, start_up_robot_values)
+from .outputs import event_kwargs, Outputs, RobotOutputs, tf_message_type, TF_QOS
+from .params import ParamError, robot_specs, split_robot_param
 from .world import MapIO, StaticTransforms, WorldIO
 from ..core.engine import TickEngine
 from ..core.errors import CoreError
@@ -133,7 +135,7 @@ class NodeFleet:
     The robots of a fleet node (see the module docstring).
 
     :param node: the SimNode (its ``lock``, ``warn``, ``config``, ``diagnostics``).
-    :param values: the node's parameter values (``robots`` among them).
+    :param values: the node's parameter values (``robots`` among them; empty: one robot).
     :param service_qos: the QoS of the reset services (the node's, for one robot too).
     :raises ParamError: an invalid robot name or per-robot value (the message names it).
     """
@@ -142,9 +144,12 @@ class NodeFleet:
         self._node = node
         self._service_qos = service_qos
         self.robot_values: dict[str, Any] = {}  # per-robot values that are set, by full name
+        #: One robot: named '', its topics and ``~/reset`` the node's own, QoS events on.
+        self.single = not node.config.robots
         for robot in node.config.robots:
             self.robot_values.update(declare_robot(node, robot))
-        configs = fleet_configs(values, self.robot_values, node.get_namespace())
+        configs = {'': node.config} if self.single else fleet_configs(
+            values, self.robot_values, node.get_namespace())
         self.engine = FleetEngine()
         self.robots: dict[str, FleetRobot] = {}
         self._added = 0  # robots added so far (staggers their scans)
@@ -162,7 +167,7 @@ class NodeFleet:
         # Held by a tick from taking the commands to its last publish: the robots' entities are
         # destroyed only under it (``_destroy_removed``, ``destroy``), so the tick may take
         # and publish through the rclpy handles without rclpy's per-call in-use guard
-        # (``FleetOutputs``; ``intake.take_polled``).
+        # (``outputs.Topics``; ``intake.take_polled``).
         self._in_tick = threading.Lock()
         self._closed = False
         # Removed robots' entities, destroyed in the executor's thread (see _remove).
@@ -173,16 +178,16 @@ class NodeFleet:
         self._tf_message = tf_message
         self._tf_pub = None if tf_message is None else node.create_publisher(
             tf_message, '/tf', TF_QOS)
-        self._tf_batch = None
-        self._batch: FleetOutputs | None = None
+        self._batch: Outputs | None = None
         self._polls: list = []  # every robot's command topics (intake.take_polled)
-        self._stepped: list = []  # (robot, its joint_state or None), the fleet's order
-        self._joints: list = []  # (index, robot, joint_state) of those publishing joint_states
+        self._order: list[FleetRobot] = []  # the robots in the fleet's order
+        self._joints: list[int] = []  # the indices of those publishing joint_states
         self._statuses: dict[str, Any] = {}  # robot -> its last DiagnosticStatus
         for name, cfg in configs.items():
             self._add(name, cfg)
         self._rebuild_tf()
-        node.create_service(Trigger, '~/reset', self._on_reset_all, **self._qos())
+        node.create_service(Trigger, '~/reset', (lambda request, response: self._on_reset(
+            '', response)) if self.single else self._on_reset_all, **self._qos())
 
     def _qos(self) -> dict[str, Any]:
         return {} if self._service_qos is None else {'qos_profile': self._service_qos}
@@ -209,18 +214,20 @@ class NodeFleet:
         try:
             engine = self.engine.add(name, cfg.robot)
         except CoreError as exc:
-            raise ParamError(f'robot {name!r}: {exc}') from None
-        prefix = name + '/'
-        # No QoS event handlers per robot (outputs.NO_PUBLISHER_EVENTS: the executor's cost).
-        outputs = RobotOutputs(node, cfg, prefix=prefix, shared_tf=True, events=False)
+            raise ParamError(f'robot {name!r}: {exc}' if name else str(exc)) from None
+        prefix = name + '/' if name else ''
+        # A fleet's robots: no QoS event handlers (outputs.NO_PUBLISHER_EVENTS: the executor's
+        # cost).
+        events = self.single
+        outputs = RobotOutputs(node, cfg, prefix=prefix, events=events)
         intake = CommandIntake(node, engine, cfg=cfg, prefix=prefix, cmd_node=self._cmd_node,
-                               events=False)
-        service = node.create_service(
+                               events=events)
+        service = None if self.single else node.create_service(
             Trigger, prefix + 'reset',
             lambda request, response, name=name: self._on_reset(name, response), **self._qos())
         engine.set_grid(self.maps.grid)
         world = WorldIO(node, cfg, self.maps, prefix=prefix,
-                        first_scan=self._added % cfg.world.scan_every, events=False)
+                        first_scan=self._added % cfg.world.scan_every, events=events)
         self._added += 1
         self.robots[name] = FleetRobot(name, cfg, engine, intake, outputs, service, world)
 
@@ -258,33 +265,25 @@ class NodeFleet:
                 robot.intake.remove()
                 robot.outputs.remove()
                 robot.world.remove()
-                self._node.destroy_service(robot.reset_service)
+                if robot.reset_service is not None:
+                    self._node.destroy_service(robot.reset_service)
 
     def _rebuild_tf(self) -> None:
         """
         Build what a tick takes and publishes with; publish /tf_static again if new.
 
-        Every robot's command topics in one list (``intake.take_polled``), one TFMessage
-        holding every robot's reused transforms (their references), and the robots' outputs
-        and ground truths rendered together (``FleetOutputs``; None where not patchable).
+        Every robot's command topics in one list (``intake.take_polled``), and the robots'
+        outputs, transforms and ground truths rendered together (``outputs.Outputs``).
         """
         robots = list(self.robots.values())
         self.engine.reorder(list(self.robots))  # the tick's results in the robots' order
         self._polls = [poll for r in robots for poll in r.intake.polls()]
-        # Per robot, its wheel angles' step if it publishes joint_states (RobotOutputs).
-        self._stepped = [(r, r.outputs.joint_state if r.cfg.publish_joint_states else None)
-                         for r in robots]
-        self._joints = [(k, r, joint_state) for k, (r, joint_state) in enumerate(self._stepped)
-                        if joint_state is not None]
+        self._order = robots
+        self._joints = [k for k, r in enumerate(robots) if r.cfg.publish_joint_states]
         self.static_tf.publish([r.world.scan_transform for r in robots])
         tf_rows = [r.cfg.enable_odom_tf and r.outputs.transform is not None for r in robots]
-        batch = FleetOutputs([r.outputs for r in robots], self._tf_message, tf_rows,
-                             [r.world.truth for r in robots])
-        self._batch = batch if batch.ready else None
-        if self._tf_message is None:
-            return
-        transforms = [t for r in robots if r.cfg.enable_odom_tf for t in r.outputs.transforms]
-        self._tf_batch = self._tf_message(transforms=transforms) if transforms else None
+        self._batch = Outputs([r.outputs for r in robots], self._tf_message, tf_rows,
+                              [r.world.truth for r in robots])
 
     # --- live changes ------------------------------------------------------------------------
 
@@ -400,81 +399,58 @@ class NodeFleet:
             # Every robot's result as arrays in the robots' order (core.fleet.FleetTick):
             # per robot here only the fresh commands' latency and the wheels' joint states.
             results = self.engine.tick(stamp_ns)
-            stepped = self._stepped
+            robots = self._order
             fresh = results.column('fresh')
             if fresh.any():
                 now_ns = time.time_ns()
                 for k in np.flatnonzero(fresh).tolist():
-                    node.diagnostics.record_latency(now_ns - stepped[k][0].intake.arrival_ns)
-            wheels = [None] * len(stepped)
-            for k, robot, joint_state in self._joints:
-                wheels[k] = joint_state(results[robot.name])
+                    node.diagnostics.record_latency(now_ns - robots[k].intake.arrival_ns)
+            wheels = [None] * len(robots)
+            for k in self._joints:
+                wheels[k] = robots[k].outputs.joint_state(results[robots[k].name])
             self.ticks += 1
             node.published_ticks += 1
-            tf_batch = self._tf_batch
             batch = self._batch
         t1 = time.perf_counter_ns()
         for name, result in results.flagged.items():
             if result.refusal is not None or result.blocked:
                 warn_step(node, result, self.engine[name].counts.collisions, name)
-        if node.middleware_call(self._publish, stamp_ns, stepped, results, wheels, tf_batch,
-                                batch):
-            node.middleware_call(self._publish_world, stamp_ns, stepped, results, batch)
-        t2 = time.perf_counter_ns()
-        self._step_ns.append(t1 - t0)
-        self._publish_ns.append(t2 - t1)
+        if node.middleware_call(batch.publish, stamp_ns, results, wheels, self._tf_pub):
+            node.middleware_call(self._publish_world, stamp_ns, robots, results, batch)
+        if not self.single:  # the fleet's diagnostics report them
+            t2 = time.perf_counter_ns()
+            self._step_ns.append(t1 - t0)
+            self._publish_ns.append(t2 - t1)
 
     def step_unpublished(self, stamps_ns: Any) -> None:
         """Step the fleet at each stamp [ns], no commands taken, nothing published (a stall)."""
         with self._node.lock:
             for stamp_ns in stamps_ns:
                 results = self.engine.tick(stamp_ns)
-                for _, robot, joint_state in self._joints:
-                    joint_state(results[robot.name])
+                for k in self._joints:
+                    self._order[k].outputs.joint_state(results[self._order[k].name])
 
-    def _publish(self, stamp_ns: int, stepped: list, results: Any, wheels: list,
-                 tf_batch: Any, batch: FleetOutputs | None) -> None:
-        """Publish every robot's outputs and the TF: through ``batch``, else robot by robot."""
-        if batch is not None:
-            batch.publish(stamp_ns, results, wheels, self._tf_pub)
-            return
-        for (robot, _), wheel in zip(stepped, wheels):
-            robot.outputs.publish(stamp_ns, results[robot.name], wheel)
-        if tf_batch is not None:
-            self._tf_pub.publish(tf_batch)
-
-    def _publish_world(self, stamp_ns: int, stepped: list, results: Any,
-                       batch: FleetOutputs | None) -> None:
+    def _publish_world(self, stamp_ns: int, robots: list[FleetRobot], results: Any,
+                       batch: Outputs) -> None:
         """
         Publish every robot's ground truth and due scan (the others in it as discs).
 
-        The ground truths of the batch's ``truth_rows`` went out with the batch.
+        The ground truths of the batch's ``truth_rows`` went out with the batch. The scans see
+        the robots with a footprint as discs (x, y, footprint_radius) at their true poses.
         """
-        batched = batch.truth_set if batch is not None else frozenset()
-        if self.maps.grid is None and len(batched) == len(stepped):
+        batched = batch.truth_set
+        if self.maps.grid is None and len(batched) == len(robots):
             return  # no scans without a map, every ground truth published
-        discs, rows = self._bodies(stepped, results)
-        for k, (robot, _) in enumerate(stepped):
-            robot.world.publish(stamp_ns, results[robot.name], discs, rows.get(robot.name, -1),
+        discs, rows = None, {}
+        if self.maps.grid is not None:
+            radii = np.array([r.cfg.robot.footprint_radius for r in robots])
+            bodies = np.flatnonzero(radii > 0.0)
+            if bodies.size:
+                discs = np.column_stack([results.rows('state', 2)[bodies], radii[bodies]])
+                rows = {k: row for row, k in enumerate(bodies.tolist())}
+        for k, robot in enumerate(robots):
+            robot.world.publish(stamp_ns, results[robot.name], discs, rows.get(k, -1),
                                 truth=k not in batched)
-
-    def _bodies(self, stepped: list, results: Any) -> tuple[Any, dict[str, int]]:
-        """
-        Return the bodies the scans see: (K, 3) discs (x, y, footprint_radius), robot -> row.
-
-        The robots with a footprint, at their true poses of the tick; (None, {}) without a map.
-        """
-        if self.maps.grid is None:
-            return None, {}
-        rows: dict[str, int] = {}
-        discs = []
-        for robot, _ in stepped:
-            radius = robot.cfg.robot.footprint_radius
-            if radius > 0.0:
-                state = results[robot.name].state
-                rows[robot.name] = len(discs)
-                discs.append((state[0], state[1], radius))
-        return (np.array(discs) if discs else None), rows
 
     def take_timings(self) -> list[tuple[str, list[int]]]:
         """Return and clear the per-tick stepping and publishing times [ns] (diagnostics)."""
@@ -532,6 +508,10 @@ class NodeFleet:
             response.message = f'robot {name!r} is no longer in the fleet'
             return response
         response.success = True
-        response.message = f'{name}: reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
-        self._node.get_logger().info(response.message)
+        response.message = (f'{name}: ' if name else '') + \
+            f'reset to x={x0[0]:g} y={x0[1]:g} yaw={x0[2]:g} at rest'
+        if name:
+            self._node.get_logger().info(response.message)
+        else:  # one robot: a flood of resets logs one line per period
+            self._node.info('resets', response.message)
         return response

@@ -28,8 +28,9 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 
+from .config import SimConfig, WorldConfig
 from .outputs import event_kwargs, ODOM_FIELDS, tf_message_type
-from .params import ParamError, SimConfig, WorldConfig
+from .params import ParamError
 from .patched import PatchedMessage
 from ..core.errors import CoreError
 from ..core.frames import quaternion_to_yaw, yaw_to_quaternion
@@ -197,16 +198,16 @@ class WorldIO:
     @property
     def truth(self) -> tuple[Any, Any] | None:
         """
-        Return (the ground truth's patch template, its publisher), or None.
+        Return (the ground truth's ``PatchedMessage``, its publisher), or None.
 
         None when the ground truth is off or its message is not patchable. A fleet renders
-        every robot's ground truth together from these (``outputs.FleetOutputs``) and then
-        calls ``publish(..., truth=False)``. The template's fields are ``ODOM_FIELDS``
+        every robot's ground truth together from these (``outputs.Outputs``) and then
+        calls ``publish(..., truth=False)``. Its fields are ``ODOM_FIELDS``
         (stamp, the true pose, the body twist).
         """
         if not self._world.publish_ground_truth or not self._truth.serialised:
             return None
-        return self._truth.template, self._truth_pub
+        return self._truth, self._truth_pub
 
     def publish(self, stamp_ns: int, result: Any, discs: Any = None, own: int = -1, *,
                 truth: bool = True) -> None:
