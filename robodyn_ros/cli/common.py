@@ -11,18 +11,18 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
 import sys
 from typing import Any, NoReturn
 
-from robodyn_ros.bag.errors import BagError
+from robodyn_ros.bag.errors import BagError, ReplayError
 from robodyn_ros.bag.fleet import detect_robots, robot_topics
 from robodyn_ros.bag.reader import BagReader
 from robodyn_ros.bag.recording import load_odometry, load_recording, odometry_spec, Recording
-from robodyn_ros.bag.replay import Member, replay, replay_fleet, ReplayResult
+from robodyn_ros.bag.replay import Member, replay_many, ReplayResult
 from robodyn_ros.bag.topics import find
 from robodyn_ros.core import CoreError, RobotSpec
 from robodyn_ros.maps import load_map, MapFileError
@@ -353,7 +353,7 @@ class RobotReplay:
 
     robot: str
     prefix: str
-    result: ReplayResult
+    result: ReplayResult | None  # None until replayed (``Loaded.runs``)
     config: Any = None  # the SimConfig it replayed with
     grid: Any = None  # the map it replayed in (None: none)
     obstacle: bool = False  # replayed with the chosen robots (its footprint), not chosen
@@ -365,13 +365,7 @@ class RobotReplay:
 
 def run_replay(args: argparse.Namespace, *, label: str = 'replay',
                require_odom: bool = True) -> ReplayResult:
-    """
-    Open the one-robot bag named in ``args``, build the spec and replay it (raises user errors).
-
-    With ``args.odometry_only`` the odometry's own twist drives the model (no command topic,
-    no limits, noise or timeout: ``odometry_spec``). Notes on how the topics were chosen are
-    printed on stderr, one line each. A fleet bag is refused (``run_replays`` replays it).
-    """
+    """Replay the one-robot bag named in ``args`` (``run_replays``; a fleet bag is refused)."""
     runs = run_replays(args, label=label, require_odom=require_odom)
     if runs[0].robot:
         raise CliError(f'{args.bag} is a fleet bag ({", ".join(r.robot for r in runs)}); '
@@ -408,21 +402,47 @@ def fleet_robots(reader: BagReader, args: argparse.Namespace,
 
 def run_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom: bool = True,
                 obstacles: bool = False) -> list[RobotReplay]:
-    """
-    Replay the bag named in ``args``: its one robot, or each robot of a fleet bag.
+    """Replay the bag named in ``args``: ``load_replays``, then one ``replay_many``."""
+    loaded = load_replays(args, label=label, require_odom=require_odom, obstacles=obstacles)
+    bar = progress_bar(label, loaded.bags)
+    return loaded.runs(replay_many(loaded.bags, start=args.start, progress=bar))
 
-    A fleet bag's robots (``fleet_robots``) are each replayed through its own namespace
-    (``load_recording(..., robot=)``: ``odom`` is ``/tb0/odom``) with its own spec from the fleet's
-    parameters (``fleet_of``), exactly as one robot's bag is; robots with footprints that may
-    stop each other are replayed together (``bag.replay.replay_fleet``, the fleet node's tick), the
-    fleet's others with a footprint as obstacles of the chosen ones (``obstacles``: returned
-    too, after the chosen, flagged). ``args.values`` is set to the parameter values used
-    (the parameter file read and parsed once, by ``load_values``).
-    Raises user errors (a robot's names the robot).
+
+def progress_bar(label: str, bags: Sequence[Any]) -> ProgressBar | None:
+    """Return a progress bar for ``replay_many`` of ``bags`` if it is long (else None)."""
+    ticks = [max(len(m.rec.odom_ns), len(m.rec.command_ns)) for bag in bags
+             for m in (bag.values() if isinstance(bag, Mapping) else [bag])]
+    return ProgressBar(label) if max(ticks, default=0) > LONG_REPLAY_TICKS else None
+
+
+@dataclass
+class Loaded:
+    """A bag's robots loaded for ``replay_many``: its entries, each robot's run (no result)."""
+
+    bags: list[Any]  # each a Member, or a mapping robot -> Member (replayed together)
+    robots: list[tuple[int, RobotReplay]]  # (its entry in bags, its run)
+
+    def runs(self, results: Sequence[Any]) -> list[RobotReplay]:
+        """Return the robots' replays from ``replay_many``'s results (raises a ReplayError)."""
+        for error in (outcome for outcome in results if isinstance(outcome, ReplayError)):
+            raise error
+        return [replace(run, result=results[i][run.robot] if isinstance(results[i], Mapping)
+                        else results[i]) for i, run in self.robots]
+
+
+def load_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom: bool = True,
+                 obstacles: bool = False) -> Loaded:
     """
-    path = os.fspath(args.bag)
-    runs = []
-    with BagReader(path) as reader:
+    Load the bag named in ``args`` for ``replay_many``: its one robot, or each fleet robot.
+
+    A fleet robot (``fleet_robots``) is loaded through its namespace (``/tb0/odom``) with its
+    spec (``fleet_of``), as a one-robot bag is; robots whose footprints may stop each other
+    are one entry, replayed together, the fleet's others with a footprint as obstacles
+    (``obstacles``: returned too, flagged). Sets ``args.values`` (``load_values``) and
+    ``args.params_source``. Raises user errors (a robot's names the robot).
+    """
+    loaded = Loaded([], [])
+    with BagReader(os.fspath(args.bag)) as reader:
         for warning in reader.warnings:
             print(f'{label}: warning: {warning}', file=sys.stderr)
         embedded = reader.custom_data.get(EMBEDDED_PARAMS_KEY)
@@ -432,20 +452,21 @@ def run_replays(args: argparse.Namespace, *, label: str = 'replay', require_odom
         args.params_source = source
         if robots is None:
             config = config_of(values)
-            result, grid = _replay_one(reader, args, config, label, require_odom)
-            return [RobotReplay('', '/', result, config, grid)]
+            one = _load_one(reader, args, config, label, require_odom)  # rec, spec, grid
+            return Loaded([Member(*one)], [(0, RobotReplay('', '/', None, config, one[2]))])
         members = _joint_members(reader, args, values[ROBOTS], robots)
         everyone = {**robots, **members}
         configs = fleet_of(values, list(everyone))
         if _together(args, configs, robots, members):
-            runs = _replay_together(reader, args, configs, robots, everyone, label,
-                                    require_odom)
-            return [run for run in runs if obstacles or not run.obstacle]
-        for robot, prefix in robots.items():
-            result, grid = _replay_one(reader, args, configs[robot], f'{label}: robot {robot}',
-                                       require_odom, prefix)
-            runs.append(RobotReplay(robot, prefix, result, configs[robot], grid))
-    return runs
+            together, runs = _load_together(reader, args, configs, robots, everyone, label,
+                                            require_odom)
+            return Loaded([together], [(0, run) for run in runs if obstacles or not run.obstacle])
+        for i, (robot, prefix) in enumerate(robots.items()):
+            one = _load_one(reader, args, configs[robot], f'{label}: robot {robot}',
+                            require_odom, prefix)
+            loaded.bags.append(Member(*one))
+            loaded.robots.append((i, RobotReplay(robot, prefix, None, configs[robot], one[2])))
+    return loaded
 
 
 def _joint_members(reader: BagReader, args: argparse.Namespace, listed: Sequence[str],
@@ -473,7 +494,7 @@ def _joint_members(reader: BagReader, args: argparse.Namespace, listed: Sequence
 def _together(args: argparse.Namespace, configs: Mapping[str, SimConfig],
               chosen: Mapping[str, str], others: Mapping[str, str]) -> bool:
     """
-    Whether a fleet bag's robots replay together (``bag.replay.replay_fleet``), not each alone.
+    Whether a fleet bag's robots replay together (one entry of ``replay_many``), not each alone.
 
     When another robot's footprint matters to a chosen one: both have a footprint (they may
     stop each other), or the chosen one scans a map (its scans see the other as a disc);
@@ -492,16 +513,11 @@ def _scans_map(config: SimConfig) -> bool:
     return bool(config.world.map_path) and config.world.laser is not None
 
 
-def _replay_together(reader: BagReader, args: argparse.Namespace,
-                     configs: Mapping[str, SimConfig], chosen: Mapping[str, str],
-                     everyone: Mapping[str, str], label: str,
-                     require_odom: bool) -> list[RobotReplay]:
-    """
-    Replay the chosen robots together with the fleet's others (their footprints obstacles).
-
-    Every robot of the fleet with a footprint (and each chosen one) is replayed; only the
-    chosen are reported.
-    """
+def _load_together(reader: BagReader, args: argparse.Namespace,
+                   configs: Mapping[str, SimConfig], chosen: Mapping[str, str],
+                   everyone: Mapping[str, str], label: str,
+                   require_odom: bool) -> tuple[dict[str, Member], list[RobotReplay]]:
+    """Load the chosen robots and the fleet's other footprints: robot -> Member, the runs."""
     members, grids = {}, {}
     for robot, prefix in everyone.items():
         if robot not in chosen and configs[robot].robot.footprint_radius <= 0.0:
@@ -517,12 +533,8 @@ def _replay_together(reader: BagReader, args: argparse.Namespace,
           'ticks them (their footprints stop each other and show in the scans)'
           + (f'; {", ".join(others)} only as obstacles, not reported' if others else ''),
           file=sys.stderr)
-    long = max(len(m.rec.odom_ns) for m in members.values()) > LONG_REPLAY_TICKS
-    results = replay_fleet(members, start=args.start, progress=ProgressBar(label)
-                           if long else None)
-    return [RobotReplay(robot, everyone[robot], results[robot], configs[robot], grids[robot],
-                        robot not in chosen)
-            for robot in [*chosen, *others]]
+    return members, [RobotReplay(robot, everyone[robot], None, configs[robot], grids[robot],
+                                 robot not in chosen) for robot in [*chosen, *others]]
 
 
 def _load_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
@@ -551,15 +563,6 @@ def _load_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, la
     for note in rec.notes:
         print(f'{label}: note: {note}', file=sys.stderr)
     return rec, spec, grid
-
-
-def _replay_one(reader: BagReader, args: argparse.Namespace, config: SimConfig, label: str,
-                require_odom: bool, prefix: str = '') -> tuple[ReplayResult, Any]:
-    """Load one robot's recording (its topics under ``prefix``), replay it; also its map."""
-    rec, spec, grid = _load_one(reader, args, config, label, require_odom, prefix)
-    long = max(len(rec.odom_ns), len(rec.command_ns)) > LONG_REPLAY_TICKS
-    bar = ProgressBar(label) if long else None
-    return replay(rec, spec, start=args.start, progress=bar, grid=grid), grid
 
 
 def describe(result: ReplayResult) -> list[str]:

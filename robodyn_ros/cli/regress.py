@@ -46,9 +46,10 @@ from robodyn_ros.bag.consistency import HOLD_RULES
 from robodyn_ros.bag.drift import GROUND_TRUTH_TOPIC, load_drift
 from robodyn_ros.bag.errors import BagError
 from robodyn_ros.bag.reader import BagReader
+from robodyn_ros.bag.replay import replay_many
 from robodyn_ros.cli.common import (
     add_replay_arguments, CliError, describe, EXIT_ERROR, EXIT_FAIL, EXIT_OK, fleet_summary,
-    RobotReplay, run_main, run_replays)
+    load_replays, progress_bar, RobotReplay, run_main)
 from robodyn_ros.core import CoreError
 from robodyn_ros.node.params import ParamError
 
@@ -134,19 +135,37 @@ def in_shard(bag: str, shard: tuple[int, int] | None) -> bool:
 def replay_bags(args: argparse.Namespace, bags: Sequence[str]) -> Iterator[tuple[
         argparse.Namespace, list[RobotReplay] | None, str, float]]:
     """
-    Replay each bag as ``args`` says: (its arguments, robots' replays or None, error, seconds).
+    Replay the bags as ``args`` says: (its arguments, robots' replays or None, error, seconds).
 
-    The one place bags are replayed, one after the other; each bag's arguments are ``args``
-    with its ``bag`` and what ``run_replays`` sets (``params_source``).
+    Each bag is loaded (``load_replays``: its arguments are ``args`` with its ``bag`` and
+    ``params_source``), then all are replayed as rows of one batch (``replay_many``); a bag
+    that cannot be loaded or replayed gets its error, the others go on. A bag's seconds are
+    its loading and its rows' share of the batch.
     """
+    loaded = []
     for bag in bags:
         one = copy.copy(args)
         one.bag = bag
         start = time.perf_counter()
         try:
-            yield one, run_replays(one, label=PROG), '', time.perf_counter() - start
+            loaded.append((one, load_replays(one, label=PROG), ''))
         except (BagError, CliError, ParamError, CoreError) as err:
-            yield one, None, str(err), time.perf_counter() - start
+            loaded.append((one, None, str(err)))
+        loaded[-1] += (time.perf_counter() - start,)
+    batch = [entry for _, bag, _, _ in loaded if bag for entry in bag.bags]
+    start = time.perf_counter()
+    results = replay_many(batch, start=args.start, progress=progress_bar(PROG, batch))
+    share = (time.perf_counter() - start) / max(len(batch), 1)
+    for one, bag, error, seconds in loaded:
+        runs = None
+        if bag is not None:
+            part, results = results[:len(bag.bags)], results[len(bag.bags):]
+            seconds += share * len(bag.bags)
+            try:
+                runs = bag.runs(part)
+            except BagError as err:
+                error = str(err)
+        yield one, runs, error, seconds
 
 
 @dataclass
