@@ -265,3 +265,26 @@ def test_consistency_spread_ignores_a_scale_and_a_jump():
                       rule_source='given')
         assert check.spread_position < most  # below the scale's own residual, 5 % of a step
         assert len(check.jumps) == (bad is not rows and most == 1e-6)
+
+
+def test_bags_of_their_own_lengths_and_rates_keep_their_own_rows_in_one_batch(tmp_path, capsys):
+    bags = {  # name: (rows, result); lengths, jitter and rates differ row to row
+        'a': (odometry(0, 'end', seconds=10.0, jitter=0.2)[0], 'PASS'),
+        'b': (scaled(odometry(1, 'end', seconds=4.0)[0], 1.05), 'FAIL'),
+        'c': (odometry(2, 'start', seconds=7.0, period=PERIOD // 2)[0], 'PASS'),
+        'd': (gapped(odometry(3, 'mean', seconds=12.0)[0], 200, 2.5), 'FAIL'),
+    }
+    for name, (rows, _) in bags.items():
+        write_bag(tmp_path / 'corpus' / name / 'bag', odom=rows)
+
+    def rows_of(out):
+        return {line.split()[0]: line.split()[1:] for line in out.splitlines()
+                if line.startswith(str(tmp_path))}
+    code, out = run(capsys, tmp_path / 'corpus', '--odometry-only')
+    batch = rows_of(out)
+    assert code == 1 and '4 bag(s), 4 verdict(s): 2 passed, 2 failed' in out, out
+    for name, (_, result) in bags.items():
+        code, alone = run(capsys, tmp_path / 'corpus' / name, '--odometry-only')
+        row = batch[str(tmp_path / 'corpus' / name / 'bag')]
+        assert row == rows_of(alone)[str(tmp_path / 'corpus' / name / 'bag')], name
+        assert row[-1] == result and code == (0 if result == 'PASS' else 1), (name, out)
