@@ -267,7 +267,10 @@ def test_consistency_spread_ignores_a_scale_and_a_jump():
         assert len(check.jumps) == (bad is not rows and most == 1e-6)
 
 
-def test_bags_of_their_own_lengths_and_rates_keep_their_own_rows_in_one_batch(tmp_path, capsys):
+@pytest.mark.parametrize('batch_bags', [64, 3])  # one batch, and batches of at most 3 bags
+def test_bags_of_their_own_lengths_and_rates_keep_their_own_rows_in_one_batch(
+        tmp_path, capsys, monkeypatch, batch_bags):
+    monkeypatch.setattr(regress, 'BATCH_BAGS', batch_bags)
     bags = {  # name: (rows, result); lengths, jitter and rates differ row to row
         'a': (odometry(0, 'end', seconds=10.0, jitter=0.2)[0], 'PASS'),
         'b': (scaled(odometry(1, 'end', seconds=4.0)[0], 1.05), 'FAIL'),

@@ -54,6 +54,8 @@ from robodyn_ros.core import CoreError
 from robodyn_ros.node.params import ParamError
 
 PROG = 'regress'
+#: Bags replayed as rows of one batch at a time (each holds its recording in memory).
+BATCH_BAGS = 64
 BAG_FILES = ('.mcap', '.db3')
 
 
@@ -137,11 +139,18 @@ def replay_bags(args: argparse.Namespace, bags: Sequence[str]) -> Iterator[tuple
     """
     Replay the bags as ``args`` says: (its arguments, robots' replays or None, error, seconds).
 
-    Each bag is loaded (``load_replays``: its arguments are ``args`` with its ``bag`` and
-    ``params_source``), then all are replayed as rows of one batch (``replay_many``); a bag
-    that cannot be loaded or replayed gets its error, the others go on. A bag's seconds are
-    its loading and its rows' share of the batch.
+    Up to ``BATCH_BAGS`` bags at a time are loaded (``load_replays``: its arguments are
+    ``args`` with its ``bag`` and ``params_source``), then replayed as rows of one batch
+    (``replay_many``), so memory stays bounded on a large corpus; a bag that cannot be loaded
+    or replayed gets its error, the others go on. A bag's seconds are its loading and its
+    rows' share of the batch.
     """
+    for first in range(0, len(bags), BATCH_BAGS):
+        yield from _replay_batch(args, bags[first:first + BATCH_BAGS])
+
+
+def _replay_batch(args: argparse.Namespace, bags: Sequence[str]) -> Iterator[tuple[
+        argparse.Namespace, list[RobotReplay] | None, str, float]]:
     loaded = []
     for bag in bags:
         one = copy.copy(args)
